@@ -1,0 +1,1 @@
+"""Subcommands of the ``minions`` CLI; each module has ``register(subparsers)``."""
