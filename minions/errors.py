@@ -30,6 +30,7 @@ class TreeParseError(MinionsError, ValueError):
 
     def __init__(self, message: str, *, line: int | None = None) -> None:
         self.line = line
+        self.reason = message
         super().__init__(message if line is None else f"line {line}: {message}")
 
 

@@ -1,0 +1,33 @@
+"""Arguments and lookups shared by the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+DEFAULT_AGENT = "sim.robot:RobotAgent"
+"""The foraging robot of the paper's environment."""
+
+
+def add_agent_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--agent", default=DEFAULT_AGENT, metavar="A",
+                        help="agent class as package.module:Class or file.py:Class "
+                             f"(default: {DEFAULT_AGENT})")
+
+
+def add_grammar_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--grammar", default=None, metavar="G",
+                        help="grammar as a JSON file or package.module:attr "
+                             "(default: the paper's grammar)")
+
+
+def resolve_agent(spec: str) -> type:
+    from ..primitives import load_agent
+
+    return load_agent(spec)
+
+
+def resolve_grammar(spec: str | None) -> Any:
+    from ..grammar import load_grammar
+
+    return load_grammar(spec)
