@@ -45,8 +45,7 @@ class TreeRunner:
             if prim is None:
                 raise ExecutionError(f"{path}: {pset.owner} has no primitive {name!r}")
             if prim.node_type != node.kind:
-                raise ExecutionError(
-                    f"{path}: {name} is a {prim.node_type}, not a {node.kind}")
+                raise ExecutionError(f"{path}: {name} is {_a(prim.node_type)}, not {_a(node.kind)}")
             call = calls[name]
 
             def leaf() -> bool:
@@ -72,6 +71,10 @@ class TreeRunner:
     def tick(self) -> bool:
         """Run the tree once from the root."""
         return self._program()
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
 def tick(tree: Node, agent: object) -> bool:

@@ -278,6 +278,10 @@ class Grammar:
                     productive.add(key)
                     changed = True
         stuck = [k for k in self.rules if k not in productive]
+        # name first the rules stuck on their own, not just through another stuck rule
+        stuck_set = set(stuck)
+        stuck.sort(key=lambda k: any(r != k and r in stuck_set
+                                     for alt in self.rules[k] for r in self._refs(alt)))
         if stuck:
             raise GrammarError(f"{self.name}: rule {stuck[0]!r} can never finish (every option "
                                "needs a rule that never finishes)"

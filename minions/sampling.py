@@ -210,8 +210,9 @@ class Sampler:
 
     def sample_many(self, n: int, seed: int | None = 0, *,
                     placeholders: bool | None = None) -> list[Sample]:
-        gen = np.random.default_rng(seed)
-        return [self.sample(gen, placeholders=placeholders) for _ in range(n)]
+        """``n`` trees; each records its own seed, so ``sample(that_seed)`` replays it."""
+        seeds = np.random.default_rng(seed).integers(0, 2**63 - 1, size=n)
+        return [self.sample(int(s), placeholders=placeholders) for s in seeds]
 
     # -- derivation ------------------------------------------------------------------------
 
