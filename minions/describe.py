@@ -25,13 +25,17 @@ The text follows the paper's execution semantics, read in priority order:
 
 Each leaf is phrased by its primitive: the ``technical`` phrasing for the technical style and the
 ``spoonfed`` one for the spoon-fed style, each falling back to the other, then to the name with
-underscores as spaces. (Descriptions are written for the system prompt — "Checks whether the
-agent is in the base area." — and do not compose into sentences, so they are not used here.)
+underscores as spaces. A condition's phrasing is a clause ("you detect a good part"); a leading
+"If" or "When" in it is dropped, since the connectives supply it. (Descriptions are written for
+the system prompt — "Checks whether the agent is in the base area." — and do not compose into
+sentences, so they are not used here.)
+
 The output is deterministic: the same tree and primitives always give the same text.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -47,6 +51,7 @@ STYLES: tuple[Style, ...] = ("technical", "spoonfed")
 
 _CONDITION = "Condition"
 _PREFIXES = {"Condition": "is_", "StateAction": "state_"}
+_LEAD_IF = re.compile(r"^(?:if|when)\s+(?=\S)", re.IGNORECASE)
 
 
 # -- a small intermediate form: the tree with its connectives made explicit ---------------------
@@ -133,6 +138,8 @@ def leaf_phrase(
         )
         for candidate in (first, second):
             text = _clean(candidate)
+            if text and (kind or prim.node_type) == _CONDITION:
+                text = _LEAD_IF.sub("", text)  # the connectives supply the "if"
             if text:
                 return text
     prefix = _PREFIXES.get(kind or (prim.node_type if prim is not None else ""), "")

@@ -29,7 +29,7 @@ class Forager:
     def is_in_base(self) -> bool:
         return True
 
-    @condition(technical="you hold a part", spoonfed="you are holding a part")
+    @condition(technical="you hold a part", spoonfed="If you are holding a part")
     def is_holding(self) -> bool:
         return False
 
@@ -275,6 +275,8 @@ def test_unknown_style() -> None:
         ("pick_up_part", "spoonfed", "ActuatorAction", "pick it up"),
         ("not_a_primitive", "technical", "ActuatorAction", "not a primitive"),
         ("is_", "technical", "Condition", "is"),
+        ("is_holding", "spoonfed", "Condition", "you are holding a part"),  # "If" dropped
+        ("is_holding", "spoonfed", "", "you are holding a part"),  # kind from the primitive
     ],
 )
 def test_leaf_phrase(name: str, style: str, kind: str, expected: str) -> None:
