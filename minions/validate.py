@@ -126,7 +126,7 @@ class Validator:
                                     f"<{node.kind}> is a leaf and cannot hold child nodes",
                                     path, node.line, node.children[0].kind, ()))
             self._leaf_text(node, path, issues)
-        elif node.text:
+        elif node.text and kind is not None:
             issues.append(Issue("unexpected-text",
                                 f"text {_clip(node.text)!r} is not allowed inside <{node.kind}>",
                                 path, node.line, _clip(node.text), ()))

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence name="main"><StateAction>wander</StateAction></Sequence></BehaviorTree>

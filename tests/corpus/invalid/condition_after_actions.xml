@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><ActuatorAction>drill</ActuatorAction><StateAction>wander</StateAction><Condition>sees_rock</Condition></Sequence></BehaviorTree>

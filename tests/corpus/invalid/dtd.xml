@@ -1,0 +1,1 @@
+<!DOCTYPE BehaviorTree [<!ENTITY x "wander">]><BehaviorTree><Sequence><StateAction>&x;</StateAction></Sequence></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Condition></Condition><ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>

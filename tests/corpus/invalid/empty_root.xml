@@ -1,0 +1,1 @@
+<BehaviorTree></BehaviorTree>

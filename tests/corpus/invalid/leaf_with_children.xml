@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><StateAction>wander<Condition>sees_rock</Condition></StateAction></Sequence></BehaviorTree>

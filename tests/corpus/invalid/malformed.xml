@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><StateAction>wander</StateAction></Sequence>

@@ -1,0 +1,1 @@
+<BehaviorTree><Selector><Sequence><Condition>nope</Condition><Condition>drill</Condition></Sequence><Foo>x</Foo></Selector></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Condition>sees_rock</Condition></Sequence></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Selector><Sequence><StateAction>wander</StateAction></Sequence></Selector><StateAction>wander</StateAction></Sequence></BehaviorTree>

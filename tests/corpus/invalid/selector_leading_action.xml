@@ -1,0 +1,1 @@
+<BehaviorTree><Selector><StateAction>wander</StateAction><Sequence><StateAction>wander</StateAction></Sequence></Selector></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree>do this<Sequence><StateAction>wander</StateAction></Sequence></BehaviorTree>

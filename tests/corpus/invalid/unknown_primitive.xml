@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Condition>sees_gold</Condition><ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Parallel/><ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>

@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><Condition>drill</Condition><ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>

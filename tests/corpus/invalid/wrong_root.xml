@@ -1,0 +1,1 @@
+<Selector><Sequence><StateAction>wander</StateAction></Sequence></Selector>

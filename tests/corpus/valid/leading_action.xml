@@ -1,0 +1,1 @@
+<BehaviorTree><Sequence><ActuatorAction>drill</ActuatorAction><Condition>sees_rock</Condition><Condition>battery_low</Condition><ActuatorAction>drill</ActuatorAction><StateAction>go_dock</StateAction></Sequence></BehaviorTree>

@@ -1,0 +1,9 @@
+<BehaviorTree>
+    <Selector>
+        <Sequence>
+            <Condition>sees_rock</Condition>
+            <ActuatorAction>drill</ActuatorAction>
+        </Sequence>
+        <StateAction>wander</StateAction>
+    </Selector>
+</BehaviorTree>
