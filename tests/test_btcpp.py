@@ -391,3 +391,10 @@ def test_is_btcpp(text: str, expected: bool) -> None:
 
 def test_metadata_key_is_documented() -> None:
     assert f'<Metadata {METADATA_KEY}="StateAction"/>' in PAPER_BTCPP
+
+
+def test_sampled_trees_of_the_default_grammar_round_trip() -> None:
+    from minions.sampling import sample_trees
+
+    for sample in sample_trees(500, seed=3, primitives=Picker):
+        assert from_btcpp(to_btcpp(sample.tree)) == sample.tree

@@ -351,3 +351,17 @@ def test_shapes_the_grammar_forbids_do_not_crash(tree: Node) -> None:
         text = describe(tree, PRIMS, style)
         assert text.startswith("Your task is") and text.endswith(".")
         assert "  " not in text
+
+
+def test_every_sampled_tree_of_the_default_grammar() -> None:
+    """Every shape the paper's grammar derives: each leaf is phrased, no sentence is empty."""
+    from minions.sampling import sample_trees
+
+    for sample in sample_trees(1000, seed=7, primitives=Forager):
+        for style in STYLES:
+            text = describe(sample.tree, PRIMS, style)
+            assert text.startswith("Your task is") and text.endswith(".")
+            assert ". ." not in text and ".." not in text and "  " not in text
+            for leaf in sample.tree.leaves():
+                assert leaf.text is not None
+                assert leaf_phrase(leaf.text, PRIMS, style, leaf.kind) in text, (style, leaf)
