@@ -1,0 +1,127 @@
+"""Motion modes: where a robot wants to go, given its sticky mode (set by StateActions).
+
+* seek the base, the storage or the construction: a straight line to that area's centre;
+* seek the source: toward the light, with noise (phototaxis);
+* seek the waste: away from the light, with noise (anti-phototaxis). The light sits on the
+  source–waste axis and the waste is the darkest spot of the arena, so a robot turning its back
+  to the light heads for the waste's centre (a plain "away from the light" ray from the base
+  would end in a corner below the waste);
+* random walk: a new heading every :data:`WALK_PERIOD` steps, biased toward the arena centre;
+* freeze: stop (the initial mode: robots do not move until a StateAction moves them).
+
+Randomness comes from per-simulation tables drawn from the simulation's own
+``numpy.random.Generator`` (:class:`NoiseTables`), indexed by step and robot, so a robot's noise
+never depends on the order in which robots or simulations are processed.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from .geometry import BASE, CONSTRUCTION, INTERIOR, LIGHT, STORAGE, WASTE
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int8]
+
+WALK_PERIOD = 20
+"""Steps between two random-walk headings."""
+NOISE = 0.35
+"""Standard deviation (radians) of the heading noise of photo- and anti-phototaxis."""
+WALK_BIAS = 0.6
+"""Weight of the pull toward the arena centre in a new random-walk heading."""
+CHUNK = 256
+"""Steps of noise drawn at a time."""
+
+
+class Mode(IntEnum):
+    FREEZE = 0
+    BASE = 1
+    STORAGE = 2
+    CONSTRUCTION = 3
+    SOURCE = 4
+    WASTE = 5
+    WALK = 6
+
+
+N_MODES = len(Mode)
+_TARGET = np.zeros(N_MODES, dtype=np.complex128)
+for _mode, (_x, _y) in ((Mode.BASE, BASE.centre), (Mode.STORAGE, STORAGE.centre),
+                        (Mode.CONSTRUCTION, CONSTRUCTION.centre), (Mode.SOURCE, LIGHT),
+                        (Mode.WASTE, WASTE.centre)):
+    _TARGET[_mode] = complex(_x, _y)
+_NOISY = np.zeros(N_MODES, dtype=bool)
+_NOISY[[Mode.SOURCE, Mode.WASTE]] = True
+_CENTRE = complex(*INTERIOR.centre)
+_HALF = np.array(INTERIOR.size) / 2
+
+
+class NoiseTables:
+    """Per-simulation random numbers by step, shape (steps, R): ``turn[t]`` rotates a heading by
+    a normal angle (``NOISE`` radians), ``heading[t]`` is a uniform random unit vector; both
+    complex. Drawn chunk by chunk from each simulation's own generator."""
+
+    def __init__(self, rngs: list[np.random.Generator], n_robots: int) -> None:
+        self.rngs = rngs
+        self.n_robots = n_robots
+        r = len(rngs) * n_robots
+        self.turn = np.empty((0, r), dtype=np.complex128)
+        self.heading = np.empty((0, r), dtype=np.complex128)
+
+    def ensure(self, t: int) -> None:
+        """Make sure rows up to step ``t`` exist (drawn chunk by chunk, in order)."""
+        while t >= self.turn.shape[0]:
+            n = self.n_robots
+            normal = np.concatenate([rng.standard_normal((CHUNK, n)) for rng in self.rngs], axis=1)
+            uniform = np.concatenate([rng.random((CHUNK, n)) for rng in self.rngs], axis=1)
+            self.turn = np.concatenate([self.turn, np.exp(1j * NOISE * normal)])
+            self.heading = np.concatenate([self.heading, np.exp(2j * np.pi * uniform)])
+
+
+class Motion:
+    """Turns modes into velocities; keeps the random walk's heading and timer.
+
+    Positions and velocities are complex numbers (x + iy): the pymunk buffers' (x, y) float
+    pairs viewed as complex128, so the whole update is a dozen numpy calls.
+    """
+
+    def __init__(self, n: int, speed: float, noise: NoiseTables) -> None:
+        self.speed = float(speed)
+        self.noise = noise
+        self.heading = np.zeros(n, dtype=np.complex128)
+        self.timer = np.zeros(n, dtype=np.int64)
+        self.prev_mode = np.zeros(n, dtype=np.int8)
+        self.vel = np.zeros((n, 2))
+
+    def velocities(self, mode: IntArray, pos: FloatArray, t: int) -> FloatArray:
+        """The velocity every robot wants at step ``t`` (px/step), shape (R, 2)."""
+        z = pos.view(np.complex128).reshape(-1)
+        d = _TARGET[mode] - z
+        dist = np.abs(d)
+        # seeking: full speed, slowing down onto the target; freeze: the target is the robot
+        v = d * (np.minimum(dist, self.speed) / np.maximum(dist, 1e-12))
+        noisy = _NOISY[mode]
+        walk = mode == Mode.WALK
+        any_noisy = noisy.any()
+        any_walk = walk.any()
+        if any_noisy or any_walk:
+            self.noise.ensure(t)
+        if any_noisy:
+            v = np.where(noisy, v * self.noise.turn[t], v)
+        if any_walk:
+            timer = self.timer
+            timer[walk] -= 1
+            new = walk & ((timer <= 0) | (self.prev_mode != Mode.WALK))
+            if new.any():
+                pull = (_CENTRE - z[new]) * WALK_BIAS
+                pull = pull.real / _HALF[0] + 1j * pull.imag / _HALF[1]
+                h = self.noise.heading[t][new] + pull
+                self.heading[new] = h / np.maximum(np.abs(h), 1e-12)
+                timer[new] = WALK_PERIOD
+            v = np.where(walk, self.heading * self.speed, v)
+        self.prev_mode[:] = mode
+        vel = self.vel
+        vel.view(np.complex128).reshape(-1)[:] = v
+        return vel

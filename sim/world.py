@@ -1,0 +1,576 @@
+"""The foraging / base-maintenance world: numpy state of a batch of simulations, one tick at a time.
+
+A world holds ``n_sims`` independent simulations of the same configuration (each with its own
+``numpy.random.Generator``, pymunk space and parts); robot ``g`` of the batch is robot
+``g % agents`` of simulation ``g // agents``. One step is
+
+1. :meth:`ForagingWorld.begin_tick`;
+2. every robot ticks its tree, either vectorised (:meth:`vector_primitives`, masks over all
+   robots) or one robot after another through :class:`sim.robot.RobotAgent` views (the reference);
+3. :meth:`end_tick` resolves what the robots did to the parts;
+4. :meth:`advance` moves the robots (modes → velocities → pymunk contacts).
+
+Tick semantics (the same for both executors, so they agree bit for bit):
+
+* robots sense the world as it was at the start of the tick (positions, parts on the floor);
+  a robot's own actions change what it holds at once, other robots' actions show next tick;
+* ``is_*_part_detected`` is true when a part of that type lies on the floor within
+  ``detection_radius``; it also remembers that type for the rest of the tick;
+* ``pick_up_part`` needs empty hands and a part in range; after a successful detection in the
+  same tick it takes the nearest part of the detected type (the last one that succeeded), else
+  the nearest part of any type. A robot picks up at most one part per tick. When several robots
+  take the same part in one tick, the lowest-numbered robot gets it; the others' pick-up (and
+  whatever they did with it) is void and they end the tick empty-handed;
+* ``drop_part`` needs a part in hand; the part lands where the robot is. Inside the storage, the
+  construction, the source or the waste it is *placed*: it stays there, counts for that area and
+  is never picked up again. Elsewhere it lies on the floor and can be picked up again;
+* a StateAction sets the robot's sticky motion mode (the last one ticked wins).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from .geometry import AREAS, PLACE_AREAS, ROBOT_SPAWN_CENTRE, ROBOT_SPAWN_HALF, Rect
+from .geometry import GOOD_SPAWN as _GOOD
+from .geometry import INTERIOR as _INTERIOR
+from .geometry import SCRAP_SPAWN as _SCRAP
+from .masks import BitPacker, range_mask
+from .motion import N_MODES, Mode, Motion, NoiseTables
+from .physics import Physics
+from .vectorized import Program
+
+FloatArray = npt.NDArray[np.float64]
+GOOD, SCRAP = 0, 1
+PART_TYPES = ("good", "scrap")
+FLOOR, CARRIED, PLACED = 0, 1, 2
+AREA_NAMES = tuple(AREAS)
+"""Area condition order: base, storage, construction, source, waste."""
+
+
+def _area_grid() -> npt.NDArray[np.uint8]:
+    """Bit ``k`` of ``grid[y, x]`` says pixel (x, y) lies in ``AREA_NAMES[k]``.
+
+    The areas have integer bounds, so looking up ``floor(x), floor(y)`` is exact.
+    """
+    grid = np.zeros((501, 501), dtype=np.uint8)
+    for k, name in enumerate(AREA_NAMES):
+        r = AREAS[name]
+        grid[int(r.y0):int(r.y1), int(r.x0):int(r.x1)] |= np.uint8(1 << k)
+    return grid
+
+
+def _place_grid() -> npt.NDArray[np.int8]:
+    grid = np.zeros((501, 501), dtype=np.int8)
+    for code, name in enumerate(PLACE_AREAS, start=1):
+        r = AREAS[name]
+        grid[int(r.y0):int(r.y1), int(r.x0):int(r.x1)] = code
+    return grid
+
+
+AREA_GRID = _area_grid()
+PLACE_GRID = _place_grid()
+_PLACE_TARGET = {GOOD: AREAS["storage"], SCRAP: AREAS["waste"]}
+
+
+def _cells(xy: FloatArray) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    ix = np.clip(xy[..., 0], 0, 500).astype(np.intp)
+    iy = np.clip(xy[..., 1], 0, 500).astype(np.intp)
+    return iy, ix
+
+
+@dataclass(frozen=True)
+class Frame:
+    """What a picture needs of one simulation at one step."""
+
+    step: int
+    robots: FloatArray
+    holding: npt.NDArray[np.int8]
+    """per robot: -1 empty, else the part type it carries"""
+    modes: npt.NDArray[np.int8]
+    parts: FloatArray
+    part_types: npt.NDArray[np.int8]
+    part_states: npt.NDArray[np.int8]
+    robot_radius: float
+    detection_radius: float
+
+
+class ForagingWorld:
+    """``n_sims`` simulations of ``agents`` robots and ``2 * parts`` parts (good, then scrap)."""
+
+    def __init__(self, rngs: Sequence[np.random.Generator], *, agents: int = 10,
+                 parts: int = 10, speed: float = 1.0, detection_radius: float = 50.0,
+                 robot_radius: float = 2.5) -> None:
+        if agents < 1 or parts < 0:
+            raise ValueError("need at least one robot and a non-negative number of parts")
+        self.rngs = list(rngs)
+        self.n_sims = B = len(self.rngs)
+        self.agents = N = int(agents)
+        self.parts_per_type = int(parts)
+        self.P = P = 2 * int(parts)
+        self.R = R = B * N
+        self.Q = B * P
+        self.speed = float(speed)
+        self.detection_radius = float(detection_radius)
+        self.r2 = self.detection_radius ** 2
+        self.robot_radius = float(robot_radius)
+        self.packer = BitPacker(R)
+        self.sim_masks = [range_mask(s * N, (s + 1) * N) for s in range(B)]
+        self.sim_of_robot = np.repeat(np.arange(B), N)
+        self.t = 0
+
+        pos = np.empty((R, 2))
+        part_pos = np.empty((self.Q, 2))
+        for s, rng in enumerate(self.rngs):
+            pos[s * N:(s + 1) * N] = self._spawn_robots(rng)
+            part_pos[s * P:(s + 1) * P] = self._spawn_parts(rng)
+        self.pos = pos
+        self.part_pos = part_pos
+        self.part_spawn = part_pos.copy()
+        self.part_type = np.tile(np.repeat(np.array([GOOD, SCRAP], dtype=np.int8), parts), B)
+        self.part_state = np.zeros(self.Q, dtype=np.int8)
+        self.part_area = np.zeros(self.Q, dtype=np.int8)
+        self.part_picked = np.zeros(self.Q, dtype=bool)
+        self.held = np.full(R, -1, dtype=np.int64)
+        self.mode = np.zeros(R, dtype=np.int8)
+        self.pickup_events = np.zeros(B, dtype=np.int64)
+        self.drop_events = np.zeros(B, dtype=np.int64)
+        self.noise = NoiseTables(self.rngs, N)
+        self.motion = Motion(R, self.speed, self.noise)
+        self.physics = Physics(pos, n_sims=B, radius=self.robot_radius)
+        self.physics.step(np.zeros((R, 2)), self.pos)  # settle spawn overlaps before step 0
+
+        self.executor: Literal["vector", "reference"] = "vector"
+        self._hold_masks = (0, 0)
+        self._mode_masks = [0] * N_MODES
+        self._mode_masks[Mode.FREEZE] = self.packer.full
+        self._init_tick_state()
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _spawn_robots(self, rng: np.random.Generator) -> FloatArray:
+        n, r = self.agents, self.robot_radius
+        half = max(ROBOT_SPAWN_HALF, r * float(np.sqrt(1.6 * n)))
+        cx, cy = ROBOT_SPAWN_CENTRE
+        lo = np.array([max(cx - half, _INTERIOR.x0 + r), max(cy - half, _INTERIOR.y0 + r)])
+        hi = np.array([min(cx + half, _INTERIOR.x1 - r), min(cy + half, _INTERIOR.y1 - r)])
+        out = np.empty((n, 2))
+        for i in range(n):  # rejection sampling; overlaps left after 20 tries pymunk resolves
+            for _ in range(20):
+                p = lo + rng.random(2) * (hi - lo)
+                if i == 0 or np.min(np.sum((out[:i] - p) ** 2, axis=1)) >= (2 * r) ** 2:
+                    break
+            out[i] = p
+        return out
+
+    def _spawn_parts(self, rng: np.random.Generator) -> FloatArray:
+        def uniform(rect: Rect, k: int) -> FloatArray:
+            lo = np.array([rect.x0, rect.y0])
+            hi = np.array([rect.x1, rect.y1])
+            out: FloatArray = lo + rng.random((k, 2)) * (hi - lo)
+            return out
+
+        k = self.parts_per_type
+        return np.concatenate([uniform(_GOOD, k), uniform(_SCRAP, k)])
+
+    # -- the tick ---------------------------------------------------------------------------
+
+    def _init_tick_state(self) -> None:
+        R = self.R
+        self.th = np.zeros(R, dtype=np.int8)  # reference: held type this tick (0, 1 good, 2 scrap)
+        self.tpicked = np.zeros(R, dtype=bool)
+        self.tclaim = np.zeros(R, dtype=np.int8)
+        self.tdrop_init = np.zeros(R, dtype=bool)
+        self.tdrop_claim = np.zeros(R, dtype=bool)
+        self.tlast = np.zeros(R, dtype=np.int8)
+        self._tick_dirty = False
+
+    def held_types(self) -> npt.NDArray[np.int8]:
+        """Per robot: 0 empty, 1 good, 2 scrap."""
+        out = np.zeros(self.R, dtype=np.int8)
+        h = self.held >= 0
+        out[h] = self.part_type[self.held[h]] + 1
+        return out
+
+    def begin_tick(self) -> None:
+        self._areas: list[int] | None = None
+        self._det: tuple[int, int] | None = None
+        self._scan: tuple[FloatArray, npt.NDArray[np.bool_]] | None = None
+        self._ref_flags: npt.NDArray[np.uint8] | None = None
+        if self.executor == "vector":
+            self.v_hold_g, self.v_hold_s = self._hold_masks
+            self.v_picked = self.v_claim_g = self.v_claim_s = 0
+            self.v_drop_init = self.v_drop_claim = 0
+            self.v_last_g = self.v_last_s = 0
+            self.v_modes = list(self._mode_masks)
+        else:
+            if self._tick_dirty:
+                self.tpicked[:] = False
+                self.tclaim[:] = 0
+                self.tdrop_init[:] = False
+                self.tdrop_claim[:] = False
+                self._tick_dirty = False
+            self.th[:] = self.held_types()
+            self.tlast[:] = 0
+
+    def end_tick(self) -> None:
+        if self.executor == "vector":
+            if self.v_picked or self.v_drop_init:
+                unpack = self.packer.unpack
+                claim = unpack(self.v_claim_g).astype(np.int8)
+                claim += 2 * unpack(self.v_claim_s).astype(np.int8)
+                self._resolve(unpack(self.v_drop_init), claim, unpack(self.v_drop_claim))
+            if self.v_modes != self._mode_masks:
+                mode = np.zeros(self.R, dtype=np.int8)
+                for k, m in enumerate(self.v_modes):
+                    if m and k:
+                        mode[self.packer.unpack(m)] = k
+                self.mode = mode
+                self._mode_masks = self.v_modes
+        elif self.tpicked.any() or self.tdrop_init.any():
+            self._resolve(self.tdrop_init, self.tclaim, self.tdrop_claim)
+
+    def set_executor(self, executor: Literal["vector", "reference"]) -> None:
+        """Choose how the next ticks run (the state carries over either way)."""
+        self.executor = executor
+        self._mode_masks = [self.packer.pack(self.mode == k) for k in range(N_MODES)]
+        ht = self.held_types()
+        self._hold_masks = (self.packer.pack(ht == 1), self.packer.pack(ht == 2))
+
+    def advance(self) -> None:
+        """Move every robot one step; carried parts move with their robots."""
+        if self.mode.any():
+            vel = self.motion.velocities(self.mode, self.pos, self.t)
+            self.physics.step(vel, self.pos)
+            carrying = self.held >= 0
+            if carrying.any():
+                self.part_pos[self.held[carrying]] = self.pos[carrying]
+        else:
+            self.motion.prev_mode[:] = Mode.FREEZE
+        self.t += 1
+
+    def _resolve(self, drop_init: npt.NDArray[np.bool_], claim: npt.NDArray[np.int8],
+                 drop_claim: npt.NDArray[np.bool_]) -> None:
+        N, P = self.agents, self.P
+        claimers = np.flatnonzero(claim)
+        targets = np.empty(0, dtype=np.intp)
+        winners = np.zeros(claimers.size, dtype=bool)
+        if claimers.size:
+            sims = claimers // N
+            idx = sims[:, None] * P + np.arange(P)[None, :]
+            dx = self.pos[claimers, 0][:, None] - self.part_pos[idx, 0]
+            dy = self.pos[claimers, 1][:, None] - self.part_pos[idx, 1]
+            d2 = dx * dx + dy * dy
+            ok = ((d2 <= self.r2) & (self.part_state[idx] == FLOOR)
+                  & (self.part_type[idx] == (claim[claimers] - 1)[:, None]))
+            best = np.where(ok, d2, np.inf).argmin(axis=1)
+            rows = np.arange(claimers.size)
+            valid = ok[rows, best]
+            targets = idx[rows, best]
+            _, first = np.unique(targets, return_index=True)
+            winners[first] = True
+            winners &= valid
+        dropping = np.flatnonzero(drop_init)
+        if dropping.size:
+            self._place(self.held[dropping], self.pos[dropping])
+            np.add.at(self.drop_events, dropping // N, 1)
+            self.held[dropping] = -1
+        if claimers.size:
+            w = claimers[winners]
+            got = targets[winners]
+            self.part_picked[got] = True
+            np.add.at(self.pickup_events, w // N, 1)
+            again = drop_claim[w]
+            if again.any():
+                self._place(got[again], self.pos[w[again]])
+                np.add.at(self.drop_events, w[again] // N, 1)
+            keep = ~again
+            self.part_state[got[keep]] = CARRIED
+            self.part_pos[got[keep]] = self.pos[w[keep]]
+            self.held[w[keep]] = got[keep]
+        ht = self.held_types()
+        self._hold_masks = (self.packer.pack(ht == 1), self.packer.pack(ht == 2))
+
+    def _place(self, parts: npt.NDArray[np.int64], xy: FloatArray) -> None:
+        iy, ix = _cells(xy)
+        code = PLACE_GRID[iy, ix]
+        self.part_pos[parts] = xy
+        self.part_area[parts] = code
+        self.part_state[parts] = np.where(code > 0, PLACED, FLOOR).astype(np.int8)
+
+    # -- sensing shared by both executors -------------------------------------------------
+
+    def _scan_all(self) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """Squared distances robot → part of its simulation, (B, N, P), and in-range floor parts."""
+        if self._scan is None:
+            B, N, P = self.n_sims, self.agents, self.P
+            px = self.part_pos[:, 0].reshape(B, 1, P)
+            py = self.part_pos[:, 1].reshape(B, 1, P)
+            dx = self.pos[:, 0].reshape(B, N, 1) - px
+            dy = self.pos[:, 1].reshape(B, N, 1) - py
+            d2 = dx * dx + dy * dy
+            inr = (d2 <= self.r2) & (self.part_state == FLOOR).reshape(B, 1, P)
+            self._scan = (d2, inr)
+        return self._scan
+
+    # -- vectorised primitives ------------------------------------------------------------
+
+    def _v_areas(self) -> list[int]:
+        if self._areas is None:
+            iy, ix = _cells(self.pos)
+            bits = np.unpackbits(AREA_GRID[iy, ix][None, :], axis=0, count=len(AREA_NAMES),
+                                 bitorder="little").view(np.bool_)
+            self._areas = self.packer.pack_rows(bits)
+        return self._areas
+
+    def _v_detect(self) -> tuple[int, int]:
+        if self._det is None:
+            if not self.P:
+                self._det = (0, 0)
+                return self._det
+            _d2, inr = self._scan_all()
+            good = (self.part_type[:self.P] == GOOD)
+            det_g = (inr & good).any(axis=2).reshape(-1)
+            det_s = (inr & ~good).any(axis=2).reshape(-1)
+            self._det = (self.packer.pack(det_g), self.packer.pack(det_s))
+        return self._det
+
+    def _v_nearest_good(self, candidates: int) -> int:
+        """Of ``candidates`` (robots with a part in range), those whose nearest part is good."""
+        d2, inr = self._scan_all()
+        best = np.where(inr, d2, np.inf).argmin(axis=2)  # (B, N)
+        near_good = self.part_type[:self.P][best] == GOOD
+        return candidates & self.packer.pack(near_good.reshape(-1))
+
+    def vector_primitives(self) -> dict[str, Program]:
+        """The 18 primitives as mask programs over every robot of the batch."""
+        w = self
+        prims: dict[str, Program] = {}
+
+        def area(k: int) -> Program:
+            def in_area(active: int) -> int:
+                return active & w._v_areas()[k]
+            return in_area
+
+        for k, name in enumerate(AREA_NAMES):
+            prims[f"is_agent_in_{name}_area"] = area(k)
+
+        def holding_good(active: int) -> int:
+            return active & w.v_hold_g
+
+        def holding_scrap(active: int) -> int:
+            return active & w.v_hold_s
+
+        def good_detected(active: int) -> int:
+            found = active & w._v_detect()[0]
+            if found:
+                w.v_last_g |= found
+                w.v_last_s &= ~found
+            return found
+
+        def scrap_detected(active: int) -> int:
+            found = active & w._v_detect()[1]
+            if found:
+                w.v_last_s |= found
+                w.v_last_g &= ~found
+            return found
+
+        def pick_up(active: int) -> int:
+            free = active & ~(w.v_hold_g | w.v_hold_s | w.v_picked)
+            if not free:
+                return 0
+            det_g, det_s = w._v_detect()
+            last_g, last_s = w.v_last_g, w.v_last_s
+            take_g = free & last_g & det_g
+            take_s = free & last_s & det_s
+            rest = free & ~(last_g | last_s) & (det_g | det_s)
+            if rest:
+                near = w._v_nearest_good(rest)
+                take_g |= near
+                take_s |= rest & ~near
+            ok = take_g | take_s
+            if ok:
+                w.v_claim_g |= take_g
+                w.v_claim_s |= take_s
+                w.v_hold_g |= take_g
+                w.v_hold_s |= take_s
+                w.v_picked |= ok
+            return ok
+
+        def drop(active: int) -> int:
+            ok = active & (w.v_hold_g | w.v_hold_s)
+            if ok:
+                w.v_drop_claim |= ok & w.v_picked
+                w.v_drop_init |= ok & ~w.v_picked
+                w.v_hold_g &= ~ok
+                w.v_hold_s &= ~ok
+            return ok
+
+        prims["is_agent_holding_good_part"] = holding_good
+        prims["is_agent_holding_scrap_part"] = holding_scrap
+        prims["is_good_part_detected"] = good_detected
+        prims["is_scrap_part_detected"] = scrap_detected
+        prims["pick_up_part"] = pick_up
+        prims["drop_part"] = drop
+
+        def set_mode(mode: int) -> Program:
+            def state(active: int) -> int:
+                modes = w.v_modes
+                keep = ~active
+                for k in range(N_MODES):
+                    modes[k] &= keep
+                modes[mode] |= active
+                return active
+            return state
+
+        for name, mode in STATE_MODES.items():
+            prims[name] = set_mode(mode)
+        return prims
+
+    # -- reference primitives (one robot) -------------------------------------------------
+
+    def ref_in_area(self, g: int, k: int) -> bool:
+        if self._ref_flags is None:
+            iy, ix = _cells(self.pos)
+            self._ref_flags = AREA_GRID[iy, ix]
+        return bool(self._ref_flags[g] >> k & 1)
+
+    def ref_holding(self, g: int, kind: int) -> bool:
+        return bool(self.th[g] == kind + 1)
+
+    def _ref_scan(self, g: int) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
+        P = self.P
+        sl = slice((g // self.agents) * P, (g // self.agents + 1) * P)
+        dx = self.pos[g, 0] - self.part_pos[sl, 0]
+        dy = self.pos[g, 1] - self.part_pos[sl, 1]
+        d2 = dx * dx + dy * dy
+        inr = (d2 <= self.r2) & (self.part_state[sl] == FLOOR)
+        return d2, inr, self.part_type[sl]
+
+    def ref_detect(self, g: int, kind: int) -> bool:
+        _d2, inr, types = self._ref_scan(g)
+        found = bool((inr & (types == kind)).any())
+        if found:
+            self.tlast[g] = kind + 1
+        return found
+
+    def ref_pick(self, g: int) -> bool:
+        if self.th[g] or self.tpicked[g]:
+            return False
+        d2, inr, types = self._ref_scan(g)
+        want = int(self.tlast[g])
+        if want:
+            if not (inr & (types == want - 1)).any():
+                return False
+        else:
+            if not inr.any():
+                return False
+            want = int(types[int(np.where(inr, d2, np.inf).argmin())]) + 1
+        self.th[g] = want
+        self.tclaim[g] = want
+        self.tpicked[g] = True
+        self._tick_dirty = True
+        return True
+
+    def ref_drop(self, g: int) -> bool:
+        if not self.th[g]:
+            return False
+        if self.tpicked[g]:
+            self.tdrop_claim[g] = True
+        else:
+            self.tdrop_init[g] = True
+        self.th[g] = 0
+        self._tick_dirty = True
+        return True
+
+    def ref_set_mode(self, g: int, mode: int) -> bool:
+        self.mode[g] = mode
+        return True
+
+    # -- reading it out ----------------------------------------------------------------------
+
+    def sim_slice(self, s: int) -> tuple[slice, slice]:
+        """The robot and part slices of simulation ``s``."""
+        N, P = self.agents, self.P
+        return slice(s * N, (s + 1) * N), slice(s * P, (s + 1) * P)
+
+    def frame(self, s: int = 0) -> Frame:
+        rs, ps = self.sim_slice(s)
+        held = self.held[rs]
+        holding = np.where(held >= 0, self.part_type[np.maximum(held, 0)], -1).astype(np.int8)
+        return Frame(self.t, self.pos[rs].copy(), holding, self.mode[rs].copy(),
+                     self.part_pos[ps].copy(), self.part_type[ps].copy(),
+                     self.part_state[ps].copy(), self.robot_radius, self.detection_radius)
+
+    def metrics(self, s: int = 0) -> dict[str, Any]:
+        """The metrics of simulation ``s`` (JSON-able)."""
+        rs, ps = self.sim_slice(s)
+        types = self.part_type[ps]
+        state = self.part_state[ps]
+        area = self.part_area[ps]
+        picked = self.part_picked[ps]
+        out: dict[str, Any] = {
+            "good_parts_picked_up": int((picked & (types == GOOD)).sum()),
+            "scrap_parts_picked_up": int((picked & (types == SCRAP)).sum()),
+        }
+        placed = state == PLACED
+        per_area: dict[str, list[int]] = {}
+        for code, name in enumerate(PLACE_AREAS, start=1):
+            here = placed & (area == code)
+            per_area[name] = [int((here & (types == GOOD)).sum()),
+                              int((here & (types == SCRAP)).sum())]
+        base = [per_area["storage"][0] + per_area["construction"][0],
+                per_area["storage"][1] + per_area["construction"][1]]
+        out["good_parts_in_storage"] = per_area["storage"][0]
+        out["scrap_parts_in_waste"] = per_area["waste"][1]
+        out["parts_dropped_in_base"] = base
+        for name in PLACE_AREAS:
+            out[f"parts_dropped_in_{name}"] = per_area[name]
+        out["total_parts_placed"] = int(placed.sum())
+        out["parts_carried"] = int((state == CARRIED).sum())
+        out["pickup_events"] = int(self.pickup_events[s])
+        out["drop_events"] = int(self.drop_events[s])
+        frozen = int((self.mode[rs] == Mode.FREEZE).sum())
+        out["agents_frozen"] = frozen
+        out["any_agent_frozen"] = frozen > 0
+        for kind, target_name in ((GOOD, "storage"), (SCRAP, "waste")):
+            target = AREAS[target_name]
+            code = PLACE_AREAS.index(target_name) + 1
+            sel = types == kind
+            out[f"{PART_TYPES[kind]}_progress_to_{target_name}"] = _progress(
+                self.part_spawn[ps][sel], self.part_pos[ps][sel], picked[sel],
+                placed[sel] & (area[sel] == code), target)
+        out["n_parts"] = self.P
+        out["n_agents"] = self.agents
+        out["steps"] = self.t
+        return out
+
+
+def _progress(spawn: FloatArray, now: FloatArray, picked: npt.NDArray[np.bool_],
+              delivered: npt.NDArray[np.bool_], target: Rect) -> float:
+    """Mean over parts: 1 when delivered, the share of the way carried toward it when picked up."""
+    if spawn.shape[0] == 0:
+        return 0.0
+    c = np.array(target.centre)
+    d0 = np.hypot(*(spawn - c).T)
+    d = np.hypot(*(now - c).T)
+    frac = np.clip((d0 - d) / np.maximum(d0, 1e-9), 0.0, 1.0)
+    score = np.where(delivered, 1.0, np.where(picked, frac, 0.0))
+    return round(float(score.mean()), 6)
+
+
+STATE_MODES: dict[str, int] = {
+    "state_seek_base_area": Mode.BASE,
+    "state_seek_storage_area": Mode.STORAGE,
+    "state_seek_construction_area": Mode.CONSTRUCTION,
+    "state_seek_source_area": Mode.SOURCE,
+    "state_seek_waste_area": Mode.WASTE,
+    "state_random_walk": Mode.WALK,
+    "state_movement_freeze": Mode.FREEZE,
+}
+"""Each StateAction's motion mode."""
