@@ -19,5 +19,8 @@ def path(name: str = DEFAULT) -> Path:
 
 def available() -> list[str]:
     """Names of the shipped grammar files."""
-    return sorted(p.name for p in Path(str(files(__name__))).iterdir()
-                  if p.suffix in {".json", ".gbnf", ".lark"})
+    return sorted(
+        p.name
+        for p in Path(str(files(__name__))).iterdir()
+        if p.suffix in {".json", ".gbnf", ".lark"}
+    )

@@ -116,7 +116,8 @@ class _Compiler:
             raise GrammarError(
                 f"{self.g.name}: no tree of this grammar can be written with the primitives of "
                 f"{self.prims.owner} (it has none of the leaf kinds some node needs: "
-                f"{', '.join(k for k in self.g.leaf_kinds() if not self.prims.names(k))})")
+                f"{', '.join(k for k in self.g.leaf_kinds() if not self.prims.names(k))})"
+            )
         top = self.item(start, leading_ws=False)
         head = "root" if self.gbnf else "start"
         self.rules.insert(0, (head, top))
@@ -125,20 +126,25 @@ class _Compiler:
         else:
             self.rules.append((self.ws, f"/[ \\t\\r\\n]{{1,{self.bound}}}/"))
         arrow = " ::= " if self.gbnf else ": "
-        header = ("# GBNF for llama.cpp" if self.gbnf else "// Lark for llguidance") + \
-            f", compiled by minions from grammar {self.g.name!r} for {self.prims.owner}"
+        header = (
+            "# GBNF for llama.cpp" if self.gbnf else "// Lark for llguidance"
+        ) + f", compiled by minions from grammar {self.g.name!r} for {self.prims.owner}"
         comment = "#" if self.gbnf else "//"
         body = "\n".join(f"{name}{arrow}{rhs}" for name, rhs in self.rules)
-        return f"{header}\n{comment} do not edit: regenerate with `minions grammar compile`\n" \
-               f"{body}\n"
+        return (
+            f"{header}\n{comment} do not edit: regenerate with `minions grammar compile`\n{body}\n"
+        )
 
     def gap(self) -> str:
         return f"{self.ws}?"
 
     def seq(self, seq: tuple[Item, ...]) -> str:
-        parts = [self.item(item) for item in seq
-                 if not isinstance(item, Ref) or item.symbol in self.productive]
-        return " ".join(p for p in parts if p) if parts else ('""' if self.gbnf else '""')
+        parts = [
+            self.item(item)
+            for item in seq
+            if not isinstance(item, Ref) or item.symbol in self.productive
+        ]
+        return " ".join(p for p in parts if p) if parts else '""'
 
     def item(self, item: Item, *, leading_ws: bool = True) -> str:
         if isinstance(item, Ref):
@@ -152,8 +158,9 @@ class _Compiler:
             self.emitted.add(name)
             index = len(self.rules)
             self.rules.append((name, ""))
-            alts = [self.seq(alt) for alt in self.g.rules[symbol]
-                    if self._seq_ok(alt, self.productive)]
+            alts = [
+                self.seq(alt) for alt in self.g.rules[symbol] if self._seq_ok(alt, self.productive)
+            ]
             rhs = " | ".join(alts) if self.gbnf else "\n    | ".join(alts)
             self.rules[index] = (name, rhs)
         return name
@@ -183,21 +190,22 @@ class _Compiler:
         return name
 
 
-def compile_grammar(grammar: Grammar | None = None,
-                    primitives: PrimitiveSet | type | object | None = None, *,
-                    format: Format = "gbnf") -> CompiledGrammar:
+def compile_grammar(
+    grammar: Grammar | None = None,
+    primitives: PrimitiveSet | type | object | None = None,
+    *,
+    format: Format = "gbnf",
+) -> CompiledGrammar:
     """Compile ``grammar`` (default: the paper's) for an agent's primitives."""
     if format not in FORMATS:
-        raise GrammarError(f"unknown grammar format {format!r}; choose one of "
-                           f"{', '.join(FORMATS)}")
+        raise GrammarError(f"unknown grammar format {format!r}; choose one of {', '.join(FORMATS)}")
     if primitives is None:
         raise GrammarError("compiling needs the agent's primitives (the leaf texts)")
     gram = grammar or default_grammar()
     prims = primitives_of(primitives)
     compiler = _Compiler(gram, prims, format)
     text = compiler.compile()
-    return CompiledGrammar(format, text, gram.name, tuple(p.name for p in prims),
-                           compiler.bound)
+    return CompiledGrammar(format, text, gram.name, tuple(p.name for p in prims), compiler.bound)
 
 
 def to_gbnf(grammar: Grammar | None, primitives: PrimitiveSet | type | object) -> str:

@@ -24,8 +24,14 @@ from .tree import Node
 class TreeRunner:
     """A tree bound to one agent; checks once that every leaf can run, then ticks fast."""
 
-    def __init__(self, tree: Node, agent: object, *, primitives: PrimitiveSet | None = None,
-                 registry: nodes.NodeRegistry | None = None) -> None:
+    def __init__(
+        self,
+        tree: Node,
+        agent: object,
+        *,
+        primitives: PrimitiveSet | None = None,
+        registry: nodes.NodeRegistry | None = None,
+    ) -> None:
         self.tree = tree
         self.agent = agent
         self._registry = registry or nodes.registry
@@ -33,12 +39,15 @@ class TreeRunner:
         calls = pset.bind(agent)
         self._program = self._compile(tree, "/" + tree.kind, pset, calls)
 
-    def _compile(self, node: Node, path: str, pset: PrimitiveSet,
-                 calls: dict[str, Callable[[], Any]]) -> Callable[[], bool]:
+    def _compile(
+        self, node: Node, path: str, pset: PrimitiveSet, calls: dict[str, Callable[[], Any]]
+    ) -> Callable[[], bool]:
         kind = self._registry.get(node.kind)
         if kind is None:
-            raise ExecutionError(f"{path}: unknown node kind {node.kind!r}; "
-                                 f"known: {', '.join(self._registry.names())}")
+            raise ExecutionError(
+                f"{path}: unknown node kind {node.kind!r}; "
+                f"known: {', '.join(self._registry.names())}"
+            )
         if kind.is_leaf:
             name = (node.text or "").strip()
             prim = pset.get(name)
@@ -55,9 +64,10 @@ class TreeRunner:
             return leaf
         from .tree import child_paths
 
-        programs = [self._compile(child, child_path, pset, calls)
-                    for child_path, child in zip(child_paths(node, path), node.children,
-                                                 strict=True)]
+        programs = [
+            self._compile(child, child_path, pset, calls)
+            for child_path, child in zip(child_paths(node, path), node.children, strict=True)
+        ]
         by_node = dict(zip((id(c) for c in node.children), programs, strict=True))
         rule = kind.rule
         assert rule is not None

@@ -80,11 +80,17 @@ class Grammar:
     registry: nodes.NodeRegistry
     lists: dict[str, ListShape] = field(default_factory=dict)
     _closure_cache: dict[tuple[Item, ...], tuple[tuple[Item, ...], ...]] = field(
-        default_factory=dict, repr=False)
+        default_factory=dict, repr=False
+    )
 
     @classmethod
-    def from_dict(cls, rules: Mapping[str, Any], *, name: str = "grammar",
-                  registry: nodes.NodeRegistry | None = None) -> Grammar:
+    def from_dict(
+        cls,
+        rules: Mapping[str, Any],
+        *,
+        name: str = "grammar",
+        registry: nodes.NodeRegistry | None = None,
+    ) -> Grammar:
         reg = registry or nodes.registry
         if not isinstance(rules, Mapping) or not rules:
             raise GrammarError(f"{name}: a grammar is a non-empty dict of rules")
@@ -102,13 +108,15 @@ class Grammar:
         for key in nonterminal_keys:
             value = source[key]
             if not isinstance(value, list):
-                raise GrammarError(f"{name}: rule {key!r} must be a list of options, got "
-                                   f"{type(value).__name__}")
+                raise GrammarError(
+                    f"{name}: rule {key!r} must be a list of options, got {type(value).__name__}"
+                )
             alts = []
             for index, option in enumerate(value):
                 if not isinstance(option, list):
-                    raise GrammarError(f"{name}: rule {key!r} option {index} must be a list, "
-                                       f"got {option!r}")
+                    raise GrammarError(
+                        f"{name}: rule {key!r} option {index} must be a list, got {option!r}"
+                    )
                 alts.append(_items(name, key, index, option, source, terminals))
             parsed[key] = tuple(alts)
         start = next(iter(source))
@@ -120,6 +128,7 @@ class Grammar:
 
     def items(self) -> Iterator[tuple[str, Item]]:
         """Every item of every rule (children patterns included), with its rule's name."""
+
         def walk(seq: tuple[Item, ...], rule: str) -> Iterator[tuple[str, Item]]:
             for item in seq:
                 yield rule, item
@@ -138,8 +147,9 @@ class Grammar:
             return Ref(self.start)
         term = self.terminals[self.start]
         if term.composite:
-            raise GrammarError(f"{self.name}: start rule {self.start!r} is a composite "
-                               "terminal without children")
+            raise GrammarError(
+                f"{self.name}: start rule {self.start!r} is a composite terminal without children"
+            )
         return Elem(term.symbol, term.kind)
 
     def kinds(self) -> list[str]:
@@ -215,8 +225,8 @@ class Grammar:
         if unreachable:
             raise GrammarError(
                 f"{self.name}: rule {unreachable[0]!r} is unreachable from the start rule "
-                f"{self.start!r}" + (f" (also: {', '.join(unreachable[1:])})"
-                                     if len(unreachable) > 1 else "")
+                f"{self.start!r}"
+                + (f" (also: {', '.join(unreachable[1:])})" if len(unreachable) > 1 else "")
             )
 
     def _nullable(self) -> set[str]:
@@ -227,8 +237,9 @@ class Grammar:
             for key, alts in self.rules.items():
                 if key in nullable:
                     continue
-                if any(all(isinstance(i, Ref) and i.symbol in nullable for i in alt)
-                       for alt in alts):
+                if any(
+                    all(isinstance(i, Ref) and i.symbol in nullable for i in alt) for alt in alts
+                ):
                     nullable.add(key)
                     changed = True
         return nullable
@@ -253,7 +264,8 @@ class Grammar:
                     raise GrammarError(
                         f"{self.name}: rule {key!r} is left-recursive (it can expand to itself "
                         "before any node); write the list right-recursive, e.g. "
-                        '"Xn": [["X", "Xn"], ["X"]]')
+                        '"Xn": [["X", "Xn"], ["X"]]'
+                    )
                 if sym not in seen:
                     seen.add(sym)
                     stack.extend(first.get(sym, ()))
@@ -280,19 +292,26 @@ class Grammar:
         stuck = [k for k in self.rules if k not in productive]
         # name first the rules stuck on their own, not just through another stuck rule
         stuck_set = set(stuck)
-        stuck.sort(key=lambda k: any(r != k and r in stuck_set
-                                     for alt in self.rules[k] for r in self._refs(alt)))
+        stuck.sort(
+            key=lambda k: any(
+                r != k and r in stuck_set for alt in self.rules[k] for r in self._refs(alt)
+            )
+        )
         if stuck:
-            raise GrammarError(f"{self.name}: rule {stuck[0]!r} can never finish (every option "
-                               "needs a rule that never finishes)"
-                               + (f"; also: {', '.join(stuck[1:])}" if len(stuck) > 1 else ""))
+            raise GrammarError(
+                f"{self.name}: rule {stuck[0]!r} can never finish (every option "
+                "needs a rule that never finishes)"
+                + (f"; also: {', '.join(stuck[1:])}" if len(stuck) > 1 else "")
+            )
 
     def _check_root(self) -> None:
         lo, hi = self.length_bounds(self.start_item)
         if lo != 1 or hi != 1:
-            raise GrammarError(f"{self.name}: the start rule {self.start!r} must derive exactly "
-                               f"one root node, but it derives {lo} to "
-                               f"{'many' if hi > 1 else hi}")
+            raise GrammarError(
+                f"{self.name}: the start rule {self.start!r} must derive exactly "
+                f"one root node, but it derives {lo} to "
+                f"{'many' if hi > 1 else hi}"
+            )
 
     def length_bounds(self, item: Item) -> tuple[int, int]:
         """Minimum and maximum (capped at 2) number of sibling nodes ``item`` derives."""
@@ -334,8 +353,7 @@ class Grammar:
             if sym in memo:
                 return memo[sym]
             memo[sym] = 0
-            best = max((item_depth(i, budget) for alt in self.rules[sym] for i in alt),
-                       default=0)
+            best = max((item_depth(i, budget) for alt in self.rules[sym] for i in alt), default=0)
             memo[sym] = best
             return best
 
@@ -361,37 +379,53 @@ class Grammar:
 
 
 def _terminal(name: str, key: str, value: Any, reg: nodes.NodeRegistry) -> Terminal:
-    if (not isinstance(value, list) or not value or not isinstance(value[0], str)
-            or len(value) > 2):
-        raise GrammarError(f"{name}: terminal {key!r} must be [\"NodeKind\"] or "
-                           f"[\"NodeKind\", [\"children_nodes\"]], got {value!r}")
+    if not isinstance(value, list) or not value or not isinstance(value[0], str) or len(value) > 2:
+        raise GrammarError(
+            f'{name}: terminal {key!r} must be ["NodeKind"] or '
+            f'["NodeKind", ["children_nodes"]], got {value!r}'
+        )
     kind = reg.get(value[0]) or reg.by_symbol(value[0])
     if kind is None:
-        raise GrammarError(f"{name}: terminal {key!r} names {value[0]!r}, which is not a node "
-                           f"kind; registered kinds: {', '.join(reg.names())}")
+        raise GrammarError(
+            f"{name}: terminal {key!r} names {value[0]!r}, which is not a node "
+            f"kind; registered kinds: {', '.join(reg.names())}"
+        )
     composite = len(value) == 2
     if composite and value[1] != ["children_nodes"]:
-        raise GrammarError(f"{name}: terminal {key!r}: the second element must be "
-                           f"[\"children_nodes\"], got {value[1]!r}")
+        raise GrammarError(
+            f"{name}: terminal {key!r}: the second element must be "
+            f'["children_nodes"], got {value[1]!r}'
+        )
     if composite and kind.is_leaf:
-        raise GrammarError(f"{name}: terminal {key!r}: {kind.name} is a leaf kind and cannot "
-                           "have children_nodes")
+        raise GrammarError(
+            f"{name}: terminal {key!r}: {kind.name} is a leaf kind and cannot have children_nodes"
+        )
     if not composite and not kind.is_leaf:
-        raise GrammarError(f"{name}: terminal {key!r}: {kind.name} is a composite kind; write "
-                           f"[{kind.name!r}, [\"children_nodes\"]]")
+        raise GrammarError(
+            f"{name}: terminal {key!r}: {kind.name} is a composite kind; write "
+            f'[{kind.name!r}, ["children_nodes"]]'
+        )
     return Terminal(key, kind.name, composite)
 
 
-def _items(name: str, rule: str, index: int, option: list[Any], source: dict[str, Any],
-           terminals: dict[str, Terminal]) -> tuple[Item, ...]:
+def _items(
+    name: str,
+    rule: str,
+    index: int,
+    option: list[Any],
+    source: dict[str, Any],
+    terminals: dict[str, Terminal],
+) -> tuple[Item, ...]:
     where = f"{name}: rule {rule!r} option {index}"
     out: list[Item] = []
     i = 0
     while i < len(option):
         sym = option[i]
         if isinstance(sym, list):
-            raise GrammarError(f"{where}: a children list must follow a composite terminal, "
-                               f"found {sym!r} after {option[i - 1] if i else 'nothing'!r}")
+            raise GrammarError(
+                f"{where}: a children list must follow a composite terminal, "
+                f"found {sym!r} after {option[i - 1] if i else 'nothing'!r}"
+            )
         if not isinstance(sym, str):
             raise GrammarError(f"{where}: symbols are strings, got {sym!r}")
         if sym not in source:
@@ -400,11 +434,14 @@ def _items(name: str, rule: str, index: int, option: list[Any], source: dict[str
             term = terminals[sym]
             has_children = i + 1 < len(option) and isinstance(option[i + 1], list)
             if term.composite and not has_children:
-                raise GrammarError(f"{where}: terminal {sym!r} ({term.kind}) needs a children "
-                                   "list after it, e.g. [\"sel\", [\"SEQn\"]]")
+                raise GrammarError(
+                    f"{where}: terminal {sym!r} ({term.kind}) needs a children "
+                    'list after it, e.g. ["sel", ["SEQn"]]'
+                )
             if not term.composite and has_children:
-                raise GrammarError(f"{where}: terminal {sym!r} ({term.kind}) is a leaf and "
-                                   "takes no children list")
+                raise GrammarError(
+                    f"{where}: terminal {sym!r} ({term.kind}) is a leaf and takes no children list"
+                )
             if has_children:
                 children = _items(name, rule, index, option[i + 1], source, terminals)
                 out.append(Elem(sym, term.kind, children))
@@ -417,8 +454,11 @@ def _items(name: str, rule: str, index: int, option: list[Any], source: dict[str
     return tuple(out)
 
 
-def load_grammar(spec: str | Path | Mapping[str, Any] | Grammar | None = None, *,
-                 registry: nodes.NodeRegistry | None = None) -> Grammar:
+def load_grammar(
+    spec: str | Path | Mapping[str, Any] | Grammar | None = None,
+    *,
+    registry: nodes.NodeRegistry | None = None,
+) -> Grammar:
     """A grammar from a JSON file, a ``package.module:attr`` dict, a dict, or the default."""
     if isinstance(spec, Grammar):
         return spec

@@ -129,12 +129,30 @@ class NodeRegistry:
 
 
 DEFAULT_KINDS = (
-    NodeKind("BehaviorTree", "composite", _root, min_children=1, max_children=1,
-             description="the root; holds exactly one node"),
-    NodeKind("Selector", "composite", _selector, min_children=1,
-             description="ticks children in order until one succeeds (OR)", connector="or"),
-    NodeKind("Sequence", "composite", _sequence, min_children=1,
-             description="ticks children in order until one fails (AND)", connector="and"),
+    NodeKind(
+        "BehaviorTree",
+        "composite",
+        _root,
+        min_children=1,
+        max_children=1,
+        description="the root; holds exactly one node",
+    ),
+    NodeKind(
+        "Selector",
+        "composite",
+        _selector,
+        min_children=1,
+        description="ticks children in order until one succeeds (OR)",
+        connector="or",
+    ),
+    NodeKind(
+        "Sequence",
+        "composite",
+        _sequence,
+        min_children=1,
+        description="ticks children in order until one fails (AND)",
+        connector="and",
+    ),
     NodeKind("Condition", "leaf", description="checks the agent or its surroundings"),
     NodeKind("ActuatorAction", "leaf", description="acts on the world at once"),
     NodeKind("StateAction", "leaf", description="sets the agent's sticky motion mode"),
@@ -156,13 +174,23 @@ def register_composite(
     replace: bool = False,
 ) -> NodeKind:
     """Add a composite node kind (e.g. an Inverter or a Parallel) to the default registry."""
-    kind = NodeKind(name, "composite", rule, symbol=symbol, min_children=min_children,
-                    max_children=max_children, description=description, connector=connector)
+    kind = NodeKind(
+        name,
+        "composite",
+        rule,
+        symbol=symbol,
+        min_children=min_children,
+        max_children=max_children,
+        description=description,
+        connector=connector,
+    )
     return registry.register(kind, replace=replace)
 
 
-def register_leaf(name: str, *, symbol: str = "", description: str = "",
-                  replace: bool = False) -> NodeKind:
+def register_leaf(
+    name: str, *, symbol: str = "", description: str = "", replace: bool = False
+) -> NodeKind:
     """Add a leaf node kind; primitives declared with ``Node Type: <name>`` fill it."""
-    return registry.register(NodeKind(name, "leaf", symbol=symbol, description=description),
-                             replace=replace)
+    return registry.register(
+        NodeKind(name, "leaf", symbol=symbol, description=description), replace=replace
+    )

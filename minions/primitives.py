@@ -33,8 +33,9 @@ from .errors import AgentError
 F = TypeVar("F", bound=Callable[..., Any])
 _MARK = "__minions_primitive__"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_FIELD = re.compile(r"^(Node Type|Description|Technical|Spoonfed|Spoon-fed)\s*:\s*(.*)$",
-                    re.IGNORECASE)
+_FIELD = re.compile(
+    r"^(Node Type|Description|Technical|Spoonfed|Spoon-fed)\s*:\s*(.*)$", re.IGNORECASE
+)
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,13 @@ class Primitive:
         return self.technical or self.name.replace("_", " ")
 
     def to_dict(self) -> dict[str, str]:
-        return {"name": self.name, "node_type": self.node_type, "description": self.description,
-                "technical": self.technical, "spoonfed": self.spoonfed}
+        return {
+            "name": self.name,
+            "node_type": self.node_type,
+            "description": self.description,
+            "technical": self.technical,
+            "spoonfed": self.spoonfed,
+        }
 
 
 @dataclass(frozen=True)
@@ -76,12 +82,24 @@ class _Spec:
 @overload
 def primitive(node_type: str, fn: F) -> F: ...
 @overload
-def primitive(node_type: str, fn: None = None, *, name: str | None = ...,
-              description: str | None = ..., technical: str | None = ...,
-              spoonfed: str | None = ...) -> Callable[[F], F]: ...
-def primitive(node_type: str, fn: F | None = None, *, name: str | None = None,
-              description: str | None = None, technical: str | None = None,
-              spoonfed: str | None = None) -> F | Callable[[F], F]:
+def primitive(
+    node_type: str,
+    fn: None = None,
+    *,
+    name: str | None = ...,
+    description: str | None = ...,
+    technical: str | None = ...,
+    spoonfed: str | None = ...,
+) -> Callable[[F], F]: ...
+def primitive(
+    node_type: str,
+    fn: F | None = None,
+    *,
+    name: str | None = None,
+    description: str | None = None,
+    technical: str | None = None,
+    spoonfed: str | None = None,
+) -> F | Callable[[F], F]:
     """Mark a method as a primitive of ``node_type`` (a registered leaf node kind)."""
 
     def mark(func: F) -> F:
@@ -91,26 +109,47 @@ def primitive(node_type: str, fn: F | None = None, *, name: str | None = None,
     return mark(fn) if fn is not None else mark
 
 
-def _decorator(node_type: str) -> Any:
+class _Decorator:
+    """``@condition`` and friends: bare (``@condition``) or with phrasings (``@condition(...)``)."""
+
+    def __init__(self, node_type: str) -> None:
+        self.node_type = node_type
+        self.__doc__ = f"Mark a method as a {node_type} primitive."
+
     @overload
-    def deco(fn: F) -> F: ...
+    def __call__(self, fn: F) -> F: ...
     @overload
-    def deco(fn: None = None, *, name: str | None = ..., description: str | None = ...,
-             technical: str | None = ..., spoonfed: str | None = ...) -> Callable[[F], F]: ...
-    def deco(fn: F | None = None, *, name: str | None = None, description: str | None = None,
-             technical: str | None = None,
-             spoonfed: str | None = None) -> F | Callable[[F], F]:
-        return primitive(node_type, fn, name=name, description=description,
-                         technical=technical, spoonfed=spoonfed)
+    def __call__(
+        self,
+        fn: None = None,
+        *,
+        name: str | None = ...,
+        description: str | None = ...,
+        technical: str | None = ...,
+        spoonfed: str | None = ...,
+    ) -> Callable[[F], F]: ...
+    def __call__(
+        self,
+        fn: F | None = None,
+        *,
+        name: str | None = None,
+        description: str | None = None,
+        technical: str | None = None,
+        spoonfed: str | None = None,
+    ) -> F | Callable[[F], F]:
+        def mark(func: F) -> F:
+            setattr(func, _MARK, _Spec(self.node_type, name, description, technical, spoonfed))
+            return func
 
-    deco.__name__ = node_type.lower()
-    deco.__doc__ = f"Mark a method as a {node_type} primitive."
-    return deco
+        return mark(fn) if fn is not None else mark
+
+    def __repr__(self) -> str:
+        return f"<primitive decorator {self.node_type}>"
 
 
-condition = _decorator("Condition")
-actuator_action = _decorator("ActuatorAction")
-state_action = _decorator("StateAction")
+condition = _Decorator("Condition")
+actuator_action = _Decorator("ActuatorAction")
+state_action = _Decorator("StateAction")
 
 
 def parse_docstring(doc: str | None) -> dict[str, str] | None:
@@ -152,9 +191,14 @@ def _declared(name: str, value: Any) -> Primitive | None:
             spoonfed=spec.spoonfed or doc.get("spoonfed", ""),
             attr=name,
         )
-    return Primitive(name=name, node_type=doc["node_type"], description=doc["description"],
-                     technical=doc.get("technical", ""), spoonfed=doc.get("spoonfed", ""),
-                     attr=name)
+    return Primitive(
+        name=name,
+        node_type=doc["node_type"],
+        description=doc["description"],
+        technical=doc.get("technical", ""),
+        spoonfed=doc.get("spoonfed", ""),
+        attr=name,
+    )
 
 
 def _first_line(func: Any) -> str:
@@ -165,8 +209,13 @@ def _first_line(func: Any) -> str:
 class PrimitiveSet:
     """The ordered primitives of an agent, by name."""
 
-    def __init__(self, primitives: list[Primitive], *, owner: str = "agent",
-                 registry: nodes.NodeRegistry | None = None) -> None:
+    def __init__(
+        self,
+        primitives: list[Primitive],
+        *,
+        owner: str = "agent",
+        registry: nodes.NodeRegistry | None = None,
+    ) -> None:
         reg = registry or nodes.registry
         self.owner = owner
         self._by_name: dict[str, Primitive] = {}

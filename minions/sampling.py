@@ -70,8 +70,10 @@ class SamplingParams:
         if "rules" in data or not data or set(data) <= known:
             extra = set(data) - known
             if extra:
-                raise ConfigError(f"unknown sampling parameter(s): {', '.join(sorted(extra))};"
-                                  f" allowed: {', '.join(sorted(known))}")
+                raise ConfigError(
+                    f"unknown sampling parameter(s): {', '.join(sorted(extra))};"
+                    f" allowed: {', '.join(sorted(known))}"
+                )
             rules_raw = data.get("rules", {})
             glob = {k: data[k] for k in known - {"rules"} if k in data}
         else:
@@ -84,15 +86,19 @@ class SamplingParams:
                 raise ConfigError(f"parameters of rule {rule!r} must be an object")
             unknown = set(params) - _RULE_KEYS
             if unknown:
-                raise ConfigError(f"rule {rule!r}: unknown parameter(s) "
-                                  f"{', '.join(sorted(unknown))}; allowed: "
-                                  f"{', '.join(sorted(_RULE_KEYS))}")
+                raise ConfigError(
+                    f"rule {rule!r}: unknown parameter(s) "
+                    f"{', '.join(sorted(unknown))}; allowed: "
+                    f"{', '.join(sorted(_RULE_KEYS))}"
+                )
             rules[str(rule)] = RuleParams(
                 list_max=_int(rule, "list_max", params.get("list_max"), 1),
                 list_always=_int(rule, "list_always", params.get("list_always"), 0),
                 only=_int(rule, "only", params.get("only"), 0),
-                exclude=tuple(_int(rule, "exclude", v, 0) or 0
-                              for v in _as_list(rule, params.get("exclude", []))),
+                exclude=tuple(
+                    _int(rule, "exclude", v, 0) or 0
+                    for v in _as_list(rule, params.get("exclude", []))
+                ),
                 parent=_parent(rule, params.get("parent", {})),
             )
         for key in ("codon_max", "max_nodes", "max_depth", "max_attempts"):
@@ -138,8 +144,13 @@ class Sample:
     seed: int | None = None
 
     def to_dict(self, *, pretty: bool = False) -> dict[str, Any]:
-        return {"tree": self.tree.to_xml(pretty=pretty), "genotype": list(self.genotype),
-                "seed": self.seed, "nodes": self.tree.size, "depth": self.tree.depth}
+        return {
+            "tree": self.tree.to_xml(pretty=pretty),
+            "genotype": list(self.genotype),
+            "seed": self.seed,
+            "nodes": self.tree.size,
+            "depth": self.tree.depth,
+        }
 
 
 class _TooBig(Exception):
@@ -149,8 +160,12 @@ class _TooBig(Exception):
 class Sampler:
     """Derives random trees from a grammar; one instance per grammar, params and agent."""
 
-    def __init__(self, grammar: Grammar | None = None, params: SamplingParams | None = None,
-                 primitives: PrimitiveSet | type | object | None = None) -> None:
+    def __init__(
+        self,
+        grammar: Grammar | None = None,
+        params: SamplingParams | None = None,
+        primitives: PrimitiveSet | type | object | None = None,
+    ) -> None:
         self.grammar = grammar or default_grammar()
         self.params = params or SamplingParams()
         self.primitives = None if primitives is None else primitives_of(primitives)
@@ -162,14 +177,20 @@ class Sampler:
             if rule in g.terminals:
                 raise ConfigError(f"rule {rule!r} is a terminal; it has no options to choose")
             if rule not in g.rules:
-                raise ConfigError(f"rule {rule!r} is not in grammar {g.name}; rules: "
-                                  f"{', '.join(g.rules)}")
+                raise ConfigError(
+                    f"rule {rule!r} is not in grammar {g.name}; rules: {', '.join(g.rules)}"
+                )
             n = len(g.rules[rule])
-            for label, idx in [("only", rp.only), *[("exclude", e) for e in rp.exclude],
-                               *[(f"parent[{k}]", v) for k, v in rp.parent.items()]]:
+            for label, idx in [
+                ("only", rp.only),
+                *[("exclude", e) for e in rp.exclude],
+                *[(f"parent[{k}]", v) for k, v in rp.parent.items()],
+            ]:
                 if idx is not None and idx >= n:
-                    raise ConfigError(f"rule {rule!r}: {label} option {idx} is out of range "
-                                      f"(the rule has {n} options)")
+                    raise ConfigError(
+                        f"rule {rule!r}: {label} option {idx} is out of range "
+                        f"(the rule has {n} options)"
+                    )
             for parent in rp.parent:
                 if parent not in g.source:
                     raise ConfigError(f"rule {rule!r}: parent {parent!r} is not a grammar symbol")
@@ -178,15 +199,18 @@ class Sampler:
             if rp.list_max is not None or rp.list_always is not None:
                 shape = g.lists.get(rule)
                 if shape is None:
-                    raise ConfigError(f"rule {rule!r}: list_max / list_always apply to list "
-                                      "rules (Xn with options [X, Xn] and [X])")
+                    raise ConfigError(
+                        f"rule {rule!r}: list_max / list_always apply to list "
+                        "rules (Xn with options [X, Xn] and [X])"
+                    )
                 if rp.list_always == 0 and not shape.empty:
                     raise ConfigError(f"rule {rule!r}: list_always 0 needs an empty option")
                 if rp.list_always is not None and rp.list_always > self.params.max_nodes:
                     raise ConfigError(f"rule {rule!r}: list_always exceeds max_nodes")
 
-    def sample(self, rng: np.random.Generator | int | None = None, *,
-               placeholders: bool | None = None) -> Sample:
+    def sample(
+        self, rng: np.random.Generator | int | None = None, *, placeholders: bool | None = None
+    ) -> Sample:
         """One tree. ``placeholders`` defaults to True when the sampler has no primitives."""
         seed = rng if isinstance(rng, int) else None
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -196,28 +220,38 @@ class Sampler:
         for _ in range(self.params.max_attempts):
             codons: list[int] = []
             try:
-                nodes = self._expand_seq((self.grammar.start_item,), gen, codons, None, None, 0,
-                                         [0])
+                nodes = self._expand_seq(
+                    (self.grammar.start_item,), gen, codons, None, None, 0, [0]
+                )
             except _TooBig:
                 continue
             tree = nodes[0]
             if not fill:
                 tree = self._populate(tree, gen)
             return Sample(tree, tuple(codons), seed)
-        raise ConfigError(f"no tree within max_nodes={self.params.max_nodes} and max_depth="
-                          f"{self.params.max_depth} after {self.params.max_attempts} attempts; "
-                          "raise the bounds or constrain the lists")
+        raise ConfigError(
+            f"no tree within max_nodes={self.params.max_nodes} and max_depth="
+            f"{self.params.max_depth} after {self.params.max_attempts} attempts; "
+            "raise the bounds or constrain the lists"
+        )
 
-    def sample_many(self, n: int, seed: int | None = 0, *,
-                    placeholders: bool | None = None) -> list[Sample]:
+    def sample_many(
+        self, n: int, seed: int | None = 0, *, placeholders: bool | None = None
+    ) -> list[Sample]:
         """``n`` trees; each records its own seed, so ``sample(that_seed)`` replays it."""
         seeds = np.random.default_rng(seed).integers(0, 2**63 - 1, size=n)
         return [self.sample(int(s), placeholders=placeholders) for s in seeds]
 
     # -- derivation ------------------------------------------------------------------------
 
-    def _choose(self, rule: str, gen: np.random.Generator, codons: list[int],
-                parents: tuple[str | None, str | None], count: int) -> int:
+    def _choose(
+        self,
+        rule: str,
+        gen: np.random.Generator,
+        codons: list[int],
+        parents: tuple[str | None, str | None],
+        count: int,
+    ) -> int:
         alts = self.grammar.rules[rule]
         rp = self.params.rules.get(rule)
         options = list(range(len(alts)))
@@ -248,25 +282,41 @@ class Sampler:
         codons.append(codon)
         return options[codon % len(options)]
 
-    def _expand_seq(self, seq: tuple[Item, ...], gen: np.random.Generator, codons: list[int],
-                    elem_parent: str | None, rule_parent: str | None, depth: int,
-                    budget: list[int]) -> list[Node]:
+    def _expand_seq(
+        self,
+        seq: tuple[Item, ...],
+        gen: np.random.Generator,
+        codons: list[int],
+        elem_parent: str | None,
+        rule_parent: str | None,
+        depth: int,
+        budget: list[int],
+    ) -> list[Node]:
         out: list[Node] = []
         for item in seq:
             out.extend(self._expand(item, gen, codons, elem_parent, rule_parent, depth, budget, 0))
         return out
 
-    def _expand(self, item: Item, gen: np.random.Generator, codons: list[int],
-                elem_parent: str | None, rule_parent: str | None, depth: int,
-                budget: list[int], count: int) -> list[Node]:
+    def _expand(
+        self,
+        item: Item,
+        gen: np.random.Generator,
+        codons: list[int],
+        elem_parent: str | None,
+        rule_parent: str | None,
+        depth: int,
+        budget: list[int],
+        count: int,
+    ) -> list[Node]:
         if isinstance(item, Elem):
             budget[0] += 1
             if budget[0] > self.params.max_nodes or depth >= self.params.max_depth:
                 raise _TooBig
             if item.children is None:
                 return [Node(item.kind, (), PLACEHOLDER)]
-            children = self._expand_seq(item.children, gen, codons, item.terminal, None,
-                                        depth + 1, budget)
+            children = self._expand_seq(
+                item.children, gen, codons, item.terminal, None, depth + 1, budget
+            )
             return [Node(item.kind, tuple(children))]
         assert isinstance(item, Ref)
         rule = item.symbol
@@ -276,8 +326,9 @@ class Sampler:
         shape = self.grammar.lists.get(rule)
         for sub in alt:
             if shape is not None and sub == Ref(rule):
-                out.extend(self._expand(sub, gen, codons, elem_parent, rule, depth, budget,
-                                        count + 1))
+                out.extend(
+                    self._expand(sub, gen, codons, elem_parent, rule, depth, budget, count + 1)
+                )
             else:
                 out.extend(self._expand(sub, gen, codons, elem_parent, rule, depth, budget, 0))
         return out
@@ -287,15 +338,22 @@ class Sampler:
         if not tree.children and self.grammar.registry[tree.kind].is_leaf:
             names = self.primitives.names(tree.kind)
             if not names:
-                raise ConfigError(f"{self.primitives.owner} has no {tree.kind} primitive, but "
-                                  "the sampled tree needs one")
+                raise ConfigError(
+                    f"{self.primitives.owner} has no {tree.kind} primitive, but "
+                    "the sampled tree needs one"
+                )
             return tree.with_text(names[int(gen.integers(len(names)))])
         return tree.with_children(tuple(self._populate(c, gen) for c in tree.children))
 
 
-def sample_trees(n: int, *, seed: int | None = 0, grammar: Grammar | None = None,
-                 params: SamplingParams | None = None,
-                 primitives: PrimitiveSet | type | object | None = None,
-                 placeholders: bool | None = None) -> list[Sample]:
+def sample_trees(
+    n: int,
+    *,
+    seed: int | None = 0,
+    grammar: Grammar | None = None,
+    params: SamplingParams | None = None,
+    primitives: PrimitiveSet | type | object | None = None,
+    placeholders: bool | None = None,
+) -> list[Sample]:
     """``n`` sampled trees (see :class:`Sampler`)."""
     return Sampler(grammar, params, primitives).sample_many(n, seed, placeholders=placeholders)

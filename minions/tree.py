@@ -148,15 +148,11 @@ def parse_xml(text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS) -> Nod
     """Parse one behavior-tree document; raise :class:`TreeParseError` with a line if unsafe."""
     data = text.encode("utf-8") if isinstance(text, str) else text
     if len(data) > limits.max_bytes:
-        raise TreeParseError(
-            f"document is {len(data):,} bytes; the limit is {limits.max_bytes:,}"
-        )
+        raise TreeParseError(f"document is {len(data):,} bytes; the limit is {limits.max_bytes:,}")
     match = _DTD.search(data)
     if match:
         line = data.count(b"\n", 0, match.start()) + 1
-        raise TreeParseError(
-            "documents with a DTD or entity declarations are refused", line=line
-        )
+        raise TreeParseError("documents with a DTD or entity declarations are refused", line=line)
     stripped = data.strip()
     if not stripped:
         raise TreeParseError("empty document: expected <BehaviorTree>...</BehaviorTree>")
@@ -172,10 +168,12 @@ def parse_xml(text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS) -> Nod
     return _convert(root, 1, limits, count, lead)
 
 
-def _convert(elem: etree._Element, depth: int, limits: ParseLimits, count: list[int],
-             lead: int) -> Node:
+def _convert(
+    elem: etree._Element, depth: int, limits: ParseLimits, count: list[int], lead: int
+) -> Node:
     count[0] += 1
-    line = (elem.sourceline or 1) + lead
+    source_line = elem.sourceline
+    line = (source_line if isinstance(source_line, int) else 1) + lead
     if count[0] > limits.max_nodes:
         raise TreeParseError(f"more than {limits.max_nodes:,} nodes", line=line)
     if depth > limits.max_depth:

@@ -23,9 +23,18 @@ from .grammar import Elem, Grammar, Item, default_grammar, load_grammar
 from .primitives import PrimitiveSet, primitives_of
 from .tree import Node, ParseLimits, child_paths, parse_xml
 
-CODES = ("xml", "unknown-tag", "unexpected-node", "missing-node", "leaf-has-children",
-         "empty-leaf", "unknown-primitive", "wrong-node-type", "unexpected-attribute",
-         "unexpected-text")
+CODES = (
+    "xml",
+    "unknown-tag",
+    "unexpected-node",
+    "missing-node",
+    "leaf-has-children",
+    "empty-leaf",
+    "unknown-primitive",
+    "wrong-node-type",
+    "unexpected-attribute",
+    "unexpected-text",
+)
 
 
 @dataclass(frozen=True)
@@ -85,9 +94,13 @@ class Validator:
     Without primitives only the structure is checked (placeholder trees).
     """
 
-    def __init__(self, grammar: Grammar | None = None,
-                 primitives: PrimitiveSet | type | object | None = None,
-                 *, limits: ParseLimits | None = None) -> None:
+    def __init__(
+        self,
+        grammar: Grammar | None = None,
+        primitives: PrimitiveSet | type | object | None = None,
+        *,
+        limits: ParseLimits | None = None,
+    ) -> None:
         self.grammar = grammar or default_grammar()
         self.primitives = None if primitives is None else primitives_of(primitives)
         self.limits = limits or ParseLimits()
@@ -117,19 +130,40 @@ class Validator:
     def _local(self, node: Node, path: str, issues: list[Issue]) -> None:
         kind = self.grammar.registry.get(node.kind)
         for name, _value in node.attrs:
-            issues.append(Issue("unexpected-attribute",
-                                f"attribute {name!r} is not allowed on <{node.kind}>",
-                                path, node.line, name, ()))
+            issues.append(
+                Issue(
+                    "unexpected-attribute",
+                    f"attribute {name!r} is not allowed on <{node.kind}>",
+                    path,
+                    node.line,
+                    name,
+                    (),
+                )
+            )
         if kind is not None and kind.is_leaf:
             if node.children:
-                issues.append(Issue("leaf-has-children",
-                                    f"<{node.kind}> is a leaf and cannot hold child nodes",
-                                    path, node.line, node.children[0].kind, ()))
+                issues.append(
+                    Issue(
+                        "leaf-has-children",
+                        f"<{node.kind}> is a leaf and cannot hold child nodes",
+                        path,
+                        node.line,
+                        node.children[0].kind,
+                        (),
+                    )
+                )
             self._leaf_text(node, path, issues)
         elif node.text and kind is not None:
-            issues.append(Issue("unexpected-text",
-                                f"text {_clip(node.text)!r} is not allowed inside <{node.kind}>",
-                                path, node.line, _clip(node.text), ()))
+            issues.append(
+                Issue(
+                    "unexpected-text",
+                    f"text {_clip(node.text)!r} is not allowed inside <{node.kind}>",
+                    path,
+                    node.line,
+                    _clip(node.text),
+                    (),
+                )
+            )
         if kind is None or not kind.is_leaf:
             for child_path, child in zip(child_paths(node, path), node.children, strict=True):
                 self._local(child, child_path, issues)
@@ -138,21 +172,43 @@ class Validator:
         name = (node.text or "").strip()
         allowed = tuple(self.primitives.names(node.kind)) if self.primitives else ()
         if not name:
-            issues.append(Issue("empty-leaf", f"<{node.kind}> must name a primitive",
-                                path, node.line, "", allowed))
+            issues.append(
+                Issue(
+                    "empty-leaf",
+                    f"<{node.kind}> must name a primitive",
+                    path,
+                    node.line,
+                    "",
+                    allowed,
+                )
+            )
             return
         if self.primitives is None:
             return
         prim = self.primitives.get(name)
         if prim is None:
-            issues.append(Issue("unknown-primitive",
-                                f"{name!r} is not a primitive of {self.primitives.owner}; "
-                                f"{node.kind} primitives: {', '.join(allowed) or 'none'}",
-                                path, node.line, name, allowed))
+            issues.append(
+                Issue(
+                    "unknown-primitive",
+                    f"{name!r} is not a primitive of {self.primitives.owner}; "
+                    f"{node.kind} primitives: {', '.join(allowed) or 'none'}",
+                    path,
+                    node.line,
+                    name,
+                    allowed,
+                )
+            )
         elif prim.node_type != node.kind:
-            issues.append(Issue("wrong-node-type",
-                                f"{name!r} is {_a(prim.node_type)}, not {_a(node.kind)}",
-                                path, node.line, f"{name} ({prim.node_type})", allowed))
+            issues.append(
+                Issue(
+                    "wrong-node-type",
+                    f"{name!r} is {_a(prim.node_type)}, not {_a(node.kind)}",
+                    path,
+                    node.line,
+                    f"{name} ({prim.node_type})",
+                    allowed,
+                )
+            )
 
     # -- structure: children sequences against the grammar ---------------------------------
 
@@ -168,8 +224,9 @@ class Validator:
             self._memo[key] = hit
         return hit
 
-    def _seq_matches(self, children: tuple[Node, ...],
-                     patterns: Iterable[tuple[Item, ...]]) -> bool:
+    def _seq_matches(
+        self, children: tuple[Node, ...], patterns: Iterable[tuple[Item, ...]]
+    ) -> bool:
         grammar = self.grammar
         configs: set[tuple[Item, ...]] = set()
         for pattern in patterns:
@@ -187,8 +244,14 @@ class Validator:
             configs = nxt
         return () in configs
 
-    def _children(self, node: Node, path: str, patterns: Iterable[tuple[Item, ...]],
-                  issues: list[Issue], paths: list[str] | None = None) -> None:
+    def _children(
+        self,
+        node: Node,
+        path: str,
+        patterns: Iterable[tuple[Item, ...]],
+        issues: list[Issue],
+        paths: list[str] | None = None,
+    ) -> None:
         grammar = self.grammar
         configs: set[tuple[Item, ...]] = set()
         for pattern in patterns:
@@ -198,39 +261,63 @@ class Validator:
         last_ok: str | None = None
         for position, (child_path, child) in enumerate(zip(paths, node.children, strict=True)):
             allowed = _next_kinds(configs)
-            heads = [cfg for cfg in configs if cfg and cfg[0].kind == child.kind]  # type: ignore[union-attr]
+            heads = [cfg for cfg in configs if cfg and _head(cfg).kind == child.kind]
             if child.kind not in grammar.registry:
-                issues.append(Issue("unknown-tag",
-                                    f"<{child.kind}> is not a node kind; allowed here: "
-                                    f"{_list(allowed)}", child_path, child.line, child.kind,
-                                    allowed))
+                issues.append(
+                    Issue(
+                        "unknown-tag",
+                        f"<{child.kind}> is not a node kind; allowed here: {_list(allowed)}",
+                        child_path,
+                        child.line,
+                        child.kind,
+                        allowed,
+                    )
+                )
                 continue
-            good = [cfg for cfg in heads if self._matches(child, cfg[0])]  # type: ignore[arg-type]
+            good = [cfg for cfg in heads if self._matches(child, _head(cfg))]
             if good or heads:
                 last_ok = child.kind
             if good:
                 configs = {c for cfg in good for c in grammar.closure(cfg[1:])}
                 continue
             if heads:
-                inner = [cfg[0].children for cfg in heads  # type: ignore[union-attr]
-                         if cfg[0].children is not None]  # type: ignore[union-attr]
+                inner = [c for c in (_head(cfg).children for cfg in heads) if c is not None]
                 if inner and not grammar.registry[child.kind].is_leaf:
                     self._children(child, child_path, inner, issues)
                 configs = {c for cfg in heads for c in grammar.closure(cfg[1:])}
                 continue
             ordinal = _ordinal(position + 1)
-            issues.append(Issue(
-                "unexpected-node",
-                f"<{child.kind}> is not allowed as the {ordinal} child of {where}; "
-                f"allowed here: {_list(allowed)}",
-                child_path, child.line, child.kind, allowed))
+            issues.append(
+                Issue(
+                    "unexpected-node",
+                    f"<{child.kind}> is not allowed as the {ordinal} child of {where}; "
+                    f"allowed here: {_list(allowed)}",
+                    child_path,
+                    child.line,
+                    child.kind,
+                    allowed,
+                )
+            )
         if () not in configs:
             allowed = _next_kinds(configs)
             after = f" after <{last_ok}>" if last_ok else ""
-            issues.append(Issue(
-                "missing-node",
-                f"{where} is incomplete: expected {_list(allowed)}{after}",
-                path or "/", node.line, None, allowed))
+            issues.append(
+                Issue(
+                    "missing-node",
+                    f"{where} is incomplete: expected {_list(allowed)}{after}",
+                    path or "/",
+                    node.line,
+                    None,
+                    allowed,
+                )
+            )
+
+
+def _head(config: tuple[Item, ...]) -> Elem:
+    """The first item of a closed configuration, which is always a node."""
+    head = config[0]
+    assert isinstance(head, Elem)
+    return head
 
 
 def _next_kinds(configs: Iterable[tuple[Item, ...]]) -> tuple[str, ...]:
@@ -259,9 +346,16 @@ def _order(path: str) -> int:
     return path.count("/")
 
 
-def validate(tree: Node | str | bytes, *, grammar: Grammar | str | None = None,
-             primitives: PrimitiveSet | type | object | None = None) -> ValidationReport:
+def validate(
+    tree: Node | str | bytes,
+    *,
+    grammar: Grammar | str | None = None,
+    primitives: PrimitiveSet | type | object | None = None,
+) -> ValidationReport:
     """Validate one tree (a :class:`Node` or XML text); see :class:`Validator`."""
-    gram = grammar if isinstance(grammar, Grammar) else (
-        load_grammar(grammar) if grammar is not None else None)
+    gram = (
+        grammar
+        if isinstance(grammar, Grammar)
+        else (load_grammar(grammar) if grammar is not None else None)
+    )
     return Validator(gram, primitives).validate(tree)

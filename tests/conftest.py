@@ -69,8 +69,9 @@ def _llguidance_accepts() -> Callable[[str, str], bool]:
         if grammar is None:
             grammar = cache[lark] = llg.grammar_from("lark", lark)
         matcher = llg.LLMatcher(tok, grammar, log_level=0)  # type: ignore[arg-type]
-        return bool(matcher.consume_tokens(tok.tokenize_bytes(text.encode()))
-                    and matcher.is_accepting())
+        return bool(
+            matcher.consume_tokens(tok.tokenize_bytes(text.encode())) and matcher.is_accepting()
+        )
 
     return accepts
 

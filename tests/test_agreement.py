@@ -36,14 +36,16 @@ Accepts = Callable[[str, str], bool]
 @pytest.fixture(scope="module")
 def compiled() -> tuple[str, str]:
     grammar = default_grammar()
-    return (compile_grammar(grammar, Rover, format="gbnf").text,
-            compile_grammar(grammar, Rover, format="lark").text)
+    return (
+        compile_grammar(grammar, Rover, format="gbnf").text,
+        compile_grammar(grammar, Rover, format="lark").text,
+    )
 
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_sampled_trees_validate_round_trip_and_compile(
-        preset: str, compiled: tuple[str, str], gbnf_accepts: Accepts,
-        lark_accepts: Accepts) -> None:
+    preset: str, compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
     sampler = Sampler(params=SamplingParams.from_dict(PRESETS[preset]), primitives=Rover)
     validator = Validator(primitives=Rover)
     samples = sampler.sample_many(N, seed=7)
@@ -109,8 +111,9 @@ def _forbidden_kind(tree: Node, rng: np.random.Generator) -> Node:
     seqs = [p for p in _composites(tree) if _get(tree, p).kind == "Sequence"]
     path = seqs[int(rng.integers(len(seqs)))]
     seq = _get(tree, path)
-    inner = Node.composite("Selector", Node.composite(
-        "Sequence", Node.leaf("StateAction", "wander")))
+    inner = Node.composite(
+        "Selector", Node.composite("Sequence", Node.leaf("StateAction", "wander"))
+    )
     return _replace(tree, path, seq.with_children((inner, *seq.children)))
 
 
@@ -124,13 +127,18 @@ def _hallucinated(tree: Node, rng: np.random.Generator) -> Node:
     return _replace(tree, path, _get(tree, path).with_text("self_destruct"))
 
 
-MUTATIONS = {"wrong-type": _wrong_type, "forbidden-kind": _forbidden_kind,
-             "extra-child": _extra_root_child, "hallucinated": _hallucinated}
+MUTATIONS = {
+    "wrong-type": _wrong_type,
+    "forbidden-kind": _forbidden_kind,
+    "extra-child": _extra_root_child,
+    "hallucinated": _hallucinated,
+}
 
 
 @pytest.mark.parametrize("mutation", sorted(MUTATIONS))
-def test_mutated_trees_are_rejected_by_all(mutation: str, compiled: tuple[str, str],
-                                           gbnf_accepts: Accepts, lark_accepts: Accepts) -> None:
+def test_mutated_trees_are_rejected_by_all(
+    mutation: str, compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
     rng = np.random.default_rng(11)
     validator = Validator(primitives=Rover)
     gbnf, lark = compiled
@@ -154,8 +162,9 @@ def _random_mutation(tree: Node, rng: np.random.Generator) -> Node:
     node = _get(tree, path)
     op = int(rng.integers(4))
     if op == 0:  # change the kind, keep the content
-        return _replace(tree, path, Node(KINDS[int(rng.integers(len(KINDS)))], node.children,
-                                         node.text))
+        return _replace(
+            tree, path, Node(KINDS[int(rng.integers(len(KINDS)))], node.children, node.text)
+        )
     parent_path = path[:-1]
     parent = _get(tree, parent_path)
     kids = list(parent.children)
@@ -170,7 +179,8 @@ def _random_mutation(tree: Node, rng: np.random.Generator) -> Node:
 
 
 def test_random_mutations_get_the_same_verdict_everywhere(
-        compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts) -> None:
+    compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
     rng = np.random.default_rng(2)
     validator = Validator(primitives=Rover)
     gbnf, lark = compiled
@@ -185,9 +195,9 @@ def test_random_mutations_get_the_same_verdict_everywhere(
     assert verdicts[True] > 20 and verdicts[False] > 20  # both sides were exercised
 
 
-def test_compiled_grammar_closes_after_the_root(compiled: tuple[str, str],
-                                                gbnf_accepts: Accepts,
-                                                lark_accepts: Accepts) -> None:
+def test_compiled_grammar_closes_after_the_root(
+    compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
     tree = Sampler(primitives=Rover).sample(0).tree
     text = to_xml(tree, pretty=False)
     gbnf, lark = compiled

@@ -57,8 +57,10 @@ def _write(tmp_path: Path, name: str, text: str) -> str:
     return str(path)
 
 
-VALID = ("<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
-         "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>")
+VALID = (
+    "<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
+    "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>"
+)
 
 
 def test_validate_valid_xml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -66,8 +68,9 @@ def test_validate_valid_xml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert "t.xml: valid" in capsys.readouterr().out
 
 
-def test_validate_invalid_names_problem_and_place(tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_validate_invalid_names_problem_and_place(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bad = VALID.replace("drill<", "fly<")
     assert main(["validate", _write(tmp_path, "t.xml", bad), "--agent", AGENT]) == 1
     out = capsys.readouterr().out
@@ -76,8 +79,12 @@ def test_validate_invalid_names_problem_and_place(tmp_path: Path,
 
 
 def test_validate_jsonl_json_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    lines = [json.dumps({"tree": VALID}), json.dumps({"tree": "<BehaviorTree/>"}), "{oops",
-             json.dumps({"no": "tree"})]
+    lines = [
+        json.dumps({"tree": VALID}),
+        json.dumps({"tree": "<BehaviorTree/>"}),
+        "{oops",
+        json.dumps({"no": "tree"}),
+    ]
     path = _write(tmp_path, "d.jsonl", "\n".join(lines) + "\n")
     assert main(["validate", path, "--agent", AGENT, "--json"]) == 1
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
@@ -93,21 +100,34 @@ def test_validate_jsonl_json_output(tmp_path: Path, capsys: pytest.CaptureFixtur
     [
         (["validate", "/no/such/file.xml"], "no such file"),
         (["validate", "README.md"], "expected a .xml or .jsonl file"),
-        (["validate", "tests/corpus/valid/one_action.xml", "--agent", "nope"],
-         "package.module:Class"),
-        (["validate", "tests/corpus/valid/one_action.xml", "--agent", AGENT, "--grammar",
-          "missing.json"], "does not exist"),
+        (
+            ["validate", "tests/corpus/valid/one_action.xml", "--agent", "nope"],
+            "package.module:Class",
+        ),
+        (
+            [
+                "validate",
+                "tests/corpus/valid/one_action.xml",
+                "--agent",
+                AGENT,
+                "--grammar",
+                "missing.json",
+            ],
+            "does not exist",
+        ),
     ],
 )
-def test_validate_usage_errors(argv: list[str], message: str,
-                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_validate_usage_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
 
 
-def test_grammar_compile_and_sample_round_trip(tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_grammar_compile_and_sample_round_trip(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "g.gbnf"
     assert main(["grammar", "compile", "--agent", AGENT, "-o", str(out)]) == 0
     assert out.read_text().splitlines()[2].startswith("root ::= ")
@@ -124,10 +144,10 @@ def test_grammar_compile_and_sample_round_trip(tmp_path: Path,
     assert capsys.readouterr().out == sampled
 
 
-def test_grammar_sample_params_and_placeholders(tmp_path: Path,
-                                                capsys: pytest.CaptureFixture[str]) -> None:
-    params = _write(tmp_path, "p.json", json.dumps({"SEQn": {"list_always": 2},
-                                                    "B": {"only": 0}}))
+def test_grammar_sample_params_and_placeholders(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    params = _write(tmp_path, "p.json", json.dumps({"SEQn": {"list_always": 2}, "B": {"only": 0}}))
     assert main(["grammar", "sample", "-n", "5", "--params", params, "--placeholders"]) == 0
     for line in capsys.readouterr().out.splitlines():
         tree = json.loads(line)["tree"]

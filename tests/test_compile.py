@@ -13,8 +13,10 @@ from minions.primitives import actuator_action, condition
 from tests.conftest import Rover
 
 Accepts = Callable[[str, str], bool]
-GOOD = ("<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
-        "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>")
+GOOD = (
+    "<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
+    "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>"
+)
 
 
 def test_output_is_deterministic() -> None:
@@ -25,8 +27,9 @@ def test_output_is_deterministic() -> None:
 
 def test_gbnf_rule_names_and_quoted_tags() -> None:
     text = compile_grammar(default_grammar(), Rover, format="gbnf").text
-    rules = [line.split(" ::= ")[0] for line in text.splitlines()
-             if line and not line.startswith("#")]
+    rules = [
+        line.split(" ::= ")[0] for line in text.splitlines() if line and not line.startswith("#")
+    ]
     assert rules[0] == "root"
     assert all(re.fullmatch(r"[a-zA-Z][a-zA-Z0-9-]*", name) for name in rules)
     assert len(rules) == len(set(rules))
@@ -34,8 +37,9 @@ def test_gbnf_rule_names_and_quoted_tags() -> None:
     assert re.search(r"^ws ::= \[ \\t\\r\\n\]\{1,\d+\}$", text, re.M)
 
 
-def test_only_the_agents_primitives_are_leaf_texts(gbnf_accepts: Accepts,
-                                                   lark_accepts: Accepts) -> None:
+def test_only_the_agents_primitives_are_leaf_texts(
+    gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
     gbnf = compile_grammar(None, Rover, format="gbnf").text
     lark = compile_grammar(None, Rover, format="lark").text
     assert gbnf_accepts(gbnf, GOOD) and lark_accepts(lark, GOOD)
@@ -57,8 +61,10 @@ def test_leaf_kinds_the_agent_lacks_drop_alternatives(gbnf_accepts: Accepts) -> 
 
     gbnf = compile_grammar(None, NoStates, format="gbnf").text
     assert "StateAction" not in gbnf
-    ok = ("<BehaviorTree><Sequence><Condition>ready</Condition><ActuatorAction>go"
-          "</ActuatorAction></Sequence></BehaviorTree>")
+    ok = (
+        "<BehaviorTree><Sequence><Condition>ready</Condition><ActuatorAction>go"
+        "</ActuatorAction></Sequence></BehaviorTree>"
+    )
     assert gbnf_accepts(gbnf, ok)
 
 
@@ -88,17 +94,21 @@ def test_whitespace_is_bounded(gbnf_accepts: Accepts, lark_accepts: Accepts) -> 
     assert not gbnf_accepts(compiled.text, endless) and not lark_accepts(lark, endless)
 
 
-def test_custom_grammar_with_symbol_names_that_need_escaping(gbnf_accepts: Accepts,
-                                                             lark_accepts: Accepts) -> None:
-    grammar = Grammar.from_dict({
-        "Root_1": [["b", ["SEQ_x"]]],
-        "SEQ_x": [["seq", ["P_n", "aa"]]],
-        "P_n": [["p", "P_n"], []],
-        "b": ["BehaviorTree", ["children_nodes"]],
-        "seq": ["Sequence", ["children_nodes"]],
-        "p": ["Condition"],
-        "aa": ["ActuatorAction"],
-    }, name="custom")
+def test_custom_grammar_with_symbol_names_that_need_escaping(
+    gbnf_accepts: Accepts, lark_accepts: Accepts
+) -> None:
+    grammar = Grammar.from_dict(
+        {
+            "Root_1": [["b", ["SEQ_x"]]],
+            "SEQ_x": [["seq", ["P_n", "aa"]]],
+            "P_n": [["p", "P_n"], []],
+            "b": ["BehaviorTree", ["children_nodes"]],
+            "seq": ["Sequence", ["children_nodes"]],
+            "p": ["Condition"],
+            "aa": ["ActuatorAction"],
+        },
+        name="custom",
+    )
     gbnf = compile_grammar(grammar, Rover, format="gbnf").text
     lark = compile_grammar(grammar, Rover, format="lark").text
     assert gbnf_accepts(gbnf, GOOD) and lark_accepts(lark, GOOD)
@@ -113,4 +123,5 @@ def test_checked_in_grammars_match_the_compiler(fmt: str) -> None:
     shipped = grammars.path(f"default.{fmt}").read_text(encoding="utf-8")
     assert shipped == compile_grammar(default_grammar(), RobotAgent, format=fmt).text, (
         f"grammars/default.{fmt} is stale: run `minions grammar compile --format {fmt} "
-        f"-o grammars/default.{fmt}`")
+        f"-o grammars/default.{fmt}`"
+    )

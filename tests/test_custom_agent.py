@@ -59,8 +59,9 @@ GRAMMAR = {
 }
 
 
-def test_drone_end_to_end(gbnf_accepts: Callable[[str, str], bool],
-                          lark_accepts: Callable[[str, str], bool]) -> None:
+def test_drone_end_to_end(
+    gbnf_accepts: Callable[[str, str], bool], lark_accepts: Callable[[str, str], bool]
+) -> None:
     grammar = Grammar.from_dict(GRAMMAR, name="drone")
     prims = primitives_of(Drone)
     assert prims.names() == ["parcel_waiting", "windy", "grab", "fly_home", "hover"]
@@ -89,9 +90,13 @@ def test_drone_end_to_end(gbnf_accepts: Callable[[str, str], bool],
 def test_drone_tree_the_paper_grammar_rejects() -> None:
     # a Selector whose last child is a StateAction is fine for both; a bare Sequence root is
     # legal in the paper's grammar but not in the drone's
-    text = ("<BehaviorTree><Sequence><Condition>windy</Condition>"
-            "<StateAction>hover</StateAction></Sequence></BehaviorTree>")
+    text = (
+        "<BehaviorTree><Sequence><Condition>windy</Condition>"
+        "<StateAction>hover</StateAction></Sequence></BehaviorTree>"
+    )
     assert Validator(None, Drone).validate(text).valid
     report = Validator(Grammar.from_dict(GRAMMAR), Drone).validate(text)
-    assert report.codes() == ["unexpected-node", "missing-node"] or \
-        report.codes() == ["missing-node", "unexpected-node"]
+    assert report.codes() == ["unexpected-node", "missing-node"] or report.codes() == [
+        "missing-node",
+        "unexpected-node",
+    ]

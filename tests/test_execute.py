@@ -8,14 +8,15 @@ from minions.execute import TreeRunner, tick
 from minions.grammar import Grammar
 from minions.tree import parse_xml
 from minions.validate import validate
-
 from tests.conftest import Rover
 
-TREE = ("<BehaviorTree><Selector>"
-        "<Sequence><Condition>sees_rock</Condition><ActuatorAction>drill</ActuatorAction></Sequence>"
-        "<Sequence><Condition>battery_low</Condition><StateAction>go_dock</StateAction></Sequence>"
-        "<StateAction>wander</StateAction>"
-        "</Selector></BehaviorTree>")
+TREE = (
+    "<BehaviorTree><Selector>"
+    "<Sequence><Condition>sees_rock</Condition><ActuatorAction>drill</ActuatorAction></Sequence>"
+    "<Sequence><Condition>battery_low</Condition><StateAction>go_dock</StateAction></Sequence>"
+    "<StateAction>wander</StateAction>"
+    "</Selector></BehaviorTree>"
+)
 
 
 @pytest.mark.parametrize(
@@ -26,8 +27,9 @@ TREE = ("<BehaviorTree><Selector>"
         ({"battery_low": True}, ["sees_rock", "battery_low", "go_dock"], True),
     ],
 )
-def test_selector_and_sequence_short_circuit(flags: dict[str, bool], log: list[str],
-                                             result: bool) -> None:
+def test_selector_and_sequence_short_circuit(
+    flags: dict[str, bool], log: list[str], result: bool
+) -> None:
     agent = Rover()
     agent.flags = flags
     assert tick(parse_xml(TREE), agent) is result
@@ -36,8 +38,10 @@ def test_selector_and_sequence_short_circuit(flags: dict[str, bool], log: list[s
 
 def test_sequence_fails_when_a_condition_fails() -> None:
     agent = Rover()
-    tree = parse_xml("<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
-                     "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>")
+    tree = parse_xml(
+        "<BehaviorTree><Sequence><Condition>sees_rock</Condition>"
+        "<ActuatorAction>drill</ActuatorAction></Sequence></BehaviorTree>"
+    )
     assert TreeRunner(tree, agent).tick() is False
     assert agent.log == ["sees_rock"]
 
@@ -59,18 +63,22 @@ def test_dispatch_only_through_declared_primitives(leaf: str, match: str) -> Non
 
 
 def test_user_registered_inverter_runs_and_validates() -> None:
-    nodes.register_composite("Inverter", lambda children, tick: not tick(children[0]),
-                             max_children=1, connector="not")
+    nodes.register_composite(
+        "Inverter", lambda children, tick: not tick(children[0]), max_children=1, connector="not"
+    )
     try:
-        grammar = Grammar.from_dict({
-            "B": [["b", ["I"]]],
-            "I": [["inv", ["p"]]],
-            "b": ["BehaviorTree", ["children_nodes"]],
-            "inv": ["Inverter", ["children_nodes"]],
-            "p": ["Condition"],
-        })
-        tree = parse_xml("<BehaviorTree><Inverter><Condition>sees_rock</Condition></Inverter>"
-                         "</BehaviorTree>")
+        grammar = Grammar.from_dict(
+            {
+                "B": [["b", ["I"]]],
+                "I": [["inv", ["p"]]],
+                "b": ["BehaviorTree", ["children_nodes"]],
+                "inv": ["Inverter", ["children_nodes"]],
+                "p": ["Condition"],
+            }
+        )
+        tree = parse_xml(
+            "<BehaviorTree><Inverter><Condition>sees_rock</Condition></Inverter></BehaviorTree>"
+        )
         assert validate(tree, grammar=grammar, primitives=Rover).valid
         agent = Rover()
         assert tick(tree, agent) is True

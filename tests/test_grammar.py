@@ -30,8 +30,14 @@ def test_default_is_the_papers_listing() -> None:
 
 def test_grammars_found_from_any_directory(tmp_path: Path) -> None:
     code = "import grammars, minions.grammar as g; print(g.default_grammar().start)"
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                         text=True, check=True, env={**os.environ, "PYTHONPATH": ""})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PYTHONPATH": ""},
+    )
     assert out.stdout.strip() == "B"
 
 
@@ -44,17 +50,29 @@ def test_grammars_found_from_any_directory(tmp_path: Path) -> None:
         ({"B": [["b", ["S"]]], "S": [["p", "S"]], **ROOT}, "rule 'S' can never finish"),
         ({"B": [["b", ["S", "p"]]], "S": [], **ROOT}, "rule 'S' can never finish"),
         ({"B": [["b", ["S"]]], "S": [["S", "p"], ["p"]], **ROOT}, "rule 'S' is left-recursive"),
-        ({"B": [["b", ["S"]]], "S": [["E", "S"], ["p"]], "E": [[]], **ROOT},
-         "rule 'S' is left-recursive"),
-        ({"B": [["b", ["p"]]], "b": ["BehaviorTree", ["children_nodes"]], "p": ["Teleport"]},
-         "terminal 'p' names 'Teleport', which is not a node kind"),
+        (
+            {"B": [["b", ["S"]]], "S": [["E", "S"], ["p"]], "E": [[]], **ROOT},
+            "rule 'S' is left-recursive",
+        ),
+        (
+            {"B": [["b", ["p"]]], "b": ["BehaviorTree", ["children_nodes"]], "p": ["Teleport"]},
+            "terminal 'p' names 'Teleport', which is not a node kind",
+        ),
         ({"B": [["b"]], **ROOT}, "terminal 'b' \\(BehaviorTree\\) needs a children list"),
         ({"B": [["b", ["p", ["p"]]]], **ROOT}, "is a leaf and takes no children list"),
         ({"B": [["b", ["p"]]], "b": ["Selector"], "p": ["Condition"]}, "is a composite kind"),
-        ({"B": [["b", ["p"]]], "b": ["BehaviorTree", ["children_nodes"]],
-          "p": ["Condition", ["children_nodes"]]}, "is a leaf kind"),
-        ({"B": [["b", ["p"]]], "b": ["BehaviorTree", ["kids"]], "p": ["Condition"]},
-         "second element must be"),
+        (
+            {
+                "B": [["b", ["p"]]],
+                "b": ["BehaviorTree", ["children_nodes"]],
+                "p": ["Condition", ["children_nodes"]],
+            },
+            "is a leaf kind",
+        ),
+        (
+            {"B": [["b", ["p"]]], "b": ["BehaviorTree", ["kids"]], "p": ["Condition"]},
+            "second element must be",
+        ),
         ({"B": "b", **ROOT}, "rule 'B' must be a list of options"),
         ({"B": ["b"], **ROOT}, "rule 'B' option 0 must be a list"),
         ({"B": [["b", ["p"]], ["p", "p"]], **ROOT}, "the start rule 'B' must derive exactly one"),
@@ -81,5 +99,5 @@ def test_load_from_json_file_and_errors(tmp_path: Path) -> None:
         load_grammar(str(tmp_path / "missing.json"))
     with pytest.raises(GrammarError, match="cannot load grammar"):
         load_grammar("grammars.paper_listing:nope")
-    with pytest.raises(GrammarError, match=".json file or package.module:attr"):
+    with pytest.raises(GrammarError, match=r"\.json file or package\.module:attr"):
         load_grammar("whatever")

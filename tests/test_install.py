@@ -10,14 +10,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PROBE = ("import grammars, minions.grammar as g, minions.compile as c, sys;"
-         "print(grammars.path().parent);"
-         "print(g.default_grammar().start, sorted(grammars.available()))")
+PROBE = (
+    "import grammars, minions.grammar as g, minions.compile as c, sys;"
+    "print(grammars.path().parent);"
+    "print(g.default_grammar().start, sorted(grammars.available()))"
+)
 
 
 def _run(cwd: Path, env: dict[str, str]) -> list[str]:
-    out = subprocess.run([sys.executable, "-c", PROBE], cwd=cwd, capture_output=True, text=True,
-                         env=env, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE], cwd=cwd, capture_output=True, text=True, env=env, timeout=120
+    )
     assert out.returncode == 0, out.stderr
     return out.stdout.splitlines()
 
@@ -30,9 +33,23 @@ def test_editable_install_from_another_directory(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_plain_install_from_another_directory(tmp_path: Path) -> None:
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                    "--no-build-isolation", "--target", str(target), str(ROOT)],
-                   check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     # the copy under target comes first on the path, so the repo's sources are not used

@@ -13,7 +13,6 @@ from minions.primitives import (
     primitives_of,
     state_action,
 )
-
 from tests.conftest import Rover
 
 
@@ -41,8 +40,9 @@ def test_paper_docstring_multiline_description() -> None:
     assert fields["description"].endswith("and False otherwise.")
 
 
-@pytest.mark.parametrize("doc", [None, "", "Just a method.", "Node Type: Condition",
-                                 "Description: only a description"])
+@pytest.mark.parametrize(
+    "doc", [None, "", "Just a method.", "Node Type: Condition", "Description: only a description"]
+)
 def test_docstrings_that_declare_nothing(doc: str | None) -> None:
     assert parse_docstring(doc) is None
 
@@ -68,7 +68,7 @@ def test_unknown_node_type_is_an_error() -> None:
         @primitive("Teleport")
         def beam(self) -> None: ...
 
-    with pytest.raises(AgentError, match="Bad.beam: node type 'Teleport' is not a leaf"):
+    with pytest.raises(AgentError, match=r"Bad\.beam: node type 'Teleport' is not a leaf"):
         primitives_of(Bad)
 
 
@@ -89,8 +89,10 @@ def test_duplicate_names_are_an_error() -> None:
 def test_load_agent_module_and_file(tmp_path: Path) -> None:
     assert load_agent("tests.conftest:Rover").__name__ == "Rover"
     file = tmp_path / "my_agent.py"
-    file.write_text("from minions.primitives import condition\n"
-                    "class Cat:\n    @condition\n    def hungry(self):\n        return True\n")
+    file.write_text(
+        "from minions.primitives import condition\n"
+        "class Cat:\n    @condition\n    def hungry(self):\n        return True\n"
+    )
     cls = load_agent(f"{file}:Cat")
     assert primitives_of(cls).names() == ["hungry"]
 

@@ -14,8 +14,10 @@ def test_all_is_sorted_and_complete() -> None:
 
 
 def test_import_stays_light() -> None:
-    code = ("import sys, minions, minions.cli; minions.cli.build_parser(); "
-            "heavy = [m for m in ('torch', 'transformers', 'llama_cpp', 'fastapi', 'xgrammar', "
-            "'llguidance') if m in sys.modules]; print(heavy)")
+    code = (
+        "import sys, minions, minions.cli; minions.cli.build_parser(); "
+        "heavy = [m for m in ('torch', 'transformers', 'llama_cpp', 'fastapi', 'xgrammar', "
+        "'llguidance') if m in sys.modules]; print(heavy)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

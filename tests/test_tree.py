@@ -47,8 +47,10 @@ def test_equality_ignores_line_and_hashes() -> None:
 
 
 def test_paths_index_repeated_siblings() -> None:
-    tree = parse_xml("<BehaviorTree><Selector><Sequence><Condition>a</Condition></Sequence>"
-                     "<Sequence><Condition>b</Condition></Sequence></Selector></BehaviorTree>")
+    tree = parse_xml(
+        "<BehaviorTree><Selector><Sequence><Condition>a</Condition></Sequence>"
+        "<Sequence><Condition>b</Condition></Sequence></Selector></BehaviorTree>"
+    )
     paths = [p for p, _ in tree.walk_paths()]
     assert "/BehaviorTree/Selector/Sequence[2]/Condition" in paths
     assert "/BehaviorTree/Selector" in paths
@@ -99,8 +101,10 @@ def secret_file(tmp_path):  # type: ignore[no-untyped-def]
 
 
 def test_external_entity_is_refused_without_leaking(secret_file) -> None:  # type: ignore[no-untyped-def]
-    xxe = (f'<?xml version="1.0"?><!DOCTYPE t [<!ENTITY x SYSTEM "file://{secret_file}">]>'
-           "<BehaviorTree><Condition>&x;</Condition></BehaviorTree>")
+    xxe = (
+        f'<?xml version="1.0"?><!DOCTYPE t [<!ENTITY x SYSTEM "file://{secret_file}">]>'
+        "<BehaviorTree><Condition>&x;</Condition></BehaviorTree>"
+    )
     with pytest.raises(TreeParseError, match="DTD") as info:
         parse_xml(xxe)
     assert SECRET not in str(info.value)

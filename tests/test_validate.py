@@ -19,8 +19,7 @@ def test_valid_corpus(path: Path) -> None:
     assert report.valid, report.summary()
 
 
-@pytest.mark.parametrize("path", sorted((CORPUS / "invalid").glob("*.xml")),
-                         ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", sorted((CORPUS / "invalid").glob("*.xml")), ids=lambda p: p.stem)
 def test_invalid_corpus_gives_the_expected_issues(path: Path) -> None:
     report = validate(path.read_text(), primitives=Rover)
     assert not report.valid
@@ -35,20 +34,36 @@ def test_every_invalid_file_has_an_expectation() -> None:
 
 
 MESSAGES = [
-    ("unknown_primitive", "'sees_gold' is not a primitive of Rover; Condition primitives: "
-                          "sees_rock, battery_low, at_dock"),
+    (
+        "unknown_primitive",
+        "'sees_gold' is not a primitive of Rover; Condition primitives: "
+        "sees_rock, battery_low, at_dock",
+    ),
     ("wrong_node_type", "'drill' is an ActuatorAction, not a Condition"),
     ("empty_leaf", "<Condition> must name a primitive"),
-    ("unknown_tag", "<Parallel> is not a node kind; allowed here: <ActuatorAction>, "
-                    "<Condition>, <StateAction>"),
-    ("selector_in_sequence", "<Selector> is not allowed as the 1st child of <Sequence>; "
-                             "allowed here: <ActuatorAction>, <Condition>, <StateAction>"),
-    ("missing_action", "<Sequence> is incomplete: expected <ActuatorAction>, <Condition>, "
-                       "<StateAction> after <Condition>"),
-    ("two_root_children", "<Sequence> is not allowed as the 2nd child of <BehaviorTree>; "
-                          "allowed here: nothing more"),
-    ("wrong_root", "<Selector> is not allowed as the 1st child of the document root; "
-                   "allowed here: <BehaviorTree>"),
+    (
+        "unknown_tag",
+        "<Parallel> is not a node kind; allowed here: <ActuatorAction>, <Condition>, <StateAction>",
+    ),
+    (
+        "selector_in_sequence",
+        "<Selector> is not allowed as the 1st child of <Sequence>; "
+        "allowed here: <ActuatorAction>, <Condition>, <StateAction>",
+    ),
+    (
+        "missing_action",
+        "<Sequence> is incomplete: expected <ActuatorAction>, <Condition>, "
+        "<StateAction> after <Condition>",
+    ),
+    (
+        "two_root_children",
+        "<Sequence> is not allowed as the 2nd child of <BehaviorTree>; allowed here: nothing more",
+    ),
+    (
+        "wrong_root",
+        "<Selector> is not allowed as the 1st child of the document root; "
+        "allowed here: <BehaviorTree>",
+    ),
     ("attribute", "attribute 'name' is not allowed on <Sequence>"),
     ("stray_text", "text 'do this' is not allowed inside <BehaviorTree>"),
     ("leaf_with_children", "<StateAction> is a leaf and cannot hold child nodes"),
@@ -63,8 +78,7 @@ def test_error_messages(name: str, message: str) -> None:
 
 
 def test_issue_details_found_and_allowed() -> None:
-    report = validate((CORPUS / "invalid" / "unknown_primitive.xml").read_text(),
-                      primitives=Rover)
+    report = validate((CORPUS / "invalid" / "unknown_primitive.xml").read_text(), primitives=Rover)
     (issue,) = report.issues
     assert issue.found == "sees_gold"
     assert issue.allowed == ("sees_rock", "battery_low", "at_dock")
@@ -74,8 +88,10 @@ def test_issue_details_found_and_allowed() -> None:
 
 
 def test_line_numbers_in_pretty_xml() -> None:
-    text = ("<BehaviorTree>\n  <Sequence>\n    <Condition>sees_rock</Condition>\n"
-            "    <ActuatorAction>fly</ActuatorAction>\n  </Sequence>\n</BehaviorTree>")
+    text = (
+        "<BehaviorTree>\n  <Sequence>\n    <Condition>sees_rock</Condition>\n"
+        "    <ActuatorAction>fly</ActuatorAction>\n  </Sequence>\n</BehaviorTree>"
+    )
     (issue,) = validate(text, primitives=Rover).issues
     assert issue.line == 4 and issue.path == "/BehaviorTree/Sequence/ActuatorAction"
 
@@ -91,4 +107,5 @@ def test_raise_for_issues() -> None:
     with pytest.raises(TreeValidationError, match="missing-node"):
         report.raise_for_issues()
     Validator(primitives=Rover).validate(
-        (CORPUS / "valid" / "one_action.xml").read_text()).raise_for_issues()
+        (CORPUS / "valid" / "one_action.xml").read_text()
+    ).raise_for_issues()

@@ -10,15 +10,21 @@ DEFAULT_AGENT = "sim.robot:RobotAgent"
 
 
 def add_agent_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--agent", default=DEFAULT_AGENT, metavar="A",
-                        help="agent class as package.module:Class or file.py:Class "
-                             f"(default: {DEFAULT_AGENT})")
+    parser.add_argument(
+        "--agent",
+        default=DEFAULT_AGENT,
+        metavar="A",
+        help=f"agent class as package.module:Class or file.py:Class (default: {DEFAULT_AGENT})",
+    )
 
 
 def add_grammar_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grammar", default=None, metavar="G",
-                        help="grammar as a JSON file or package.module:attr "
-                             "(default: the paper's grammar)")
+    parser.add_argument(
+        "--grammar",
+        default=None,
+        metavar="G",
+        help="grammar as a JSON file or package.module:attr (default: the paper's grammar)",
+    )
 
 
 def resolve_agent(spec: str) -> type:

@@ -33,8 +33,9 @@ def _best(fn: Callable[[], object], repeat: int) -> float:
     return best
 
 
-def measure(agent: type, grammar_spec: str | None = None, *, trees: int = 2000,
-            repeat: int = 3) -> dict[str, Any]:
+def measure(
+    agent: type, grammar_spec: str | None = None, *, trees: int = 2000, repeat: int = 3
+) -> dict[str, Any]:
     grammar = load_grammar(grammar_spec)
     load_s = _best(lambda: load_grammar(grammar_spec), 20)
     gbnf_s = _best(lambda: compile_grammar(grammar, agent, format="gbnf"), 20)
@@ -72,8 +73,9 @@ def measure(agent: type, grammar_spec: str | None = None, *, trees: int = 2000,
 
 
 def register(sub: Any) -> None:
-    parser = sub.add_parser("grammar", help="grammar compile time, sampled / validated trees/s",
-                            description=__doc__)
+    parser = sub.add_parser(
+        "grammar", help="grammar compile time, sampled / validated trees/s", description=__doc__
+    )
     parser.add_argument("--trees", type=int, default=2000, help="trees to sample and validate")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_agent_arg(parser)
@@ -87,12 +89,18 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(figures, indent=2))
         return 0
     print(f"grammar load        {figures['grammar_load_ms']:8.3f} ms")
-    print(f"compile GBNF        {figures['compile_gbnf_ms']:8.3f} ms  "
-          f"({figures['compile_vs_load']:.1f}x loading the grammar; target < 10 ms)")
+    print(
+        f"compile GBNF        {figures['compile_gbnf_ms']:8.3f} ms  "
+        f"({figures['compile_vs_load']:.1f}x loading the grammar; target < 10 ms)"
+    )
     print(f"compile Lark        {figures['compile_lark_ms']:8.3f} ms")
-    print(f"sampling            {figures['sampled_trees_per_s']:8.0f} trees/s  "
-          f"({figures['sampling_vs_codon_draws']:.1f}x the cost of drawing the codons alone)")
-    print(f"validation          {figures['validated_trees_per_s']:8.0f} trees/s  "
-          f"({figures['validation_vs_lxml_parse']:.1f}x the cost of a bare lxml parse; "
-          "target > 10,000/s)")
+    print(
+        f"sampling            {figures['sampled_trees_per_s']:8.0f} trees/s  "
+        f"({figures['sampling_vs_codon_draws']:.1f}x the cost of drawing the codons alone)"
+    )
+    print(
+        f"validation          {figures['validated_trees_per_s']:8.0f} trees/s  "
+        f"({figures['validation_vs_lxml_parse']:.1f}x the cost of a bare lxml parse; "
+        "target > 10,000/s)"
+    )
     return 0

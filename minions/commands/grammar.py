@@ -26,8 +26,11 @@ def register(sub: Any) -> None:
     samp.add_argument("-n", type=int, default=10, metavar="N", help="number of trees")
     samp.add_argument("--seed", type=int, default=0, metavar="S")
     samp.add_argument("--params", metavar="P.json", help="sampling parameters (JSON)")
-    samp.add_argument("--placeholders", action="store_true",
-                      help="leave leaves as placeholders instead of random primitives")
+    samp.add_argument(
+        "--placeholders",
+        action="store_true",
+        help="leave leaves as placeholders instead of random primitives",
+    )
     samp.add_argument("--pretty", action="store_true", help="pretty XML inside the JSON")
     add_agent_arg(samp)
     add_grammar_arg(samp)
@@ -40,8 +43,9 @@ def register(sub: Any) -> None:
 
 
 def _compile(args: argparse.Namespace) -> int:
-    compiled = compile_grammar(resolve_grammar(args.grammar), resolve_agent(args.agent),
-                               format=args.format)
+    compiled = compile_grammar(
+        resolve_grammar(args.grammar), resolve_agent(args.agent), format=args.format
+    )
     if args.output:
         with open(args.output, "w", encoding="utf-8") as handle:
             handle.write(compiled.text)
@@ -75,4 +79,3 @@ def _check(args: argparse.Namespace) -> int:
     }
     print(json.dumps(info, indent=2))
     return 0
-

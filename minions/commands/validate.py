@@ -17,14 +17,17 @@ from ._common import add_agent_arg, add_grammar_arg, resolve_agent, resolve_gram
 
 def register(sub: Any) -> None:
     parser = sub.add_parser(
-        "validate", help="validate behavior trees (.xml files, or .jsonl with a 'tree' key)",
+        "validate",
+        help="validate behavior trees (.xml files, or .jsonl with a 'tree' key)",
         description="Validate trees against a grammar and an agent's primitives. Exit 0 when "
-                    "all are valid, 1 when any is invalid, 2 on a usage error.")
+        "all are valid, 1 when any is invalid, 2 on a usage error.",
+    )
     parser.add_argument("paths", nargs="+", metavar="PATH", help=".xml or .jsonl file")
     add_agent_arg(parser)
     add_grammar_arg(parser)
-    parser.add_argument("--json", action="store_true",
-                        help="print one JSON object per tree: source, valid, issues")
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object per tree: source, valid, issues"
+    )
     parser.set_defaults(func=run)
 
 
@@ -37,8 +40,11 @@ def _trees(path: Path) -> Iterator[tuple[str, str | None, Issue | None]]:
                 if not raw.strip():
                     continue
                 if len(raw) > DEFAULT_LIMITS.max_bytes:
-                    yield label, None, Issue("input", "line is larger than the size limit",
-                                             "", number)
+                    yield (
+                        label,
+                        None,
+                        Issue("input", "line is larger than the size limit", "", number),
+                    )
                     continue
                 try:
                     obj = json.loads(raw)
@@ -46,8 +52,11 @@ def _trees(path: Path) -> Iterator[tuple[str, str | None, Issue | None]]:
                     yield label, None, Issue("input", f"not JSON: {exc}", "", number)
                     continue
                 if not isinstance(obj, dict) or not isinstance(obj.get("tree"), str):
-                    yield label, None, Issue("input", "expected an object with a string 'tree'",
-                                             "", number)
+                    yield (
+                        label,
+                        None,
+                        Issue("input", "expected an object with a string 'tree'", "", number),
+                    )
                     continue
                 yield label, obj["tree"], None
     else:
