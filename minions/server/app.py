@@ -1,0 +1,543 @@
+"""The HTTP app: ``create_app(generator_or_settings)`` builds a FastAPI app with no globals.
+
+=============================  ==============================================================
+``GET  /health``               200 once the model is loaded, 503 while it loads (or failed)
+``GET  /v1/models``            the served model (OpenAI shape)
+``POST /v1/trees``             a task → a behavior tree valid for the agent, and its costs
+``POST /v1/chat/completions``  OpenAI-compatible; the last user message is the task and each
+                               choice's content is a tree (``n``, ``stream`` with SSE)
+``POST /v1/simulate``          a tree → the simulator's metrics (bounded steps and agents)
+``POST /v1/validate``          a tree → the validation report
+=============================  ==============================================================
+
+Given a :class:`TreeGenerator` the app serves it at once; given :class:`ServerSettings` alone
+it loads the model in a background thread at startup. Generation goes through the
+:class:`ModelWorker` (a bounded queue, batching where the backend batches); simulation through a
+small thread pool with a timeout; validation in FastAPI's thread pool. Each app holds its state
+on ``app.state.minions``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import threading
+import time
+import uuid
+from collections.abc import AsyncIterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import asynccontextmanager
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Literal
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, StreamingResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from ..backends.base import SamplingParams
+from ..errors import MinionsError, TreeParseError
+from ..generate import Generation, TreeGenerator
+from ..primitives import load_agent
+from ..validate import ValidationReport, Validator
+from .schemas import (
+    ChatChoice,
+    ChatChoiceMessage,
+    ChatRequest,
+    ChatResponse,
+    ErrorResponse,
+    Health,
+    IssueOut,
+    ModelCard,
+    ModelList,
+    SimulateRequest,
+    SimulateResponse,
+    TreeRequest,
+    TreeResponse,
+    Usage,
+    ValidateRequest,
+    ValidateResponse,
+)
+from .security import ApiKeyMiddleware, BodyLimitMiddleware, error_body
+from .settings import ServerSettings
+from .worker import Job, ModelWorker, QueueFull, WorkerStopped
+
+log = logging.getLogger("minions.server")
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": ErrorResponse} for code in (400, 401, 413, 422, 503, 504)
+}
+
+
+class ServerState:
+    """What one app owns: settings, the generator and its worker, the simulation pool."""
+
+    def __init__(
+        self, settings: ServerSettings, generator: TreeGenerator | None, model_id: str | None
+    ) -> None:
+        self.settings = settings
+        self.generator = generator
+        self.worker: ModelWorker | None = None
+        self.status: Literal["ok", "loading", "error"] = "loading"
+        self.detail: str | None = None
+        self.model_id = model_id or _model_id(settings, generator)
+        self.created = int(time.time())
+        self.agent = load_agent(settings.agent)
+        self.validator = (
+            generator.validator
+            if generator is not None
+            else Validator(_grammar(settings.grammar), self.agent)
+        )
+        self.sim_pool: ThreadPoolExecutor | None = None
+        self.sim_running = 0
+        self._loader: threading.Thread | None = None
+
+    # ----- lifecycle -----------------------------------------------------------------------
+
+    def open(self) -> None:
+        self.sim_pool = ThreadPoolExecutor(
+            self.settings.simulate_workers, thread_name_prefix="minions-sim"
+        )
+        if self.generator is not None:
+            self._start_worker(self.generator)
+        else:
+            self._loader = threading.Thread(
+                target=self._load, name="minions-model-loader", daemon=True
+            )
+            self._loader.start()
+
+    def _load(self) -> None:
+        from ..backends import load_backend
+
+        s = self.settings
+        try:
+            backend = load_backend(s.backend, s.model, **s.backend_options)
+            generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
+        except Exception as exc:  # reported by /health, never raised into the loop
+            log.exception("loading the model failed")
+            self.status, self.detail = "error", f"loading the model failed: {exc}"
+            return
+        self.generator = generator
+        self.validator = generator.validator
+        self._start_worker(generator)
+
+    def _start_worker(self, generator: TreeGenerator) -> None:
+        s = self.settings
+        worker = ModelWorker(
+            generator, max_batch=s.max_batch, max_queue=s.max_queue, batch_wait_s=s.batch_wait_s
+        )
+        worker.start()
+        self.worker = worker
+        self.status = "ok"
+
+    def close(self) -> None:
+        if self._loader is not None:
+            self._loader.join(timeout=60)
+        if self.worker is not None:
+            self.worker.stop()
+        if self.sim_pool is not None:
+            self.sim_pool.shutdown(wait=False, cancel_futures=True)
+
+    # ----- generation ----------------------------------------------------------------------
+
+    def ready_worker(self) -> ModelWorker:
+        if self.worker is None or self.status != "ok":
+            message = self.detail or "the model is still loading; retry shortly"
+            raise HTTPException(503, message, headers={"Retry-After": "5"})
+        return self.worker
+
+    def params(
+        self,
+        *,
+        temperature: float | None,
+        top_p: float | None,
+        seed: int | None,
+        max_tokens: int | None,
+    ) -> SamplingParams:
+        assert self.generator is not None
+        limit = self.settings.max_tokens_limit
+        if max_tokens is not None and max_tokens > limit:
+            raise HTTPException(
+                422, f"max_tokens: must be at most {limit} (the server's limit), got {max_tokens}"
+            )
+        changes: dict[str, Any] = {}
+        if temperature is not None:
+            changes["temperature"] = temperature
+        if top_p is not None:
+            changes["top_p"] = top_p
+        if max_tokens is not None:
+            changes["max_tokens"] = max_tokens
+        if seed is not None:
+            changes["seed"] = seed
+        return replace(self.generator.params, **changes)
+
+    async def generate(self, job: Job) -> list[Generation]:
+        worker = self.ready_worker()
+        try:
+            future = worker.submit(job)
+        except QueueFull as exc:
+            raise HTTPException(503, str(exc), headers={"Retry-After": "1"}) from None
+        except WorkerStopped as exc:
+            raise HTTPException(503, str(exc)) from None
+        timeout = self.settings.request_timeout_s
+        try:
+            return await asyncio.wait_for(asyncio.wrap_future(future), timeout)
+        except TimeoutError:
+            raise HTTPException(
+                504,
+                f"no tree after {timeout:g} s (the server is busy or "
+                "the tree is long); retry or lower max_tokens",
+            ) from None
+        except WorkerStopped as exc:
+            raise HTTPException(503, str(exc)) from None
+        except MinionsError as exc:
+            status = 422 if isinstance(exc, ValueError) else 500
+            raise HTTPException(status, str(exc)) from None
+
+
+def _grammar(spec: str | None) -> Any:
+    from ..grammar import load_grammar
+
+    return load_grammar(spec)
+
+
+def _model_id(settings: ServerSettings, generator: TreeGenerator | None) -> str:
+    if generator is None:
+        return settings.model
+    return Path(str(generator.backend.model)).stem or str(generator.backend.model)
+
+
+def _state(request: Request) -> ServerState:
+    state: ServerState = request.app.state.minions
+    return state
+
+
+def _issues(report: ValidationReport) -> list[IssueOut]:
+    return [IssueOut(**issue.to_dict()) for issue in report.issues]
+
+
+def _chat_task(request: ChatRequest) -> str:
+    """The task of a chat request: the text of its last user message."""
+    for message in reversed(request.messages):
+        if message.role != "user":
+            continue
+        content = message.content
+        if isinstance(content, list):
+            texts = [str(p.get("text", "")) for p in content if p.get("type") == "text"]
+            content = "\n".join(t for t in texts if t)
+        if content and content.strip():
+            return content.strip()
+        break
+    raise HTTPException(
+        422,
+        "messages: no user message with text; the last user message is the task the tree is for",
+    )
+
+
+def _validation_message(exc: RequestValidationError) -> tuple[int, str]:
+    errors: Sequence[Any] = exc.errors()
+    if any(e.get("type") == "json_invalid" for e in errors):
+        e = next(e for e in errors if e.get("type") == "json_invalid")
+        pos = e.get("loc", ("body", "?"))[-1]
+        reason = (e.get("ctx") or {}).get("error", "invalid JSON")
+        return 400, f"malformed JSON body at character {pos}: {reason}"
+    parts = []
+    for e in errors:
+        loc = [str(x) for x in e.get("loc", ()) if x != "body"]
+        where = ".".join(loc) or "body"
+        parts.append(f"{where}: {e.get('msg', 'invalid')}")
+    return 422, "; ".join(parts)
+
+
+def create_app(
+    source: TreeGenerator | ServerSettings | None = None,
+    *,
+    settings: ServerSettings | None = None,
+    model_id: str | None = None,
+) -> FastAPI:
+    """The minions HTTP app for a loaded generator, or for settings (loads at startup)."""
+    if isinstance(source, ServerSettings):
+        if settings is not None:
+            raise TypeError("pass ServerSettings once: as source or as settings=")
+        settings, generator = source, None
+    else:
+        generator = source
+        settings = settings or ServerSettings()
+    state = ServerState(settings, generator, model_id)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        state.open()
+        try:
+            yield
+        finally:
+            state.close()
+
+    app = FastAPI(
+        title="minions",
+        version="0.1.0",
+        summary="Behavior trees for robot swarms from plain language, valid by construction.",
+        description="Grammar-constrained tree generation (own API and OpenAI-compatible), "
+        'validation and simulation. Errors are `{"error": {"message", ...}}`.',
+        lifespan=lifespan,
+    )
+    app.state.minions = state
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    if settings.api_key:
+        app.add_middleware(ApiKeyMiddleware, api_key=settings.api_key)  # outermost: first
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        status, message = _validation_message(exc)
+        return JSONResponse(error_body(status, message), status_code=status)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return JSONResponse(
+            error_body(exc.status_code, str(exc.detail)),
+            status_code=exc.status_code,
+            headers=exc.headers,
+        )
+
+    @app.exception_handler(Exception)
+    async def _crash(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error")
+        return JSONResponse(
+            error_body(500, f"internal error: {type(exc).__name__}"), status_code=500
+        )
+
+    # ----- health and models ---------------------------------------------------------------
+
+    @app.get("/health", response_model=Health, responses={503: {"model": Health}}, tags=["server"])
+    async def health(request: Request) -> JSONResponse:
+        st = _state(request)
+        worker = st.worker
+        body = Health(
+            status=st.status,
+            model=st.model_id,
+            backend=st.generator.backend.name if st.generator is not None else None,
+            agent=st.settings.agent,
+            env=st.settings.env,
+            batching=worker.batching if worker is not None else None,
+            queued=worker.queued if worker is not None else 0,
+            running=worker.running if worker is not None else 0,
+            detail=st.detail,
+        )
+        return JSONResponse(body.model_dump(), status_code=200 if st.status == "ok" else 503)
+
+    @app.get("/v1/models", response_model=ModelList, tags=["openai"], responses=ERRORS)
+    async def models(request: Request) -> ModelList:
+        st = _state(request)
+        return ModelList(data=[ModelCard(id=st.model_id, created=st.created)])
+
+    # ----- trees ---------------------------------------------------------------------------
+
+    @app.post("/v1/trees", response_model=TreeResponse, tags=["trees"], responses=ERRORS)
+    async def trees(body: TreeRequest, request: Request) -> TreeResponse:
+        st = _state(request)
+        started = time.perf_counter()
+        st.ready_worker()
+        params = st.params(
+            temperature=body.temperature,
+            top_p=body.top_p,
+            seed=body.seed,
+            max_tokens=body.max_tokens,
+        )
+        (gen,) = await st.generate(Job([body.task], params, body.style, body.shots))
+        return TreeResponse(
+            tree=gen.xml,
+            valid=gen.valid,
+            issues=_issues(gen.report),
+            reason=gen.reason,
+            constrained=gen.constrained,
+            finish_reason=gen.finish_reason,
+            tokens=gen.tokens_generated,
+            tokens_forced=gen.tokens_forced,
+            prompt_tokens=gen.prompt_tokens,
+            seconds=round(gen.seconds, 4),
+            wall_seconds=round(time.perf_counter() - started, 4),
+            model=st.model_id,
+        )
+
+    @app.post(
+        "/v1/chat/completions",
+        response_model=ChatResponse,
+        tags=["openai"],
+        responses={**ERRORS, 200: {"content": {"text/event-stream": {}}}},
+    )
+    async def chat(body: ChatRequest, request: Request) -> Any:
+        st = _state(request)
+        st.ready_worker()
+        task = _chat_task(body)
+        if body.n > st.settings.max_n:
+            raise HTTPException(422, f"n: must be at most {st.settings.max_n}, got {body.n}")
+        params = st.params(
+            temperature=body.temperature,
+            top_p=body.top_p,
+            seed=body.seed,
+            max_tokens=body.max_completion_tokens or body.max_tokens,
+        )
+        job = Job([task] * body.n, params)
+        ident = f"chatcmpl-{uuid.uuid4().hex[:24]}"
+        created = int(time.time())
+        if not body.stream:
+            gens = await st.generate(job)
+            return _chat_response(ident, created, st.model_id, gens)
+        # submit before answering, so a full queue is a real 503 and not a broken stream
+        worker = st.ready_worker()
+        try:
+            future = worker.submit(job)
+        except (QueueFull, WorkerStopped) as exc:
+            raise HTTPException(503, str(exc), headers={"Retry-After": "1"}) from None
+        return StreamingResponse(
+            _chat_stream(ident, created, st, body.n, asyncio.wrap_future(future)),
+            media_type="text/event-stream",
+            headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+        )
+
+    # ----- validation and simulation -------------------------------------------------------
+
+    @app.post("/v1/validate", response_model=ValidateResponse, tags=["trees"], responses=ERRORS)
+    def validate(body: ValidateRequest, request: Request) -> ValidateResponse:
+        report = _state(request).validator.validate(body.tree)
+        return ValidateResponse(valid=report.valid, issues=_issues(report))
+
+    @app.post(
+        "/v1/simulate", response_model=SimulateResponse, tags=["simulation"], responses=ERRORS
+    )
+    async def simulate(body: SimulateRequest, request: Request) -> SimulateResponse:
+        st = _state(request)
+        s = st.settings
+        for name, value, limit in (
+            ("steps", body.steps, s.max_steps),
+            ("agents", body.agents, s.max_agents),
+            ("parts", body.parts, s.max_parts),
+        ):
+            if value is not None and value > limit:
+                raise HTTPException(
+                    422, f"{name}: must be at most {limit} (the server's limit), got {value}"
+                )
+        report = await asyncio.to_thread(st.validator.validate, body.tree)
+        if report.tree is None or not report.valid:
+            raise HTTPException(422, "tree: " + "; ".join(str(i) for i in report.issues))
+        options: dict[str, Any] = {
+            k: v
+            for k, v in (("steps", body.steps), ("agents", body.agents), ("parts", body.parts))
+            if v is not None
+        }
+        if st.sim_pool is None or st.sim_running >= 4 * s.simulate_workers:
+            raise HTTPException(
+                503, "too many simulations are running; retry later", headers={"Retry-After": "1"}
+            )
+        tree = report.tree
+        loop = asyncio.get_running_loop()
+        started = time.perf_counter()
+        st.sim_running += 1
+        try:
+            metrics = await asyncio.wait_for(
+                loop.run_in_executor(
+                    st.sim_pool, lambda: _run_simulation(st, tree, body.seed, options)
+                ),
+                s.simulate_timeout_s,
+            )
+        except TimeoutError:
+            raise HTTPException(
+                504,
+                f"the simulation took longer than "
+                f"{s.simulate_timeout_s:g} s; use fewer steps or "
+                "agents",
+            ) from None
+        except (MinionsError, TreeParseError) as exc:
+            status = 422 if isinstance(exc, ValueError) else 500
+            raise HTTPException(status, str(exc)) from None
+        finally:
+            st.sim_running -= 1
+        return SimulateResponse(
+            env=s.env,
+            seed=body.seed,
+            metrics=metrics,
+            seconds=round(time.perf_counter() - started, 4),
+        )
+
+    return app
+
+
+def _run_simulation(
+    state: ServerState, tree: Any, seed: int, options: dict[str, Any]
+) -> dict[str, Any]:
+    import sim
+
+    result: dict[str, Any] = sim.simulate(
+        tree, env=state.settings.env, seed=seed, agent=state.agent, **options
+    )
+    return result
+
+
+def _chat_response(
+    ident: str, created: int, model: str, gens: Sequence[Generation]
+) -> ChatResponse:
+    prompt = gens[0].prompt_tokens if gens else 0
+    completion = sum(g.tokens_generated for g in gens)
+    return ChatResponse(
+        id=ident,
+        created=created,
+        model=model,
+        choices=[
+            ChatChoice(
+                index=i,
+                message=ChatChoiceMessage(content=g.xml),
+                finish_reason=g.finish_reason,
+                valid=g.valid,
+                issues=_issues(g.report),
+            )
+            for i, g in enumerate(gens)
+        ],
+        usage=Usage(
+            prompt_tokens=prompt, completion_tokens=completion, total_tokens=prompt + completion
+        ),
+    )
+
+
+def _sse(data: dict[str, Any] | str) -> bytes:
+    text = data if isinstance(data, str) else json.dumps(data, separators=(",", ":"))
+    return f"data: {text}\n\n".encode()
+
+
+async def _chat_stream(
+    ident: str, created: int, state: ServerState, n: int, future: asyncio.Future[list[Generation]]
+) -> AsyncIterator[bytes]:
+    """Server-sent events in OpenAI's chunk format: the role, the tree line by line, the end.
+
+    The tree is sent once it is complete (the backends do not stream tokens yet)."""
+
+    def chunk(index: int, delta: dict[str, str], finish: str | None = None) -> bytes:
+        return _sse(
+            {
+                "id": ident,
+                "object": "chat.completion.chunk",
+                "created": created,
+                "model": state.model_id,
+                "choices": [{"index": index, "delta": delta, "finish_reason": finish}],
+            }
+        )
+
+    for i in range(n):
+        yield chunk(i, {"role": "assistant", "content": ""})
+    timeout = state.settings.request_timeout_s
+    try:
+        gens = await asyncio.wait_for(future, timeout)
+    except TimeoutError:
+        yield _sse(error_body(504, f"no tree after {timeout:g} s"))
+        yield _sse("[DONE]")
+        return
+    except Exception as exc:
+        yield _sse(error_body(500, f"generation failed: {exc}"))
+        yield _sse("[DONE]")
+        return
+    for i, gen in enumerate(gens):
+        for line in gen.xml.splitlines(keepends=True):
+            yield chunk(i, {"content": line})
+        yield chunk(i, {}, gen.finish_reason)
+    yield _sse("[DONE]")
