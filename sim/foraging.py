@@ -85,6 +85,18 @@ class ForagingEnv(Env):
     def advance(self) -> None:
         self._world().advance()
 
+    def step(self) -> bool:
+        world, tick = self.world, self._tick
+        if world is None or tick is None:
+            return super().step()
+        self._fresh = False
+        world.begin_tick()
+        tick()
+        world.end_tick()
+        world.advance()
+        self.t += 1
+        return self.t >= self.steps
+
     def metrics(self) -> dict[str, Any]:
         from .tasks import annotate
 

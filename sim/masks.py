@@ -17,7 +17,7 @@ BoolArray = npt.NDArray[np.bool_]
 class BitPacker:
     """Packs boolean arrays of length ``n`` into ints and back."""
 
-    __slots__ = ("full", "n", "nbytes")
+    __slots__ = ("_weights", "full", "n", "nbytes")
 
     def __init__(self, n: int) -> None:
         if n < 0:
@@ -25,13 +25,20 @@ class BitPacker:
         self.n = n
         self.nbytes = max(1, (n + 7) // 8)
         self.full = (1 << n) - 1
+        # up to 62 agents a mask fits an int64: one dot product packs a whole row
+        self._weights = (np.int64(1) << np.arange(n, dtype=np.int64)) if n <= 62 else None
 
     def pack(self, arr: BoolArray) -> int:
         """The mask whose bit ``g`` is ``arr[g]``."""
+        if self._weights is not None:
+            return int(self._weights @ arr)
         return int.from_bytes(np.packbits(arr, bitorder="little").tobytes(), "little")
 
     def pack_rows(self, arr: BoolArray) -> list[int]:
         """One mask per row of a ``(k, n)`` boolean array."""
+        if self._weights is not None:
+            rows: list[int] = (arr @ self._weights).tolist()
+            return rows
         packed = np.packbits(arr, axis=1, bitorder="little")
         return [int.from_bytes(row.tobytes(), "little") for row in packed]
 

@@ -52,6 +52,8 @@ for _mode, (_x, _y) in ((Mode.BASE, BASE.centre), (Mode.STORAGE, STORAGE.centre)
                         (Mode.CONSTRUCTION, CONSTRUCTION.centre), (Mode.SOURCE, LIGHT),
                         (Mode.WASTE, WASTE.centre)):
     _TARGET[_mode] = complex(_x, _y)
+_MOVES = np.ones(N_MODES)
+_MOVES[Mode.FREEZE] = 0.0
 _NOISY = np.zeros(N_MODES, dtype=bool)
 _NOISY[[Mode.SOURCE, Mode.WASTE]] = True
 _CENTRE = complex(*INTERIOR.centre)
@@ -81,47 +83,68 @@ class NoiseTables:
 
 
 class Motion:
-    """Turns modes into velocities; keeps the random walk's heading and timer.
+    """Turns modes into velocities; keeps the random walk's heading and when it next turns.
 
     Positions and velocities are complex numbers (x + iy): the pymunk buffers' (x, y) float
-    pairs viewed as complex128, so the whole update is a dozen numpy calls.
+    pairs viewed as complex128. What depends on the modes alone is recomputed only when a mode
+    changed, so a step is about a dozen numpy calls.
     """
 
     def __init__(self, n: int, speed: float, noise: NoiseTables) -> None:
         self.speed = float(speed)
+        self._speeds = _MOVES * self.speed
         self.noise = noise
         self.heading = np.zeros(n, dtype=np.complex128)
-        self.timer = np.zeros(n, dtype=np.int64)
-        self.prev_mode = np.zeros(n, dtype=np.int8)
+        """per robot: its random-walk velocity (heading × speed)"""
+        self.next_turn = np.zeros(n, dtype=np.int64)
+        self.mode = np.zeros(n, dtype=np.int8)
         self.vel = np.zeros((n, 2))
+        self._vel_z = self.vel.view(np.complex128).reshape(-1)
+        self._set_modes(self.mode, 0)
 
-    def velocities(self, mode: IntArray, pos: FloatArray, t: int) -> FloatArray:
-        """The velocity every robot wants at step ``t`` (px/step), shape (R, 2)."""
-        z = pos.view(np.complex128).reshape(-1)
-        d = _TARGET[mode] - z
-        dist = np.abs(d)
-        # seeking: full speed, slowing down onto the target; freeze: the target is the robot
-        v = d * (np.minimum(dist, self.speed) / np.maximum(dist, 1e-12))
-        noisy = _NOISY[mode]
+    def _set_modes(self, mode: IntArray, t: int) -> None:
         walk = mode == Mode.WALK
-        any_noisy = noisy.any()
-        any_walk = walk.any()
-        if any_noisy or any_walk:
+        entered = walk & (self.mode != Mode.WALK)
+        self.next_turn[entered] = t  # a robot that starts walking picks a heading at once
+        self.mode = mode.copy()
+        self._target = _TARGET[mode]
+        self._spd = self._speeds[mode]
+        self._noisy = _NOISY[mode]
+        self._any_noisy = bool(self._noisy.any())
+        self._walk = walk
+        self._any_walk = bool(walk.any())
+        self._next_due = int(self.next_turn[walk].min()) if self._any_walk else 0
+        self._moving = bool(mode.any())
+
+    def velocities(self, mode: IntArray, pos: FloatArray, t: int, *,
+                   changed: bool = True) -> FloatArray:
+        """The velocity every robot wants at step ``t`` (px/step), shape (R, 2).
+
+        ``changed=False`` promises that ``mode`` equals the previous call's.
+        """
+        if changed:
+            self._set_modes(mode, t)
+        if not self._moving:
+            self.vel[:] = 0.0
+            return self.vel
+        z = pos.view(np.complex128).reshape(-1)
+        d = self._target - z
+        # seeking: full speed, slowing down onto the target; freeze: no speed
+        v = d * np.minimum(self._spd / np.maximum(np.abs(d), 1e-12), 1.0)
+        if self._any_noisy or self._any_walk:
             self.noise.ensure(t)
-        if any_noisy:
-            v = np.where(noisy, v * self.noise.turn[t], v)
-        if any_walk:
-            timer = self.timer
-            timer[walk] -= 1
-            new = walk & ((timer <= 0) | (self.prev_mode != Mode.WALK))
-            if new.any():
-                pull = (_CENTRE - z[new]) * WALK_BIAS
+        if self._any_noisy:
+            v *= np.where(self._noisy, self.noise.turn[t], 1.0)
+        if self._any_walk:
+            if t >= self._next_due:
+                due = self._walk & (self.next_turn <= t)
+                zd = z[due]
+                pull = (_CENTRE - zd) * WALK_BIAS
                 pull = pull.real / _HALF[0] + 1j * pull.imag / _HALF[1]
-                h = self.noise.heading[t][new] + pull
-                self.heading[new] = h / np.maximum(np.abs(h), 1e-12)
-                timer[new] = WALK_PERIOD
-            v = np.where(walk, self.heading * self.speed, v)
-        self.prev_mode[:] = mode
-        vel = self.vel
-        vel.view(np.complex128).reshape(-1)[:] = v
-        return vel
+                h = self.noise.heading[t][due] + pull
+                self.heading[due] = h * (self.speed / np.maximum(np.abs(h), 1e-12))
+                self.next_turn[due] = t + WALK_PERIOD
+                self._next_due = int(self.next_turn[self._walk].min())
+            v = np.where(self._walk, self.heading, v)
+        self._vel_z[:] = v
+        return self.vel

@@ -34,6 +34,7 @@ class Physics:
         self.n_robots = n_total // n_sims
         self.radius = radius
         self.spaces: list[pymunk.Space] = []
+        self.bodies: list[pymunk.Body] = []
         self._in = pb.Buffer()
         self._out = pb.Buffer()
         # one extra record for the static body, which batch reads and writes list last
@@ -73,7 +74,14 @@ class Physics:
             shape.friction = 0.0
             shape.elasticity = 0.0
             space.add(body, shape)
+            self.bodies.append(body)
         return space
+
+    def teleport(self, g: int, x: float, y: float) -> None:
+        """Put robot ``g`` at (x, y) at rest (for tests and tools)."""
+        body = self.bodies[g]
+        body.position = (float(x), float(y))
+        body.velocity = (0.0, 0.0)
 
     def step(self, velocities: FloatArray, out: FloatArray) -> None:
         """Move every robot one step at ``velocities`` (px/step); write positions to ``out``."""

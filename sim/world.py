@@ -78,6 +78,17 @@ PLACE_GRID = _place_grid()
 _PLACE_TARGET = {GOOD: AREAS["storage"], SCRAP: AREAS["waste"]}
 
 
+_AREA_FLAT = AREA_GRID.reshape(-1)
+
+
+def _area_flags(pos: FloatArray) -> npt.NDArray[np.uint8]:
+    """The area bits of each robot's pixel (positions clipped into the window)."""
+    cells = pos.astype(np.intp)
+    flat: npt.NDArray[np.uint8] = np.take(_AREA_FLAT, cells[:, 1] * 501 + cells[:, 0],
+                                          mode="clip")
+    return flat
+
+
 def _cells(xy: FloatArray) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
     ix = np.clip(xy[..., 0], 0, 500).astype(np.intp)
     iy = np.clip(xy[..., 1], 0, 500).astype(np.intp)
@@ -146,6 +157,12 @@ class ForagingWorld:
         self.physics.step(np.zeros((R, 2)), self.pos)  # settle spawn overlaps before step 0
 
         self.executor: Literal["vector", "reference"] = "vector"
+        self._mode_changed = True
+        self._any_held = False
+        self._carriers = np.empty(0, dtype=np.intp)
+        self._carried = np.empty(0, dtype=np.int64)
+        self._off_floor = False
+        self._floor = np.ones((B, 1, P), dtype=bool)
         self._hold_masks = (0, 0)
         self._mode_masks = [0] * N_MODES
         self._mode_masks[Mode.FREEZE] = self.packer.full
@@ -201,7 +218,6 @@ class ForagingWorld:
         self._areas: list[int] | None = None
         self._det: tuple[int, int] | None = None
         self._scan: tuple[FloatArray, npt.NDArray[np.bool_]] | None = None
-        self._ref_flags: npt.NDArray[np.uint8] | None = None
         if self.executor == "vector":
             self.v_hold_g, self.v_hold_s = self._hold_masks
             self.v_picked = self.v_claim_g = self.v_claim_s = 0
@@ -232,26 +248,26 @@ class ForagingWorld:
                         mode[self.packer.unpack(m)] = k
                 self.mode = mode
                 self._mode_masks = self.v_modes
+                self._mode_changed = True
         elif self.tpicked.any() or self.tdrop_init.any():
             self._resolve(self.tdrop_init, self.tclaim, self.tdrop_claim)
 
     def set_executor(self, executor: Literal["vector", "reference"]) -> None:
         """Choose how the next ticks run (the state carries over either way)."""
         self.executor = executor
+        self._mode_changed = True
         self._mode_masks = [self.packer.pack(self.mode == k) for k in range(N_MODES)]
         ht = self.held_types()
         self._hold_masks = (self.packer.pack(ht == 1), self.packer.pack(ht == 2))
 
     def advance(self) -> None:
         """Move every robot one step; carried parts move with their robots."""
-        if self.mode.any():
-            vel = self.motion.velocities(self.mode, self.pos, self.t)
+        vel = self.motion.velocities(self.mode, self.pos, self.t, changed=self._mode_changed)
+        self._mode_changed = False
+        if self.motion._moving:
             self.physics.step(vel, self.pos)
-            carrying = self.held >= 0
-            if carrying.any():
-                self.part_pos[self.held[carrying]] = self.pos[carrying]
-        else:
-            self.motion.prev_mode[:] = Mode.FREEZE
+            if self._any_held:
+                self.part_pos[self._carried] = self.pos[self._carriers]
         self.t += 1
 
     def _resolve(self, drop_init: npt.NDArray[np.bool_], claim: npt.NDArray[np.int8],
@@ -263,12 +279,11 @@ class ForagingWorld:
         if claimers.size:
             sims = claimers // N
             idx = sims[:, None] * P + np.arange(P)[None, :]
-            dx = self.pos[claimers, 0][:, None] - self.part_pos[idx, 0]
-            dy = self.pos[claimers, 1][:, None] - self.part_pos[idx, 1]
-            d2 = dx * dx + dy * dy
-            ok = ((d2 <= self.r2) & (self.part_state[idx] == FLOOR)
+            z = self.pos.view(np.complex128)[claimers, 0][:, None]
+            dist = np.abs(z - self.part_pos.view(np.complex128)[idx, 0])
+            ok = ((dist <= self.detection_radius) & (self.part_state[idx] == FLOOR)
                   & (self.part_type[idx] == (claim[claimers] - 1)[:, None]))
-            best = np.where(ok, d2, np.inf).argmin(axis=1)
+            best = np.where(ok, dist, np.inf).argmin(axis=1)
             rows = np.arange(claimers.size)
             valid = ok[rows, best]
             targets = idx[rows, best]
@@ -295,6 +310,11 @@ class ForagingWorld:
             self.held[w[keep]] = got[keep]
         ht = self.held_types()
         self._hold_masks = (self.packer.pack(ht == 1), self.packer.pack(ht == 2))
+        self._any_held = bool(ht.any())
+        self._carriers = np.flatnonzero(self.held >= 0)
+        self._carried = self.held[self._carriers]
+        self._off_floor = bool(self.part_state.any())
+        self._floor = (self.part_state == FLOOR).reshape(self.n_sims, 1, self.P)
 
     def _place(self, parts: npt.NDArray[np.int64], xy: FloatArray) -> None:
         iy, ix = _cells(xy)
@@ -306,26 +326,37 @@ class ForagingWorld:
     # -- sensing shared by both executors -------------------------------------------------
 
     def _scan_all(self) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-        """Squared distances robot → part of its simulation, (B, N, P), and in-range floor parts."""
+        """Distances robot → part of its simulation, (B, N, P), and the in-range floor parts."""
         if self._scan is None:
             B, N, P = self.n_sims, self.agents, self.P
-            px = self.part_pos[:, 0].reshape(B, 1, P)
-            py = self.part_pos[:, 1].reshape(B, 1, P)
-            dx = self.pos[:, 0].reshape(B, N, 1) - px
-            dy = self.pos[:, 1].reshape(B, N, 1) - py
-            d2 = dx * dx + dy * dy
-            inr = (d2 <= self.r2) & (self.part_state == FLOOR).reshape(B, 1, P)
-            self._scan = (d2, inr)
+            z = self.pos.view(np.complex128).reshape(B, N, 1)
+            pz = self.part_pos.view(np.complex128).reshape(B, 1, P)
+            dist = np.abs(z - pz)
+            inr = dist <= self.detection_radius
+            if self._off_floor:
+                inr &= self._floor
+            self._scan = (dist, inr)
         return self._scan
 
     # -- vectorised primitives ------------------------------------------------------------
 
     def _v_areas(self) -> list[int]:
         if self._areas is None:
-            iy, ix = _cells(self.pos)
-            bits = np.unpackbits(AREA_GRID[iy, ix][None, :], axis=0, count=len(AREA_NAMES),
-                                 bitorder="little").view(np.bool_)
-            self._areas = self.packer.pack_rows(bits)
+            flags = _area_flags(self.pos)
+            if self.R <= 64:  # a short Python loop beats five numpy calls
+                masks = [0, 0, 0, 0, 0]
+                bit = 1
+                for f in flags.tolist():
+                    if f:
+                        for k in range(5):
+                            if f >> k & 1:
+                                masks[k] |= bit
+                    bit <<= 1
+                self._areas = masks
+            else:
+                bits = np.unpackbits(flags[None, :], axis=0, count=len(AREA_NAMES),
+                                     bitorder="little").view(np.bool_)
+                self._areas = self.packer.pack_rows(bits)
         return self._areas
 
     def _v_detect(self) -> tuple[int, int]:
@@ -333,17 +364,18 @@ class ForagingWorld:
             if not self.P:
                 self._det = (0, 0)
                 return self._det
-            _d2, inr = self._scan_all()
-            good = (self.part_type[:self.P] == GOOD)
-            det_g = (inr & good).any(axis=2).reshape(-1)
-            det_s = (inr & ~good).any(axis=2).reshape(-1)
-            self._det = (self.packer.pack(det_g), self.packer.pack(det_s))
+            _dist, inr = self._scan_all()
+            B, N, k = self.n_sims, self.agents, self.parts_per_type
+            # parts are laid out good then scrap: one reduction gives both
+            seen = inr.reshape(B, N, 2, k).any(axis=3).reshape(self.R, 2).T
+            good, scrap = self.packer.pack_rows(seen)
+            self._det = (good, scrap)
         return self._det
 
     def _v_nearest_good(self, candidates: int) -> int:
         """Of ``candidates`` (robots with a part in range), those whose nearest part is good."""
-        d2, inr = self._scan_all()
-        best = np.where(inr, d2, np.inf).argmin(axis=2)  # (B, N)
+        dist, inr = self._scan_all()
+        best = np.where(inr, dist, np.inf).argmin(axis=2)  # (B, N)
         near_good = self.part_type[:self.P][best] == GOOD
         return candidates & self.packer.pack(near_good.reshape(-1))
 
@@ -435,25 +467,24 @@ class ForagingWorld:
     # -- reference primitives (one robot) -------------------------------------------------
 
     def ref_in_area(self, g: int, k: int) -> bool:
-        if self._ref_flags is None:
-            iy, ix = _cells(self.pos)
-            self._ref_flags = AREA_GRID[iy, ix]
-        return bool(self._ref_flags[g] >> k & 1)
+        x, y = self.pos[g]
+        cell = min(max(int(y) * 501 + int(x), 0), _AREA_FLAT.size - 1)  # as _area_flags
+        return bool(_AREA_FLAT[cell] >> k & 1)
 
     def ref_holding(self, g: int, kind: int) -> bool:
         return bool(self.th[g] == kind + 1)
 
     def _ref_scan(self, g: int) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
         P = self.P
-        sl = slice((g // self.agents) * P, (g // self.agents + 1) * P)
-        dx = self.pos[g, 0] - self.part_pos[sl, 0]
-        dy = self.pos[g, 1] - self.part_pos[sl, 1]
-        d2 = dx * dx + dy * dy
-        inr = (d2 <= self.r2) & (self.part_state[sl] == FLOOR)
-        return d2, inr, self.part_type[sl]
+        s = g // self.agents
+        sl = slice(s * P, (s + 1) * P)
+        z = self.pos.view(np.complex128)[g, 0]
+        dist = np.abs(z - self.part_pos.view(np.complex128)[sl, 0])
+        inr = (dist <= self.detection_radius) & (self.part_state[sl] == FLOOR)
+        return dist, inr, self.part_type[sl]
 
     def ref_detect(self, g: int, kind: int) -> bool:
-        _d2, inr, types = self._ref_scan(g)
+        _dist, inr, types = self._ref_scan(g)
         found = bool((inr & (types == kind)).any())
         if found:
             self.tlast[g] = kind + 1
@@ -462,7 +493,7 @@ class ForagingWorld:
     def ref_pick(self, g: int) -> bool:
         if self.th[g] or self.tpicked[g]:
             return False
-        d2, inr, types = self._ref_scan(g)
+        dist, inr, types = self._ref_scan(g)
         want = int(self.tlast[g])
         if want:
             if not (inr & (types == want - 1)).any():
@@ -470,7 +501,7 @@ class ForagingWorld:
         else:
             if not inr.any():
                 return False
-            want = int(types[int(np.where(inr, d2, np.inf).argmin())]) + 1
+            want = int(types[int(np.where(inr, dist, np.inf).argmin())]) + 1
         self.th[g] = want
         self.tclaim[g] = want
         self.tpicked[g] = True
@@ -489,8 +520,17 @@ class ForagingWorld:
         return True
 
     def ref_set_mode(self, g: int, mode: int) -> bool:
-        self.mode[g] = mode
+        if self.mode[g] != mode:
+            self.mode[g] = mode
+            self._mode_changed = True
         return True
+
+    def teleport(self, g: int, x: float, y: float) -> None:
+        """Put robot ``g`` at (x, y) (for tests and tools); what it carries goes along."""
+        self.pos[g] = (x, y)
+        self.physics.teleport(g, x, y)
+        if self.held[g] >= 0:
+            self.part_pos[self.held[g]] = (x, y)
 
     # -- reading it out ----------------------------------------------------------------------
 

@@ -1,0 +1,110 @@
+"""Simulator benchmark: robot-steps per second, alone, batched, and as the swarm grows.
+
+Figures (the maintain tree of :mod:`sim.trees`, Foraging-v0 defaults: 10 robots, 20 parts):
+
+* ``robot_steps_per_s`` — one simulation of 1,000 steps on one core (best of ``repeat``);
+* ``batched_robot_steps_per_s`` — many simulations at once through :func:`sim.evaluate`
+  (process pool over every core; each task runs a chunk as one batched world);
+* ``scaling`` — one simulation with 10, 100 and 1,000 robots: microseconds per robot-step.
+
+Ratios are against the paper's reference implementation measured on this kind of machine:
+1.9×10^4 robot-steps/s (10 robots, 20 parts, 1,000 steps in 0.53 s, headless).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+from .batch import Recipe, evaluate
+from .env import make
+from .foraging import run_batch
+from .trees import MAINTAIN
+
+REFERENCE_ROBOT_STEPS_PER_S = 1.9e4
+TARGETS = {"robot_steps_per_s": 1.9e5, "batched_robot_steps_per_s": 1.0e6}
+
+
+def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3, seed: int = 0) -> float:
+    """Best wall time (s) of one simulation of the maintain tree."""
+    best = float("inf")
+    for k in range(repeat):
+        env = make("Foraging-v0", agents=agents, steps=steps, seed=seed + k)
+        env.reset(seed=seed + k)
+        start = time.perf_counter()
+        env.run(MAINTAIN)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
+            scaling: tuple[int, ...] = (10, 100, 1000), repeat: int = 3) -> dict[str, Any]:
+    """Run every figure; returns them as a JSON-able dict."""
+    agents = 10
+    one_s = one_sim(agents=agents, steps=steps, repeat=repeat)
+    single = agents * steps / one_s
+
+    chunk = 32
+    start = time.perf_counter()
+    run_batch([(MAINTAIN, s) for s in range(chunk)], {"steps": steps})
+    core_batched = chunk * agents * steps / (time.perf_counter() - start)
+
+    n_workers = workers or os.cpu_count() or 1
+    recipes = [Recipe(MAINTAIN, seed=s, params={"steps": steps}) for s in range(sims)]
+    start = time.perf_counter()
+    results = evaluate(recipes, workers=n_workers, progress=False,
+                       chunk_size=max(1, -(-sims // (2 * n_workers))))
+    wall = time.perf_counter() - start
+    failed = sum(not r.ok for r in results)
+    batched = sims * agents * steps / wall
+
+    rows = []
+    for n in scaling:
+        n_steps = max(50, min(steps, 100_000 // n))
+        secs = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
+        rows.append({"agents": n, "steps": n_steps, "seconds": secs,
+                     "us_per_robot_step": secs / (n * n_steps) * 1e6,
+                     "robot_steps_per_s": n * n_steps / secs})
+    base = rows[0]["us_per_robot_step"] if rows else 1.0
+    for row in rows:
+        row["cost_vs_10_robots"] = row["us_per_robot_step"] / base
+
+    return {
+        "tree": "maintain (sim.trees.MAINTAIN)",
+        "steps": steps,
+        "one_simulation_s": one_s,
+        "robot_steps_per_s": single,
+        "robot_steps_per_s_vs_reference": single / REFERENCE_ROBOT_STEPS_PER_S,
+        "batched_one_core_robot_steps_per_s": core_batched,
+        "batched_robot_steps_per_s": batched,
+        "batched_vs_reference": batched / REFERENCE_ROBOT_STEPS_PER_S,
+        "batched_sims": sims,
+        "batched_workers": n_workers,
+        "batched_failed": failed,
+        "scaling": rows,
+        "reference_robot_steps_per_s": REFERENCE_ROBOT_STEPS_PER_S,
+        "targets": TARGETS,
+    }
+
+
+def report(figures: dict[str, Any]) -> str:
+    """The figures as a few lines of text."""
+    ref = figures["reference_robot_steps_per_s"]
+    lines = [
+        f"one simulation      {figures['robot_steps_per_s']:12,.0f} robot-steps/s  "
+        f"({figures['robot_steps_per_s_vs_reference']:.1f}x the reference's {ref:,.0f}; "
+        f"target 10x)   {figures['one_simulation_s'] * 1e3:.1f} ms per simulation",
+        f"batched, one core   {figures['batched_one_core_robot_steps_per_s']:12,.0f} "
+        f"robot-steps/s  "
+        f"({figures['batched_one_core_robot_steps_per_s'] / ref:.1f}x)",
+        f"batched, {figures['batched_workers']} workers "
+        f"{figures['batched_robot_steps_per_s']:12,.0f} robot-steps/s  "
+        f"({figures['batched_vs_reference']:.1f}x; target 1,000,000/s)"
+        f"   {figures['batched_sims']} simulations",
+    ]
+    for row in figures["scaling"]:
+        lines.append(f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us per "
+                     f"robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
+                     f"{row['robot_steps_per_s']:,.0f} robot-steps/s)")
+    return "\n".join(lines)

@@ -1,0 +1,116 @@
+"""The vectorised executor equals the per-robot reference interpreter, step by step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sim_test_trees import random_tree
+
+from minions import nodes
+from minions.execute import TreeRunner
+from minions.primitives import primitives_of
+from minions.tree import Node, parse_xml
+from sim import make
+from sim.foraging import run_batch
+from sim.robot import RobotAgent
+from sim.trees import TREES
+from sim.vectorized import NotVectorizable, compile_tree, register_vector_rule
+from sim.world import ForagingWorld
+
+PSET = primitives_of(RobotAgent)
+
+
+def lockstep(tree: Node, seed: int, steps: int, **params: object) -> int:
+    """Run the same world twice (vector, reference); compare every step. Returns events seen."""
+    vec = ForagingWorld([np.random.default_rng(seed)], **params)  # type: ignore[arg-type]
+    ref = ForagingWorld([np.random.default_rng(seed)], **params)  # type: ignore[arg-type]
+    vec.set_executor("vector")
+    ref.set_executor("reference")
+    program = compile_tree(tree, PSET, vec.vector_primitives())
+    runners = [TreeRunner(tree, RobotAgent(ref, g)) for g in range(ref.R)]
+    for t in range(steps):
+        vec.begin_tick()
+        got = vec.packer.unpack(program(vec.packer.full))
+        vec.end_tick()
+        ref.begin_tick()
+        want = np.array([r.tick() for r in runners])
+        ref.end_tick()
+        assert np.array_equal(got, want), f"step {t}: tree results differ"
+        for name in ("held", "mode", "part_state", "part_area", "part_picked", "part_pos"):
+            assert np.array_equal(getattr(vec, name), getattr(ref, name)), f"step {t}: {name}"
+        vec.advance()
+        ref.advance()
+        assert np.array_equal(vec.pos, ref.pos), f"step {t}: positions"
+    return int(vec.pickup_events.sum() + vec.drop_events.sum())
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_trees_agree(seed: int) -> None:
+    rng = np.random.default_rng(1000 + seed)
+    events = 0
+    for k in range(5):
+        tree = random_tree(rng)
+        events += lockstep(tree, seed * 10 + k, 120, agents=8, parts=6)
+    assert events >= 0
+
+
+@pytest.mark.parametrize("name", sorted(TREES))
+def test_hand_written_trees_agree(name: str) -> None:
+    lockstep(parse_xml(TREES[name]), 3, 300)
+
+
+def test_crowded_contention_agrees() -> None:
+    """Many robots, few parts, big radius: several robots go for the same part each tick."""
+    rng = np.random.default_rng(7)
+    for k in range(6):
+        tree = random_tree(rng)
+        lockstep(tree, k, 80, agents=25, parts=2, detection_radius=400.0)
+    lockstep(parse_xml(TREES["maintain"]), 1, 200, agents=25, parts=2, detection_radius=400.0)
+
+
+def test_env_executors_give_same_metrics() -> None:
+    rng = np.random.default_rng(5)
+    for k in range(4):
+        tree = random_tree(rng)
+        env = make("Foraging-v0", steps=150, seed=k)
+        vec = env.run(tree, executor="vector")
+        env.reset(seed=k)
+        ref = env.run(tree, executor="reference")
+        assert vec == ref
+
+
+def test_batch_equals_alone() -> None:
+    rng = np.random.default_rng(11)
+    trees = [random_tree(rng) for _ in range(3)] + [parse_xml(TREES["maintain"])]
+    jobs = [(tree, seed) for tree in trees for seed in (0, 1)]
+    batched = run_batch(jobs, {"steps": 200})
+    for (tree, seed), got in zip(jobs, batched, strict=True):
+        alone = make("Foraging-v0", steps=200, seed=seed).run(tree)
+        assert got == alone
+
+
+def test_user_composite_vector_rule_and_fallback() -> None:
+    name = "InverterSimTest"
+    nodes.register_composite(name, lambda children, tick: not tick(children[0]),
+                             min_children=1, max_children=1)
+    try:
+        tree = parse_xml(f"""<BehaviorTree><Selector>
+            <Sequence><{name}><Condition>is_agent_in_base_area</Condition></{name}>
+              <StateAction>state_seek_base_area</StateAction></Sequence>
+            <StateAction>state_random_walk</StateAction></Selector></BehaviorTree>""")
+        env = make("Foraging-v0", steps=100)
+        with pytest.raises(NotVectorizable):
+            env.run(tree, executor="vector")
+        env.reset(seed=0)
+        ref = env.run(tree)  # auto falls back to the reference interpreter
+        assert env.executor == "reference"
+        register_vector_rule(name, lambda children, active: active & ~children[0](active))
+        lockstep(tree, 0, 100)
+        env.reset(seed=0)
+        assert env.run(tree) == ref
+        assert env.executor == "vector"
+    finally:
+        nodes.registry.unregister(name)
+        from sim.vectorized import VECTOR_RULES
+
+        VECTOR_RULES.pop(name, None)
