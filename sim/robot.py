@@ -11,34 +11,15 @@ two agree step by step.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, TypeVar, cast
+from typing import TYPE_CHECKING
 
-from minions import primitives as _primitives
 from minions.errors import ExecutionError
+from minions.primitives import actuator_action, condition, state_action
 
 from .motion import Mode
 
 if TYPE_CHECKING:
     from .world import ForagingWorld
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-# typed fronts for minions.primitives' decorators (which mypy sees as Any)
-def condition(*, description: str, technical: str, spoonfed: str) -> Callable[[F], F]:
-    return cast("Callable[[F], F]", _primitives.condition(
-        description=description, technical=technical, spoonfed=spoonfed))
-
-
-def actuator_action(*, description: str, technical: str, spoonfed: str) -> Callable[[F], F]:
-    return cast("Callable[[F], F]", _primitives.actuator_action(
-        description=description, technical=technical, spoonfed=spoonfed))
-
-
-def state_action(*, description: str, technical: str, spoonfed: str) -> Callable[[F], F]:
-    return cast("Callable[[F], F]", _primitives.state_action(
-        description=description, technical=technical, spoonfed=spoonfed))
 
 _GOOD, _SCRAP = 0, 1
 _BASE, _STORAGE, _CONSTRUCTION, _SOURCE, _WASTE = range(5)
