@@ -122,7 +122,7 @@ def save_gif(source: Env | Sequence[Frame], path: str | Path, *, scale: float = 
 
 
 def animate(tree: TreeLike, path: str | Path, *, env: str = "Foraging-v0", seed: int = 0,
-            frames: int = 100, **params: Any) -> dict[str, Any]:
+            frames: int = 100, executor: str = "auto", **params: Any) -> dict[str, Any]:
     """Simulate ``tree`` and write a picture; returns the metrics.
 
     ``path`` ending in ``.gif`` gives an animation of about ``frames`` frames; ``.png`` the
@@ -135,7 +135,7 @@ def animate(tree: TreeLike, path: str | Path, *, env: str = "Foraging-v0", seed:
     instance = make(env, seed=seed, **params)
     instance.reset(seed=seed)
     every = max(1, instance.steps // max(1, frames)) if suffix == ".gif" else 0
-    metrics = instance.run(tree, record_every=every)
+    metrics = instance.run(tree, record_every=every, executor=executor)  # type: ignore[arg-type]
     if suffix == ".gif":
         save_gif(instance, target)
     else:

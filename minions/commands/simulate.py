@@ -1,0 +1,99 @@
+"""``minions simulate TREE.xml``: run a behavior tree in a simulated environment, print metrics.
+
+Exit status: 0 the run finished; 1 the tree cannot run on the agent (an unknown primitive, a
+primitive of the wrong node type) or the run failed; 2 a usage error, including XML that does
+not parse and a missing file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from ..errors import ConfigError
+
+DEFAULT_ENV = "Foraging-v0"
+
+_SUMMARY = (
+    "good_parts_picked_up", "scrap_parts_picked_up", "good_parts_in_storage",
+    "scrap_parts_in_waste", "parts_dropped_in_base", "parts_dropped_in_storage",
+    "parts_dropped_in_construction", "parts_dropped_in_source", "parts_dropped_in_waste",
+    "total_parts_placed", "parts_carried", "pickup_events", "drop_events", "agents_frozen",
+)
+
+
+def register(sub: Any) -> None:
+    parser = sub.add_parser("simulate", help="run a tree in the simulator and print its metrics",
+                            description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("tree", metavar="TREE.xml", help="the tree's XML file ('-' for stdin)")
+    parser.add_argument("--env", default=DEFAULT_ENV,
+                        help=f"registered environment id (default: {DEFAULT_ENV})")
+    parser.add_argument("--agent", default=None, metavar="A",
+                        help="agent class as package.module:Class or file.py:Class "
+                             "(default: the environment's, sim.robot:RobotAgent)")
+    parser.add_argument("--agents", type=int, default=None, metavar="N", help="robots (10)")
+    parser.add_argument("--parts", type=int, default=None, metavar="N",
+                        help="parts of each type (10, so 20 parts)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N", help="steps (1000)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
+    parser.add_argument("--executor", choices=("auto", "vector", "reference"), default="auto",
+                        help="vectorised or per-robot reference execution (default: auto)")
+    parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    parser.add_argument("--render", metavar="OUT", default=None,
+                        help="also write a picture: out.gif (animation) or out.png (last step)")
+    parser.set_defaults(func=run)
+
+
+def _read(path: str) -> str:
+    if path == "-":
+        return sys.stdin.read()
+    try:
+        with open(path, encoding="utf-8") as handle:
+            return handle.read()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    import sim
+    from sim.env import as_tree
+
+    if args.render and not args.render.lower().endswith((".gif", ".png")):
+        raise ConfigError(f"--render must end in .gif or .png, got {args.render!r}")
+    tree = as_tree(_read(args.tree))
+    params: dict[str, Any] = {}
+    for name in ("agents", "parts", "steps", "agent"):
+        value = getattr(args, name)
+        if value is not None:
+            params[name] = value
+    if args.render:
+        from sim.render import animate
+
+        metrics = animate(tree, args.render, env=args.env, seed=args.seed,
+                          executor=args.executor, **params)
+    else:
+        metrics = sim.simulate(tree, env=args.env, seed=args.seed, executor=args.executor,
+                               **params)
+    if args.json:
+        print(json.dumps(metrics, indent=2, sort_keys=True))
+        return 0
+    print(f"{metrics.get('env', args.env)}  seed {args.seed}  steps {metrics.get('steps', '?')}  "
+          f"agents {metrics.get('n_agents', '?')}  parts {metrics.get('n_parts', '?')}")
+    for key in _SUMMARY:
+        if key in metrics:
+            print(f"  {key:32s} {metrics[key]}")
+    for key, value in metrics.items():
+        if key not in _SUMMARY and isinstance(value, (int, float)) and not isinstance(
+                value, bool) and key not in ("steps", "n_agents", "n_parts", "seed"):
+            print(f"  {key:32s} {value}")
+    success = metrics.get("task_success", {})
+    score = metrics.get("task_score", {})
+    for task in success:
+        mark = "yes" if success[task] else "no"
+        print(f"  task {task:27s} success {mark:3s}  score {score.get(task, 0.0):.3f}")
+    if args.render:
+        print(f"wrote {args.render}")
+    return 0
