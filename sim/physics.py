@@ -26,13 +26,19 @@ _POS = pb.BodyFields.POSITION
 class Physics:
     """``n_sims`` independent spaces of ``n_robots`` circles in the walled arena."""
 
-    def __init__(self, positions: FloatArray, *, n_sims: int, radius: float) -> None:
+    def __init__(self, positions: FloatArray, *, n_sims: int, radius: float,
+                 substeps: int = 2) -> None:
         n_total = positions.shape[0]
         if n_sims <= 0 or n_total % n_sims:
             raise ValueError("positions must hold n_sims equal groups of robots")
         self.n_sims = n_sims
         self.n_robots = n_total // n_sims
         self.radius = radius
+        # chipmunk moves bodies before it resolves contacts, and the world overwrites the
+        # velocities every step: with one substep robots sink ~2 px into each other, with two
+        # under 1 px (the second substep moves with the solver's corrected velocities)
+        self.substeps = max(1, int(substeps))
+        self._dt = 1.0 / self.substeps
         self.spaces: list[pymunk.Space] = []
         self.bodies: list[pymunk.Body] = []
         self._in = pb.Buffer()
@@ -89,10 +95,14 @@ class Physics:
         if self._fast is not None:
             self._vel_all[:, :n] = velocities.reshape(self.n_sims, n, 2)
             step, each, set_fn, get_fn = self._fast
+            dt, k = self._dt, self.substeps
             for space, set_data, get_data in self._handles:
                 set_data.floatArray.num = 0
                 each(space, set_fn, set_data)
-                step(space, 1.0)
+                step(space, dt)
+                if k > 1:
+                    for _ in range(k - 1):
+                        step(space, dt)
                 get_data.floatArray.num = 0
                 each(space, get_fn, get_data)
             out.reshape(self.n_sims, n, 2)[:] = self._pos_all[:, :n]
@@ -105,7 +115,8 @@ class Physics:
             vel[:n] = velocities[lo:lo + n]
             buf_in.set_float_buf(vel.tobytes())
             pb.set_space_bodies(space, _VEL, buf_in)
-            space.step(1.0)
+            for _ in range(self.substeps):
+                space.step(self._dt)
             buf_out.clear()
             pb.get_space_bodies(space, _POS, buf_out)
             out[lo:lo + n] = np.frombuffer(buf_out.float_buf(), dtype=np.float64,

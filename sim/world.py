@@ -154,7 +154,8 @@ class ForagingWorld:
         self.noise = NoiseTables(self.rngs, N)
         self.motion = Motion(R, self.speed, self.noise)
         self.physics = Physics(pos, n_sims=B, radius=self.robot_radius)
-        self.physics.step(np.zeros((R, 2)), self.pos)  # settle spawn overlaps before step 0
+        for _ in range(4):  # settle the spawn's overlaps before step 0
+            self.physics.step(np.zeros((R, 2)), self.pos)
 
         self.executor: Literal["vector", "reference"] = "vector"
         self._mode_changed = True
