@@ -322,6 +322,12 @@ class EnvRegistry(Mapping[str, EnvSpec]):
             raise ConfigError(f"unknown environment {env_id!r}; registered: "
                               f"{', '.join(sorted(self._specs)) or 'none'}") from None
 
+    def __contains__(self, env_id: object) -> bool:
+        return env_id in self._specs
+
+    def get(self, env_id: str, default: Any = None) -> Any:
+        return self._specs.get(env_id, default)
+
     def __iter__(self) -> Iterator[str]:
         return iter(sorted(self._specs))
 

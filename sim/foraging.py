@@ -87,8 +87,11 @@ class ForagingEnv(Env):
 
     def step(self) -> bool:
         world, tick = self.world, self._tick
-        if world is None or tick is None:
-            return super().step()
+        cls = type(self)
+        if world is None or tick is None or not (
+                cls.begin_tick is ForagingEnv.begin_tick and cls.end_tick is ForagingEnv.end_tick
+                and cls.advance is ForagingEnv.advance):
+            return super().step()  # a subclass hooks a stage: go through the methods
         self._fresh = False
         world.begin_tick()
         tick()

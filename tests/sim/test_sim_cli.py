@@ -1,0 +1,77 @@
+"""``minions simulate`` and ``minions bench sim`` end to end through ``main``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from minions.cli import main
+from sim.trees import MAINTAIN
+
+
+@pytest.fixture
+def tree_file(tmp_path: Path) -> Path:
+    path = tmp_path / "maintain.xml"
+    path.write_text(MAINTAIN)
+    return path
+
+
+def test_simulate_json(tree_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", str(tree_file), "--steps", "200", "--agents", "6", "--parts", "4",
+                 "--seed", "3", "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["n_agents"] == 6 and m["n_parts"] == 8 and m["steps"] == 200 and m["seed"] == 3
+    assert set(m["task_success"]) == {"find", "clean", "maintain"}
+
+
+def test_simulate_text_and_render(tree_file: Path, tmp_path: Path,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.gif"
+    assert main(["simulate", str(tree_file), "--steps", "100", "--render", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "good_parts_picked_up" in text and "task maintain" in text and out.stat().st_size
+    assert main(["simulate", str(tree_file), "--steps", "50", "--render",
+                 str(tmp_path / "x.png"), "--executor", "reference"]) == 0
+
+
+@pytest.mark.parametrize(("xml", "code", "message"), [
+    ("<BehaviorTree><Condition>kill</Condition></BehaviorTree>", 1,
+     "RobotAgent has no Condition 'kill'"),
+    ("<BehaviorTree><StateAction>is_agent_in_base_area</StateAction></BehaviorTree>", 1,
+     "is a Condition, not a StateAction"),
+    ("<BehaviorTree><Condition>", 2, "malformed XML"),
+    ("", 2, "empty document"),
+])
+def test_simulate_errors_are_messages(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                      xml: str, code: int, message: str) -> None:
+    path = tmp_path / "t.xml"
+    path.write_text(xml)
+    assert main(["simulate", str(path)]) == code
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and err.startswith("minions simulate:")
+
+
+def test_simulate_usage_errors(tmp_path: Path, tree_file: Path,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", str(tmp_path / "missing.xml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert main(["simulate", str(tree_file), "--render", "x.jpg"]) == 2
+    assert main(["simulate", str(tree_file), "--env", "Nope-v0"]) == 2
+    assert "unknown environment" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--help"], ["bench", "sim", "--help"]])
+def test_help(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0 and "usage" in capsys.readouterr().out
+
+
+def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "sim", "--quick", "--json", "--workers", "2"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["robot_steps_per_s"] > 0 and figures["batched_failed"] == 0
+    assert [row["agents"] for row in figures["scaling"]] == [10, 100]
+    assert figures["reference_robot_steps_per_s"] == 1.9e4
