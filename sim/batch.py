@@ -66,6 +66,9 @@ class Result:
     metrics: dict[str, Any] | None = None
     error: str | None = None
     seconds: float = 0.0
+    """wall time of the item's share of its chunk"""
+    cpu_seconds: float = 0.0
+    """CPU time of the item's share of its chunk (in the process that ran it)"""
 
     @property
     def ok(self) -> bool:
@@ -73,12 +76,13 @@ class Result:
 
 
 _Job = tuple[int, str, int]
-_Out = tuple[int, dict[str, Any] | None, str | None, float]
+_Out = tuple[int, dict[str, Any] | None, str | None, float, float]
 
 
 def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job]) -> list[_Out]:
     """Run one chunk of jobs ``(index, xml, seed)`` of one environment; never raises."""
     start = time.perf_counter()
+    cpu_start = time.process_time()
     try:
         spec = registry[env_id]
         cls = spec.env_class()
@@ -86,15 +90,16 @@ def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job]) -> l
         outcomes = cls.run_many([(xml, seed) for _, xml, seed in jobs], merged)
     except Exception as exc:
         message = f"{type(exc).__name__}: {exc}"
-        return [(index, None, message, 0.0) for index, _, _ in jobs]
+        return [(index, None, message, 0.0, 0.0) for index, _, _ in jobs]
     each = (time.perf_counter() - start) / max(1, len(jobs))
+    each_cpu = (time.process_time() - cpu_start) / max(1, len(jobs))
     out: list[_Out] = []
     for (index, _, _), outcome in zip(jobs, outcomes, strict=True):
         if isinstance(outcome, BaseException):
-            out.append((index, None, f"{type(outcome).__name__}: {outcome}", each))
+            out.append((index, None, f"{type(outcome).__name__}: {outcome}", each, each_cpu))
         else:
             outcome["env"] = env_id
-            out.append((index, outcome, None, each))
+            out.append((index, outcome, None, each, each_cpu))
     return out
 
 
@@ -136,20 +141,29 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
     chunks = list(_chunks(items, size))
     from tqdm import tqdm
 
-    bar = tqdm(total=len(items), disable=not progress, desc="simulate", unit="sim")
+    bars: list[Any] = []
+
+    def progress_bar() -> Any:
+        # made after the pool forked its workers, so no tqdm thread is forked with them
+        if not bars:
+            bars.append(tqdm(total=len(items), disable=not progress, desc="simulate",
+                             unit="sim"))
+        return bars[0]
 
     def collect(outs: list[_Out]) -> None:
-        for index, metrics, error, seconds in outs:
+        for index, metrics, error, seconds, cpu in outs:
             results[index].metrics = metrics
             results[index].error = error
             results[index].seconds = seconds
-        bar.update(len(outs))
+            results[index].cpu_seconds = cpu
+        progress_bar().update(len(outs))
 
     def fail(jobs: list[_Job], exc: BaseException) -> None:
-        collect([(i, None, f"{type(exc).__name__}: {exc}", 0.0) for i, _, _ in jobs])
+        collect([(i, None, f"{type(exc).__name__}: {exc}", 0.0, 0.0) for i, _, _ in jobs])
 
     try:
         if executor == "serial" or (executor == "process" and n_workers == 1):
+            progress_bar()
             for env_id, params, jobs in chunks:
                 collect(run_chunk(env_id, params, jobs))
         elif executor == "process":
@@ -158,17 +172,20 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
                 futures: dict[Future[list[_Out]], list[_Job]] = {
                     pool.submit(run_chunk, env_id, params, jobs): jobs
                     for env_id, params, jobs in chunks}
+                progress_bar()
                 for future in as_completed(futures):
                     try:
                         collect(future.result())
                     except Exception as exc:  # a worker died: its chunk fails, not the rest
                         fail(futures[future], exc)
         elif executor == "ray":
+            progress_bar()
             _evaluate_ray(chunks, collect, fail)
         else:
             raise ConfigError(f"executor must be process, serial or ray, got {executor!r}")
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
     return results
 
 

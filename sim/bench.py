@@ -26,29 +26,32 @@ REFERENCE_ROBOT_STEPS_PER_S = 1.9e4
 TARGETS = {"robot_steps_per_s": 1.9e5, "batched_robot_steps_per_s": 1.0e6}
 
 
-def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3, seed: int = 0) -> float:
-    """Best wall time (s) of one simulation of the maintain tree."""
-    best = float("inf")
+def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3,
+            seed: int = 0) -> tuple[float, float]:
+    """Best wall time and best CPU time (s) of one simulation of the maintain tree."""
+    best = best_cpu = float("inf")
     for k in range(repeat):
         env = make("Foraging-v0", agents=agents, steps=steps, seed=seed + k)
         env.reset(seed=seed + k)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         env.run(MAINTAIN)
         best = min(best, time.perf_counter() - start)
-    return best
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best, best_cpu
 
 
 def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
             scaling: tuple[int, ...] = (10, 100, 1000), repeat: int = 3) -> dict[str, Any]:
     """Run every figure; returns them as a JSON-able dict."""
     agents = 10
-    one_s = one_sim(agents=agents, steps=steps, repeat=repeat)
+    one_s, one_cpu = one_sim(agents=agents, steps=steps, repeat=repeat)
     single = agents * steps / one_s
 
     chunk = 32
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     run_batch([(MAINTAIN, s) for s in range(chunk)], {"steps": steps})
     core_batched = chunk * agents * steps / (time.perf_counter() - start)
+    core_batched_cpu = chunk * agents * steps / (time.process_time() - cpu)
 
     n_workers = workers or os.cpu_count() or 1
     recipes = [Recipe(MAINTAIN, seed=s, params={"steps": steps}) for s in range(sims)]
@@ -58,11 +61,13 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
     wall = time.perf_counter() - start
     failed = sum(not r.ok for r in results)
     batched = sims * agents * steps / wall
+    cpu_total = sum(r.cpu_seconds for r in results)
+    batched_cpu = sims * agents * steps / (cpu_total / n_workers) if cpu_total else 0.0
 
     rows = []
     for n in scaling:
         n_steps = max(50, min(steps, 100_000 // n))
-        secs = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
+        secs, _ = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
         rows.append({"agents": n, "steps": n_steps, "seconds": secs,
                      "us_per_robot_step": secs / (n * n_steps) * 1e6,
                      "robot_steps_per_s": n * n_steps / secs})
@@ -75,9 +80,12 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
         "steps": steps,
         "one_simulation_s": one_s,
         "robot_steps_per_s": single,
+        "robot_steps_per_cpu_s": agents * steps / one_cpu,
         "robot_steps_per_s_vs_reference": single / REFERENCE_ROBOT_STEPS_PER_S,
         "batched_one_core_robot_steps_per_s": core_batched,
+        "batched_one_core_robot_steps_per_cpu_s": core_batched_cpu,
         "batched_robot_steps_per_s": batched,
+        "batched_robot_steps_per_s_cpu_bound": batched_cpu,
         "batched_vs_reference": batched / REFERENCE_ROBOT_STEPS_PER_S,
         "batched_sims": sims,
         "batched_workers": n_workers,
@@ -91,6 +99,7 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
 def report(figures: dict[str, Any]) -> str:
     """The figures as a few lines of text."""
     ref = figures["reference_robot_steps_per_s"]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
     lines = [
         f"one simulation      {figures['robot_steps_per_s']:12,.0f} robot-steps/s  "
         f"({figures['robot_steps_per_s_vs_reference']:.1f}x the reference's {ref:,.0f}; "
@@ -103,6 +112,12 @@ def report(figures: dict[str, Any]) -> str:
         f"({figures['batched_vs_reference']:.1f}x; target 1,000,000/s)"
         f"   {figures['batched_sims']} simulations",
     ]
+    lines.append(f"CPU-time figures (what an idle machine would give): one simulation "
+                 f"{figures['robot_steps_per_cpu_s']:,.0f}/s, batched one core "
+                 f"{figures['batched_one_core_robot_steps_per_cpu_s']:,.0f}/s, batched "
+                 f"{figures['batched_workers']} workers "
+                 f"{figures['batched_robot_steps_per_s_cpu_bound']:,.0f}/s "
+                 f"(load average now {load:.1f})")
     for row in figures["scaling"]:
         lines.append(f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us per "
                      f"robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "

@@ -42,6 +42,13 @@ class BitPacker:
         packed = np.packbits(arr, axis=1, bitorder="little")
         return [int.from_bytes(row.tobytes(), "little") for row in packed]
 
+    def pack_columns(self, arr: BoolArray) -> list[int]:
+        """One mask per column of an ``(n, k)`` boolean array."""
+        if self._weights is not None:
+            cols: list[int] = (self._weights @ arr).tolist()
+            return cols
+        return self.pack_rows(arr.T)
+
     def unpack(self, mask: int) -> BoolArray:
         """The boolean array of ``mask`` (length ``n``)."""
         raw = np.frombuffer(mask.to_bytes(self.nbytes, "little"), dtype=np.uint8)

@@ -73,6 +73,8 @@ def _place_grid() -> npt.NDArray[np.int8]:
     return grid
 
 
+_FAR = 1e9
+"""Sensing position of a part that is not on the floor (no radius reaches it)."""
 AREA_GRID = _area_grid()
 PLACE_GRID = _place_grid()
 _PLACE_TARGET = {GOOD: AREAS["storage"], SCRAP: AREAS["waste"]}
@@ -162,8 +164,8 @@ class ForagingWorld:
         self._any_held = False
         self._carriers = np.empty(0, dtype=np.intp)
         self._carried = np.empty(0, dtype=np.int64)
-        self._off_floor = False
-        self._floor = np.ones((B, 1, P), dtype=bool)
+        self._sense = part_pos.view(np.complex128).reshape(B, 1, P).copy()
+        """where the sensors see each part: its position on the floor, far away otherwise"""
         self._hold_masks = (0, 0)
         self._mode_masks = [0] * N_MODES
         self._mode_masks[Mode.FREEZE] = self.packer.full
@@ -314,8 +316,12 @@ class ForagingWorld:
         self._any_held = bool(ht.any())
         self._carriers = np.flatnonzero(self.held >= 0)
         self._carried = self.held[self._carriers]
-        self._off_floor = bool(self.part_state.any())
-        self._floor = (self.part_state == FLOOR).reshape(self.n_sims, 1, self.P)
+        self._update_sense()
+
+    def _update_sense(self) -> None:
+        far = complex(_FAR, _FAR)
+        z = self.part_pos.view(np.complex128).reshape(-1)
+        self._sense = np.where(self.part_state == FLOOR, z, far).reshape(self.n_sims, 1, self.P)
 
     def _place(self, parts: npt.NDArray[np.int64], xy: FloatArray) -> None:
         iy, ix = _cells(xy)
@@ -329,13 +335,9 @@ class ForagingWorld:
     def _scan_all(self) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         """Distances robot → part of its simulation, (B, N, P), and the in-range floor parts."""
         if self._scan is None:
-            B, N, P = self.n_sims, self.agents, self.P
-            z = self.pos.view(np.complex128).reshape(B, N, 1)
-            pz = self.part_pos.view(np.complex128).reshape(B, 1, P)
-            dist = np.abs(z - pz)
+            z = self.pos.view(np.complex128).reshape(self.n_sims, self.agents, 1)
+            dist = np.abs(z - self._sense)
             inr = dist <= self.detection_radius
-            if self._off_floor:
-                inr &= self._floor
             self._scan = (dist, inr)
         return self._scan
 
@@ -368,8 +370,8 @@ class ForagingWorld:
             _dist, inr = self._scan_all()
             B, N, k = self.n_sims, self.agents, self.parts_per_type
             # parts are laid out good then scrap: one reduction gives both
-            seen = inr.reshape(B, N, 2, k).any(axis=3).reshape(self.R, 2).T
-            good, scrap = self.packer.pack_rows(seen)
+            seen = inr.reshape(B, N, 2, k).any(axis=3).reshape(self.R, 2)
+            good, scrap = self.packer.pack_columns(seen)
             self._det = (good, scrap)
         return self._det
 
@@ -532,6 +534,11 @@ class ForagingWorld:
         self.physics.teleport(g, x, y)
         if self.held[g] >= 0:
             self.part_pos[self.held[g]] = (x, y)
+
+    def move_part(self, p: int, x: float, y: float) -> None:
+        """Put floor part ``p`` at (x, y) (for tests and tools)."""
+        self.part_pos[p] = (x, y)
+        self._update_sense()
 
     # -- reading it out ----------------------------------------------------------------------
 

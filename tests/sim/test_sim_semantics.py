@@ -23,7 +23,8 @@ EXECUTORS = ("vector", "reference")
 
 def world(agents: int = 1, parts: int = 1, **kw: float) -> ForagingWorld:
     w = ForagingWorld([np.random.default_rng(0)], agents=agents, parts=parts, **kw)
-    w.part_pos[:] = (300.0, 180.0)  # parked far from everything unless a test moves them
+    for p in range(w.Q):  # parked far from everything unless a test moves them
+        w.move_part(p, 300.0, 180.0)
     return w
 
 
@@ -54,7 +55,7 @@ def tick(w: ForagingWorld, tree: Node, executor: str, *, advance: bool = False) 
 def test_detection_is_a_true_radius(executor: str, dx: float, dy: float, seen: bool) -> None:
     w = world()
     w.teleport(0, 250.0, 250.0)
-    w.part_pos[GOOD] = (250.0 + dx, 250.0 + dy)
+    w.move_part(GOOD, 250.0 + dx, 250.0 + dy)
     assert tick(w, seq("is_good_part_detected"), executor) == [seen]
     assert tick(w, seq("is_scrap_part_detected"), executor) == [False]
 
@@ -70,8 +71,8 @@ def test_pick_up_takes_the_detected_type(executor: str, leaves: tuple[str, ...],
                                          taken: int) -> None:
     w = world()
     w.teleport(0, 250.0, 250.0)
-    w.part_pos[GOOD] = (280.0, 250.0)   # 30 px
-    w.part_pos[SCRAP] = (255.0, 250.0)  # 5 px, nearer
+    w.move_part(GOOD, 280.0, 250.0)   # 30 px
+    w.move_part(SCRAP, 255.0, 250.0)  # 5 px, nearer
     assert tick(w, seq(*leaves), executor) == [True]
     assert w.held[0] == taken
     assert w.part_state[taken] == CARRIED and w.part_state[1 - taken] == FLOOR
@@ -82,7 +83,8 @@ def test_pick_up_takes_the_detected_type(executor: str, leaves: tuple[str, ...],
 def test_good_branch_never_grabs_scrap(executor: str) -> None:
     w = world(parts=3)
     w.teleport(0, 250.0, 250.0)
-    w.part_pos[3:] = [(251.0, 250.0), (252.0, 250.0), (253.0, 250.0)]  # scrap right here
+    for p, x in zip((3, 4, 5), (251.0, 252.0, 253.0), strict=True):  # scrap right here
+        w.move_part(p, x, 250.0)
     assert tick(w, seq("is_good_part_detected", "pick_up_part"), executor) == [False]
     assert w.held[0] == -1
 
@@ -92,8 +94,8 @@ def test_pick_up_needs_empty_hands_and_a_part_in_range(executor: str) -> None:
     w = world()
     w.teleport(0, 250.0, 250.0)
     assert tick(w, seq("pick_up_part"), executor) == [False]  # nothing in range
-    w.part_pos[GOOD] = (260.0, 250.0)
-    w.part_pos[SCRAP] = (262.0, 250.0)
+    w.move_part(GOOD, 260.0, 250.0)
+    w.move_part(SCRAP, 262.0, 250.0)
     assert tick(w, seq("pick_up_part"), executor) == [True]
     assert tick(w, seq("pick_up_part"), executor) == [False]  # hands full
     assert tick(w, seq("drop_part", "pick_up_part"), executor) == [True]  # swap in one tick
@@ -104,7 +106,7 @@ def test_pick_up_needs_empty_hands_and_a_part_in_range(executor: str) -> None:
 def test_drop_on_the_floor_stays_put_and_can_be_picked_again(executor: str) -> None:
     w = world()
     w.teleport(0, 160.0, 200.0)
-    w.part_pos[GOOD] = (165.0, 200.0)
+    w.move_part(GOOD, 165.0, 200.0)
     tick(w, seq("is_good_part_detected", "pick_up_part"), executor)
     for _ in range(30):  # carry it along
         tick(w, seq("state_seek_base_area"), executor, advance=True)
@@ -130,7 +132,7 @@ def test_drop_in_an_area_places_the_part(executor: str, where: tuple[float, floa
                                          key: str) -> None:
     w = world()
     w.teleport(0, *where)
-    w.part_pos[SCRAP] = (where[0] + 3.0, where[1])
+    w.move_part(SCRAP, where[0] + 3.0, where[1])
     tick(w, seq("is_scrap_part_detected", "pick_up_part", "drop_part"), executor)
     assert w.part_state[SCRAP] == PLACED
     m = w.metrics()
@@ -160,7 +162,7 @@ def test_two_robots_one_part_lowest_index_wins(executor: str) -> None:
     w = world(agents=2)
     w.teleport(0, 240.0, 250.0)
     w.teleport(1, 260.0, 250.0)
-    w.part_pos[GOOD] = (250.0, 250.0)
+    w.move_part(GOOD, 250.0, 250.0)
     both = tick(w, seq("is_good_part_detected", "pick_up_part"), executor)
     assert both == [True, True]  # both sensed it and reached for it in the same tick
     assert w.held.tolist() == [GOOD, -1]
