@@ -549,8 +549,7 @@ class ForagingWorld:
 
     def frame(self, s: int = 0) -> Frame:
         rs, ps = self.sim_slice(s)
-        held = self.held[rs]
-        holding = np.where(held >= 0, self.part_type[np.maximum(held, 0)], -1).astype(np.int8)
+        holding = (self.held_types()[rs] - 1).astype(np.int8)
         return Frame(self.t, self.pos[rs].copy(), holding, self.mode[rs].copy(),
                      self.part_pos[ps].copy(), self.part_type[ps].copy(),
                      self.part_state[ps].copy(), self.robot_radius, self.detection_radius)

@@ -120,6 +120,9 @@ def test_checker_reports_a_broken_env() -> None:
             super().setup()
             self._np_random = np.random.default_rng()  # entropy: not reproducible
 
+        def metrics(self) -> dict[str, Any]:
+            return {**super().metrics(), "x": float(self.x.sum())}
+
     report = check_env(Forgetful, steps=20)
     assert not report.ok and any("same seed" in issue for issue in report.issues)
     with pytest.raises(ConfigError, match="fails conformance"):

@@ -114,3 +114,15 @@ def test_user_composite_vector_rule_and_fallback() -> None:
         from sim.vectorized import VECTOR_RULES
 
         VECTOR_RULES.pop(name, None)
+
+
+def test_large_swarm_and_edge_sizes_agree() -> None:
+    """Over 62 robots masks take the packbits path; no parts and one robot also work."""
+    rng = np.random.default_rng(21)
+    for k in range(3):
+        lockstep(random_tree(rng), k, 60, agents=70, parts=5)
+    lockstep(parse_xml(TREES["maintain"]), 0, 150, agents=70, parts=5)
+    lockstep(parse_xml(TREES["maintain"]), 0, 50, agents=3, parts=0)
+    lockstep(parse_xml(TREES["maintain"]), 0, 50, agents=1, parts=1)
+    m = make("Foraging-v0", agents=1, parts=0, steps=20).run(TREES["maintain"])
+    assert m["n_parts"] == 0 and m["task_score"]["maintain"] == 0.0
