@@ -61,25 +61,41 @@ _HALF = np.array(INTERIOR.size) / 2
 
 
 class NoiseTables:
-    """Per-simulation random numbers by step, shape (steps, R): ``turn[t]`` rotates a heading by
-    a normal angle (``NOISE`` radians), ``heading[t]`` is a uniform random unit vector; both
-    complex. Drawn chunk by chunk from each simulation's own generator."""
+    """Per-simulation random numbers by step, rows of length R: ``turn(t)`` rotates a heading
+    by a normal angle (``NOISE`` radians, as a complex unit), ``uniform(t)`` is in [0, 1).
+
+    Drawn chunk by chunk (:data:`CHUNK` steps), always in the same order, from each
+    simulation's own generator, so a robot's noise depends only on its simulation's seed.
+    """
 
     def __init__(self, rngs: list[np.random.Generator], n_robots: int) -> None:
         self.rngs = rngs
         self.n_robots = n_robots
-        r = len(rngs) * n_robots
-        self.turn = np.empty((0, r), dtype=np.complex128)
-        self.heading = np.empty((0, r), dtype=np.complex128)
+        self._turn: list[npt.NDArray[np.complex128]] = []
+        self._uniform: list[FloatArray] = []
 
-    def ensure(self, t: int) -> None:
-        """Make sure rows up to step ``t`` exist (drawn chunk by chunk, in order)."""
-        while t >= self.turn.shape[0]:
-            n = self.n_robots
-            normal = np.concatenate([rng.standard_normal((CHUNK, n)) for rng in self.rngs], axis=1)
-            uniform = np.concatenate([rng.random((CHUNK, n)) for rng in self.rngs], axis=1)
-            self.turn = np.concatenate([self.turn, np.exp(1j * NOISE * normal)])
-            self.heading = np.concatenate([self.heading, np.exp(2j * np.pi * uniform)])
+    def _draw(self) -> None:
+        n = self.n_robots
+        normal = np.concatenate([rng.standard_normal((CHUNK, n)) for rng in self.rngs], axis=1)
+        uniform = np.concatenate([rng.random((CHUNK, n)) for rng in self.rngs], axis=1)
+        angle = NOISE * normal
+        turn = np.empty(angle.shape, dtype=np.complex128)
+        turn.real = np.cos(angle)
+        turn.imag = np.sin(angle)
+        self._turn.append(turn)
+        self._uniform.append(uniform)
+
+    def turn(self, t: int) -> npt.NDArray[np.complex128]:
+        while t // CHUNK >= len(self._turn):
+            self._draw()
+        row: npt.NDArray[np.complex128] = self._turn[t // CHUNK][t % CHUNK]
+        return row
+
+    def uniform(self, t: int) -> FloatArray:
+        while t // CHUNK >= len(self._uniform):
+            self._draw()
+        row: FloatArray = self._uniform[t // CHUNK][t % CHUNK]
+        return row
 
 
 class Motion:
@@ -131,17 +147,15 @@ class Motion:
         d = self._target - z
         # seeking: full speed, slowing down onto the target; freeze: no speed
         v = d * np.minimum(self._spd / np.maximum(np.abs(d), 1e-12), 1.0)
-        if self._any_noisy or self._any_walk:
-            self.noise.ensure(t)
         if self._any_noisy:
-            v *= np.where(self._noisy, self.noise.turn[t], 1.0)
+            v *= np.where(self._noisy, self.noise.turn(t), 1.0)
         if self._any_walk:
             if t >= self._next_due:
                 due = self._walk & (self.next_turn <= t)
                 zd = z[due]
                 pull = (_CENTRE - zd) * WALK_BIAS
                 pull = pull.real / _HALF[0] + 1j * pull.imag / _HALF[1]
-                h = self.noise.heading[t][due] + pull
+                h = np.exp(2j * np.pi * self.noise.uniform(t)[due]) + pull
                 self.heading[due] = h * (self.speed / np.maximum(np.abs(h), 1e-12))
                 self.next_turn[due] = t + WALK_PERIOD
                 self._next_due = int(self.next_turn[self._walk].min())
