@@ -51,7 +51,7 @@ class Physics:
 
     def _build(self, positions: FloatArray) -> pymunk.Space:
         space = pymunk.Space()
-        space.iterations = 6
+        space.iterations = 4
         if self.n_robots > 64:
             space.use_spatial_hash(4 * self.radius, 4 * self.n_robots)
         static = space.static_body

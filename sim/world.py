@@ -245,11 +245,12 @@ class ForagingWorld:
                 claim += 2 * unpack(self.v_claim_s).astype(np.int8)
                 self._resolve(unpack(self.v_drop_init), claim, unpack(self.v_drop_claim))
             if self.v_modes != self._mode_masks:
-                mode = np.zeros(self.R, dtype=np.int8)
-                for k, m in enumerate(self.v_modes):
-                    if m and k:
-                        mode[self.packer.unpack(m)] = k
-                self.mode = mode
+                # a robot whose mode changed joined exactly one mode: write just those
+                for k, (now, before) in enumerate(zip(self.v_modes, self._mode_masks,
+                                                      strict=True)):
+                    joined = now & ~before
+                    if joined:
+                        self.mode[self.packer.unpack(joined)] = k
                 self._mode_masks = self.v_modes
                 self._mode_changed = True
         elif self.tpicked.any() or self.tdrop_init.any():
