@@ -16,6 +16,7 @@ import math
 import multiprocessing
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -24,7 +25,7 @@ from typing import Any, Literal
 
 from minions.errors import ConfigError, MissingDependency
 
-from .env import registry
+from .env import EnvSpec, registry
 
 ExecutorName = Literal["process", "serial", "ray"]
 
@@ -79,11 +80,18 @@ _Job = tuple[int, str, int]
 _Out = tuple[int, dict[str, Any] | None, str | None, float, float]
 
 
-def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job]) -> list[_Out]:
-    """Run one chunk of jobs ``(index, xml, seed)`` of one environment; never raises."""
+def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job],
+              spec: EnvSpec | None = None) -> list[_Out]:
+    """Run one chunk of jobs ``(index, xml, seed)`` of one environment; never raises.
+
+    ``spec`` registers the environment in a worker that does not know it (a spawned process
+    does not see environments registered at run time).
+    """
     start = time.perf_counter()
     cpu_start = time.process_time()
     try:
+        if spec is not None and env_id not in registry:
+            registry.register(spec)
         spec = registry[env_id]
         cls = spec.env_class()
         merged = {**spec.kwargs, **params}
@@ -118,7 +126,9 @@ def _chunks(recipes: Sequence[Recipe], size: int) -> Iterator[tuple[str, dict[st
 
 
 def _context() -> Any:
-    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    # fork is fast, but forking a process that runs threads (a server, torch) can deadlock
+    single = threading.active_count() == 1
+    method = "fork" if sys.platform.startswith("linux") and single else "spawn"
     return multiprocessing.get_context(method)
 
 
@@ -129,8 +139,9 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
 
     ``workers`` defaults to the CPU count; ``chunk_size`` (simulations per task) defaults to
     an even split into about four tasks per worker, at most 64. ``mp_context`` picks the
-    process start method (default fork on Linux, which keeps environments registered at run
-    time; pass ``multiprocessing.get_context("spawn")`` from a process with threads).
+    process start method: by default fork on Linux when this process runs no other thread
+    (fast), spawn otherwise; either way each task carries its environment's spec, so
+    environments registered at run time work when their class is importable.
     """
     items = [Recipe.coerce(r) for r in recipes]
     results = [Result(recipe) for recipe in items]
@@ -170,7 +181,7 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
             with ProcessPoolExecutor(max_workers=min(n_workers, len(chunks)),
                                      mp_context=mp_context or _context()) as pool:
                 futures: dict[Future[list[_Out]], list[_Job]] = {
-                    pool.submit(run_chunk, env_id, params, jobs): jobs
+                    pool.submit(run_chunk, env_id, params, jobs, registry.get(env_id)): jobs
                     for env_id, params, jobs in chunks}
                 progress_bar()
                 for future in as_completed(futures):
@@ -198,7 +209,8 @@ def _evaluate_ray(chunks: list[tuple[str, dict[str, Any], list[_Job]]], collect:
     if not ray.is_initialized():
         ray.init(ignore_reinit_error=True, log_to_driver=False)
     remote = ray.remote(run_chunk)
-    refs = {remote.remote(env_id, params, jobs): jobs for env_id, params, jobs in chunks}
+    refs = {remote.remote(env_id, params, jobs, registry.get(env_id)): jobs
+            for env_id, params, jobs in chunks}
     pending = list(refs)
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)

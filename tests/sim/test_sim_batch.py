@@ -81,3 +81,15 @@ def test_recipes_from_dicts_and_progress(capsys: pytest.CaptureFixture[str]) -> 
 def test_ray_executor_needs_the_extra() -> None:
     with pytest.raises(MissingDependency, match=r"pip install 'minions\[ray\]'"):
         evaluate([Recipe(FIND)], executor="ray", progress=False)
+
+
+def test_spawned_workers_learn_runtime_envs() -> None:
+    import multiprocessing
+
+    items = [Recipe(FIND, env="CrashySim-v0", seed=s, params={"steps": 30}) for s in (12, 13)]
+    results = evaluate(items, workers=2, progress=False, chunk_size=1,
+                       mp_context=multiprocessing.get_context("spawn"))
+    assert results[0].ok and results[0].metrics == make("CrashySim-v0", steps=30,
+                                                        seed=12).run(FIND) | {
+        "env": "CrashySim-v0"}
+    assert "boom" in (results[1].error or "")
