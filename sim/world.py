@@ -5,7 +5,7 @@ A world holds ``n_sims`` independent simulations of the same configuration (each
 ``g % agents`` of simulation ``g // agents``. One step is
 
 1. :meth:`ForagingWorld.begin_tick`;
-2. every robot ticks its tree, either vectorised (:meth:`vector_primitives`, masks over all
+2. every robot ticks its tree, either vectorised (:mod:`sim.swarm`, masks over all
    robots) or one robot after another through :class:`sim.robot.RobotAgent` views (the reference);
 3. :meth:`end_tick` resolves what the robots did to the parts;
 4. :meth:`advance` moves the robots (modes → velocities → pymunk contacts).
@@ -80,13 +80,13 @@ PLACE_GRID = _place_grid()
 _PLACE_TARGET = {GOOD: AREAS["storage"], SCRAP: AREAS["waste"]}
 
 
-_AREA_FLAT = AREA_GRID.reshape(-1)
+AREA_FLAT = AREA_GRID.reshape(-1)
 
 
-def _area_flags(pos: FloatArray) -> npt.NDArray[np.uint8]:
+def area_flags(pos: FloatArray) -> npt.NDArray[np.uint8]:
     """The area bits of each robot's pixel (positions clipped into the window)."""
     cells = pos.astype(np.intp)
-    flat: npt.NDArray[np.uint8] = np.take(_AREA_FLAT, cells[:, 1] * 501 + cells[:, 0],
+    flat: npt.NDArray[np.uint8] = np.take(AREA_FLAT, cells[:, 1] * 501 + cells[:, 0],
                                           mode="clip")
     return flat
 
@@ -346,7 +346,7 @@ class ForagingWorld:
 
     def _v_areas(self) -> list[int]:
         if self._areas is None:
-            flags = _area_flags(self.pos)
+            flags = area_flags(self.pos)
             if self.R <= 64:  # a short Python loop beats five numpy calls
                 masks = [0, 0, 0, 0, 0]
                 bit = 1
@@ -385,143 +385,15 @@ class ForagingWorld:
 
     def vector_primitives(self) -> dict[str, Program]:
         """The 18 primitives as mask programs over every robot of the batch."""
-        w = self
-        prims: dict[str, Program] = {}
+        from .swarm import vector_primitives
 
-        def area(k: int) -> Program:
-            def in_area(active: int) -> int:
-                return active & w._v_areas()[k]
-            return in_area
+        return vector_primitives(self)
 
-        for k, name in enumerate(AREA_NAMES):
-            prims[f"is_agent_in_{name}_area"] = area(k)
+    # -- the tick state the per-robot reference primitives (sim.robot) use ------------------
 
-        def holding_good(active: int) -> int:
-            return active & w.v_hold_g
-
-        def holding_scrap(active: int) -> int:
-            return active & w.v_hold_s
-
-        def good_detected(active: int) -> int:
-            found = active & w._v_detect()[0]
-            if found:
-                w.v_last_g |= found
-                w.v_last_s &= ~found
-            return found
-
-        def scrap_detected(active: int) -> int:
-            found = active & w._v_detect()[1]
-            if found:
-                w.v_last_s |= found
-                w.v_last_g &= ~found
-            return found
-
-        def pick_up(active: int) -> int:
-            free = active & ~(w.v_hold_g | w.v_hold_s | w.v_picked)
-            if not free:
-                return 0
-            det_g, det_s = w._v_detect()
-            last_g, last_s = w.v_last_g, w.v_last_s
-            take_g = free & last_g & det_g
-            take_s = free & last_s & det_s
-            rest = free & ~(last_g | last_s) & (det_g | det_s)
-            if rest:
-                near = w._v_nearest_good(rest)
-                take_g |= near
-                take_s |= rest & ~near
-            ok = take_g | take_s
-            if ok:
-                w.v_claim_g |= take_g
-                w.v_claim_s |= take_s
-                w.v_hold_g |= take_g
-                w.v_hold_s |= take_s
-                w.v_picked |= ok
-            return ok
-
-        def drop(active: int) -> int:
-            ok = active & (w.v_hold_g | w.v_hold_s)
-            if ok:
-                w.v_drop_claim |= ok & w.v_picked
-                w.v_drop_init |= ok & ~w.v_picked
-                w.v_hold_g &= ~ok
-                w.v_hold_s &= ~ok
-            return ok
-
-        prims["is_agent_holding_good_part"] = holding_good
-        prims["is_agent_holding_scrap_part"] = holding_scrap
-        prims["is_good_part_detected"] = good_detected
-        prims["is_scrap_part_detected"] = scrap_detected
-        prims["pick_up_part"] = pick_up
-        prims["drop_part"] = drop
-
-        def set_mode(mode: int) -> Program:
-            def state(active: int) -> int:
-                modes = w.v_modes
-                keep = ~active
-                for k in range(N_MODES):
-                    modes[k] &= keep
-                modes[mode] |= active
-                return active
-            return state
-
-        for name, mode in STATE_MODES.items():
-            prims[name] = set_mode(mode)
-        return prims
-
-    # -- reference primitives (one robot) -------------------------------------------------
-
-    def ref_in_area(self, g: int, k: int) -> bool:
-        x, y = self.pos[g]
-        cell = min(max(int(y) * 501 + int(x), 0), _AREA_FLAT.size - 1)  # as _area_flags
-        return bool(_AREA_FLAT[cell] >> k & 1)
-
-    def ref_holding(self, g: int, kind: int) -> bool:
-        return bool(self.th[g] == kind + 1)
-
-    def _ref_scan(self, g: int) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
-        P = self.P
-        s = g // self.agents
-        sl = slice(s * P, (s + 1) * P)
-        z = self.pos.view(np.complex128)[g, 0]
-        dist = np.abs(z - self.part_pos.view(np.complex128)[sl, 0])
-        inr = (dist <= self.detection_radius) & (self.part_state[sl] == FLOOR)
-        return dist, inr, self.part_type[sl]
-
-    def ref_detect(self, g: int, kind: int) -> bool:
-        _dist, inr, types = self._ref_scan(g)
-        found = bool((inr & (types == kind)).any())
-        if found:
-            self.tlast[g] = kind + 1
-        return found
-
-    def ref_pick(self, g: int) -> bool:
-        if self.th[g] or self.tpicked[g]:
-            return False
-        dist, inr, types = self._ref_scan(g)
-        want = int(self.tlast[g])
-        if want:
-            if not (inr & (types == want - 1)).any():
-                return False
-        else:
-            if not inr.any():
-                return False
-            want = int(types[int(np.where(inr, dist, np.inf).argmin())]) + 1
-        self.th[g] = want
-        self.tclaim[g] = want
-        self.tpicked[g] = True
+    def ref_mark(self) -> None:
+        """A reference primitive acted on the parts this tick."""
         self._tick_dirty = True
-        return True
-
-    def ref_drop(self, g: int) -> bool:
-        if not self.th[g]:
-            return False
-        if self.tpicked[g]:
-            self.tdrop_claim[g] = True
-        else:
-            self.tdrop_init[g] = True
-        self.th[g] = 0
-        self._tick_dirty = True
-        return True
 
     def ref_set_mode(self, g: int, mode: int) -> bool:
         if self.mode[g] != mode:
@@ -557,59 +429,9 @@ class ForagingWorld:
 
     def metrics(self, s: int = 0) -> dict[str, Any]:
         """The metrics of simulation ``s`` (JSON-able)."""
-        rs, ps = self.sim_slice(s)
-        types = self.part_type[ps]
-        state = self.part_state[ps]
-        area = self.part_area[ps]
-        picked = self.part_picked[ps]
-        out: dict[str, Any] = {
-            "good_parts_picked_up": int((picked & (types == GOOD)).sum()),
-            "scrap_parts_picked_up": int((picked & (types == SCRAP)).sum()),
-        }
-        placed = state == PLACED
-        per_area: dict[str, list[int]] = {}
-        for code, name in enumerate(PLACE_AREAS, start=1):
-            here = placed & (area == code)
-            per_area[name] = [int((here & (types == GOOD)).sum()),
-                              int((here & (types == SCRAP)).sum())]
-        base = [per_area["storage"][0] + per_area["construction"][0],
-                per_area["storage"][1] + per_area["construction"][1]]
-        out["good_parts_in_storage"] = per_area["storage"][0]
-        out["scrap_parts_in_waste"] = per_area["waste"][1]
-        out["parts_dropped_in_base"] = base
-        for name in PLACE_AREAS:
-            out[f"parts_dropped_in_{name}"] = per_area[name]
-        out["total_parts_placed"] = int(placed.sum())
-        out["parts_carried"] = int((state == CARRIED).sum())
-        out["pickup_events"] = int(self.pickup_events[s])
-        out["drop_events"] = int(self.drop_events[s])
-        frozen = int((self.mode[rs] == Mode.FREEZE).sum())
-        out["agents_frozen"] = frozen
-        out["any_agent_frozen"] = frozen > 0
-        for kind, target_name in ((GOOD, "storage"), (SCRAP, "waste")):
-            target = AREAS[target_name]
-            code = PLACE_AREAS.index(target_name) + 1
-            sel = types == kind
-            out[f"{PART_TYPES[kind]}_progress_to_{target_name}"] = _progress(
-                self.part_spawn[ps][sel], self.part_pos[ps][sel], picked[sel],
-                placed[sel] & (area[sel] == code), target)
-        out["n_parts"] = self.P
-        out["n_agents"] = self.agents
-        out["steps"] = self.t
-        return out
+        from .metrics import world_metrics
 
-
-def _progress(spawn: FloatArray, now: FloatArray, picked: npt.NDArray[np.bool_],
-              delivered: npt.NDArray[np.bool_], target: Rect) -> float:
-    """Mean over parts: 1 when delivered, the share of the way carried toward it when picked up."""
-    if spawn.shape[0] == 0:
-        return 0.0
-    c = np.array(target.centre)
-    d0 = np.hypot(*(spawn - c).T)
-    d = np.hypot(*(now - c).T)
-    frac = np.clip((d0 - d) / np.maximum(d0, 1e-9), 0.0, 1.0)
-    score = np.where(delivered, 1.0, np.where(picked, frac, 0.0))
-    return round(float(score.mean()), 6)
+        return world_metrics(self, s)
 
 
 STATE_MODES: dict[str, int] = {
