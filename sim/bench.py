@@ -5,7 +5,11 @@ Figures (the maintain tree of :mod:`sim.trees`, Foraging-v0 defaults: 10 robots,
 * ``robot_steps_per_s`` — one simulation of 1,000 steps on one core (best of ``repeat``);
 * ``batched_robot_steps_per_s`` — many simulations at once through :func:`sim.evaluate`
   (process pool over every core; each task runs a chunk as one batched world);
-* ``scaling`` — one simulation with 10, 100 and 1,000 robots: microseconds per robot-step.
+* ``scaling`` — one simulation with 10, 100 and 1,000 robots: CPU microseconds per robot-step
+  (and wall).
+
+Wall-clock figures suffer when other processes share the cores; the CPU-time figures beside
+them are what an idle machine gives.
 
 Ratios are against the paper's reference implementation measured on this kind of machine:
 1.9×10^4 robot-steps/s (10 robots, 20 parts, 1,000 steps in 0.53 s, headless).
@@ -67,9 +71,10 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
     rows = []
     for n in scaling:
         n_steps = max(50, min(steps, 100_000 // n))
-        secs, _ = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
-        rows.append({"agents": n, "steps": n_steps, "seconds": secs,
-                     "us_per_robot_step": secs / (n * n_steps) * 1e6,
+        secs, cpu = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
+        rows.append({"agents": n, "steps": n_steps, "seconds": secs, "cpu_seconds": cpu,
+                     "us_per_robot_step": cpu / (n * n_steps) * 1e6,
+                     "us_per_robot_step_wall": secs / (n * n_steps) * 1e6,
                      "robot_steps_per_s": n * n_steps / secs})
     base = rows[0]["us_per_robot_step"] if rows else 1.0
     for row in rows:
@@ -119,7 +124,7 @@ def report(figures: dict[str, Any]) -> str:
                  f"{figures['batched_robot_steps_per_s_cpu_bound']:,.0f}/s "
                  f"(load average now {load:.1f})")
     for row in figures["scaling"]:
-        lines.append(f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us per "
-                     f"robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
-                     f"{row['robot_steps_per_s']:,.0f} robot-steps/s)")
+        lines.append(f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us CPU "
+                     f"per robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
+                     f"wall {row['us_per_robot_step_wall']:.2f} us)")
     return "\n".join(lines)
