@@ -125,6 +125,15 @@ def _chunks(recipes: Sequence[Recipe], size: int) -> Iterator[tuple[str, dict[st
                                                   for i in part]
 
 
+def _bar_class() -> Any:
+    from tqdm import tqdm
+
+    class Bar(tqdm):  # type: ignore[misc,type-arg]
+        monitor_interval = 0
+
+    return Bar
+
+
 def _context() -> Any:
     # fork is fast, but forking a process that runs threads (a server, torch) can deadlock
     single = threading.active_count() == 1
@@ -150,15 +159,14 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
     n_workers = max(1, workers or os.cpu_count() or 1)
     size = chunk_size or max(1, min(64, math.ceil(len(items) / (4 * n_workers))))
     chunks = list(_chunks(items, size))
-    from tqdm import tqdm
-
     bars: list[Any] = []
 
     def progress_bar() -> Any:
-        # made after the pool forked its workers, so no tqdm thread is forked with them
+        # made after the pool forked its workers; never starts tqdm's monitor thread (a
+        # thread alive in this process would make later pools spawn instead of fork)
         if not bars:
-            bars.append(tqdm(total=len(items), disable=not progress, desc="simulate",
-                             unit="sim"))
+            bars.append(_bar_class()(total=len(items), disable=not progress, desc="simulate",
+                                     unit="sim"))
         return bars[0]
 
     def collect(outs: list[_Out]) -> None:

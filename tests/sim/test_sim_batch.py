@@ -93,3 +93,12 @@ def test_spawned_workers_learn_runtime_envs() -> None:
                                                         seed=12).run(FIND) | {
         "env": "CrashySim-v0"}
     assert "boom" in (results[1].error or "")
+
+
+def test_no_thread_is_left_behind() -> None:
+    """A thread left in this process would make the next pool spawn instead of fork."""
+    import threading
+
+    before = threading.active_count()
+    evaluate([Recipe(FIND, params={"steps": 10})] * 2, workers=2, progress=True)
+    assert threading.active_count() == before
