@@ -100,21 +100,23 @@ class ServerState:
         self.sim_pool = ThreadPoolExecutor(
             self.settings.simulate_workers, thread_name_prefix="minions-sim"
         )
-        if self.generator is not None:
+        if self.generator is not None and not self.settings.warmup:
             self._start_worker(self.generator)
-        else:
-            self._loader = threading.Thread(
-                target=self._load, name="minions-model-loader", daemon=True
-            )
-            self._loader.start()
+            return
+        self._loader = threading.Thread(target=self._load, name="minions-model-loader", daemon=True)
+        self._loader.start()
 
     def _load(self) -> None:
-        from ..backends import load_backend
-
         s = self.settings
         try:
-            backend = load_backend(s.backend, s.model, **s.backend_options)
-            generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
+            generator = self.generator
+            if generator is None:
+                from ..backends import load_backend
+
+                backend = load_backend(s.backend, s.model, **s.backend_options)
+                generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
+            if s.warmup:
+                generator.generate("warm up", params=replace(generator.params, max_tokens=8))
         except Exception as exc:  # reported by /health, never raised into the loop
             log.exception("loading the model failed")
             self.status, self.detail = "error", f"loading the model failed: {exc}"

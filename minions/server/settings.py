@@ -45,6 +45,9 @@ class ServerSettings:
     max_parts: int = 200
     simulate_timeout_s: float = 60.0
     simulate_workers: int = 2
+    warmup: bool = True
+    """Generate one short tree before ``/health`` says ok: the first request then finds the
+    system prompt evaluated and the grammar compiled."""
     backend_options: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
