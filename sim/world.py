@@ -77,14 +77,11 @@ _FAR = 1e9
 """Sensing position of a part that is not on the floor (no radius reaches it)."""
 AREA_GRID = _area_grid()
 PLACE_GRID = _place_grid()
-_PLACE_TARGET = {GOOD: AREAS["storage"], SCRAP: AREAS["waste"]}
-
-
 AREA_FLAT = AREA_GRID.reshape(-1)
 
 
 def area_flags(pos: FloatArray) -> npt.NDArray[np.uint8]:
-    """The area bits of each robot's pixel (positions clipped into the window)."""
+    """The area bits of each robot's pixel (an index outside the window is clipped to it)."""
     cells = pos.astype(np.intp)
     flat: npt.NDArray[np.uint8] = np.take(AREA_FLAT, cells[:, 1] * 501 + cells[:, 0],
                                           mode="clip")
@@ -130,7 +127,6 @@ class ForagingWorld:
         self.Q = B * P
         self.speed = float(speed)
         self.detection_radius = float(detection_radius)
-        self.r2 = self.detection_radius ** 2
         self.robot_radius = float(robot_radius)
         self.packer = BitPacker(R)
         self.sim_masks = [range_mask(s * N, (s + 1) * N) for s in range(B)]
