@@ -126,3 +126,12 @@ def test_large_swarm_and_edge_sizes_agree() -> None:
     lockstep(parse_xml(TREES["maintain"]), 0, 50, agents=1, parts=1)
     m = make("Foraging-v0", agents=1, parts=0, steps=20).run(TREES["maintain"])
     assert m["n_parts"] == 0 and m["task_score"]["maintain"] == 0.0
+
+
+def test_grammar_sampled_trees_agree() -> None:
+    """Trees from the paper's grammar (the dataset's trees) through both executors."""
+    sampling = pytest.importorskip("minions.sampling")
+    grammar = pytest.importorskip("minions.grammar")
+    sampler = sampling.Sampler(grammar.load_grammar(None), primitives=RobotAgent)
+    for k, sample in enumerate(sampler.sample_many(24, seed=7)):
+        lockstep(sample.tree, k, 100, agents=6, parts=4)
