@@ -1,0 +1,328 @@
+"""llama.cpp backend (llama-cpp-python): GGUF models, the model's chat template, and two
+grammar engines.
+
+* ``engine="llguidance"`` (default): our own decoding loop. llguidance computes the token mask
+  for each sampled token, and the tokens the grammar forces (closing tags, the rest of a
+  primitive's name once its prefix is unique) are appended without sampling and evaluated in
+  the same ``llama_decode`` batch as the token sampled before them.
+* ``engine="gbnf"``: llama.cpp's own GBNF sampler through ``create_completion`` (the baseline;
+  it checks the grammar against the whole vocabulary at every step).
+
+The context is reused between calls: a prompt that shares a prefix with the previous one (the
+system prompt and the shots) only evaluates its new tokens. One call runs at a time (a lock), so
+a server can share one backend between threads.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import BackendError, ConfigError, MissingDependency
+from ._guidance import GuidanceCache, WrapUp, check_gbnf
+from ._sampling import allowed_from_bitmask, pick_token
+from .base import (
+    DEFAULT_PARAMS,
+    Completion,
+    Constraint,
+    Prompt,
+    SamplingParams,
+    check_messages,
+    is_messages,
+)
+
+Engine = Literal["llguidance", "gbnf"]
+ENGINES: tuple[Engine, ...] = ("llguidance", "gbnf")
+
+
+def _import_llama_cpp() -> Any:
+    try:
+        import llama_cpp
+    except ImportError as exc:
+        raise MissingDependency("llama-cpp-python", "llama") from exc
+    return llama_cpp
+
+
+class LlamaCppBackend:
+    """A GGUF model on llama.cpp. ``generate`` takes chat messages or a raw prompt."""
+
+    name = "llama"
+
+    def __init__(
+        self,
+        model_path: str,
+        *,
+        n_ctx: int = 4096,
+        n_threads: int | None = None,
+        n_threads_batch: int | None = None,
+        n_gpu_layers: int = 0,
+        engine: Engine = "llguidance",
+        n_batch: int = 512,
+        verbose: bool = False,
+    ) -> None:
+        if engine not in ENGINES:
+            raise ConfigError(
+                f"unknown llama.cpp grammar engine {engine!r}; valid: {', '.join(ENGINES)}"
+            )
+        llama_cpp = _import_llama_cpp()
+        self._lc = llama_cpp
+        self.model = str(model_path)
+        self.engine: Engine = engine
+        # Half the cores for single tokens *and* for batches: llama.cpp's default gives batches
+        # every core, and when other processes share the machine its spinning thread barrier
+        # makes a batch of two forced tokens 10-20x slower than one sampled token.
+        threads = n_threads or max(1, (os.cpu_count() or 2) // 2)
+        started = time.perf_counter()
+        try:
+            self.llm = llama_cpp.Llama(
+                model_path=self.model,
+                n_ctx=n_ctx,
+                n_batch=n_batch,
+                n_threads=threads,
+                n_threads_batch=n_threads_batch or threads,
+                n_gpu_layers=n_gpu_layers,
+                verbose=verbose,
+                seed=0,
+            )
+        except (ValueError, RuntimeError) as exc:
+            raise BackendError(f"llama.cpp could not load {self.model}: {exc}") from exc
+        self.load_seconds = time.perf_counter() - started
+        self.n_ctx = n_ctx
+        self.n_vocab = int(self.llm.n_vocab())
+        self._vocab = self.llm._model.vocab
+        self._lock = threading.Lock()
+        self._guidance: GuidanceCache | None = None
+        self._formatter = self._chat_formatter()
+
+    # ----- prompts -------------------------------------------------------------------------
+
+    def _special_text(self, token: int) -> str:
+        if token < 0:
+            return ""
+        return bytes(self.llm.detokenize([token], special=True)).decode("utf-8", "replace")
+
+    def _chat_formatter(self) -> Any:
+        template = self.llm.metadata.get("tokenizer.chat_template")
+        if not template:
+            return None
+        from llama_cpp.llama_chat_format import Jinja2ChatFormatter
+
+        return Jinja2ChatFormatter(
+            template=template,
+            eos_token=self._special_text(self.llm.token_eos()),
+            bos_token=self._special_text(self.llm.token_bos()),
+            add_generation_prompt=True,
+        )
+
+    @property
+    def has_chat_template(self) -> bool:
+        return self._formatter is not None
+
+    def render(self, prompt: Prompt) -> str:
+        """The text the model reads: chat messages through the model's own template."""
+        if not is_messages(prompt):
+            return str(prompt)
+        messages = check_messages(prompt)  # type: ignore[arg-type]
+        if self._formatter is None:
+            # a base model without a template: plain turns, the assistant's turn left open
+            parts = [f"{m['content']}\n" for m in messages]
+            return "\n".join(parts) + "\n"
+        return str(self._formatter(messages=messages).prompt)
+
+    def tokenize(self, prompt: Prompt) -> list[int]:
+        text = self.render(prompt)
+        tokens = list(self.llm.tokenize(text.encode("utf-8"), add_bos=True, special=True))
+        bos = self.llm.token_bos()
+        if len(tokens) > 1 and tokens[0] == bos and tokens[1] == bos:
+            tokens = tokens[1:]  # the template wrote the BOS itself
+        return tokens
+
+    # ----- decoding ------------------------------------------------------------------------
+
+    def guidance(self) -> GuidanceCache:
+        if self._guidance is None:
+            from llguidance.llamacpp import lltokenizer_from_vocab
+
+            with warnings.catch_warnings():
+                # llguidance 1.x calls llama_token_get_attr, deprecated in llama-cpp-python 0.3
+                warnings.filterwarnings(
+                    "ignore", "llama_token_get_attr is deprecated", DeprecationWarning
+                )
+                self._guidance = GuidanceCache(lltokenizer_from_vocab(self._vocab))
+        return self._guidance
+
+    def _logits(self) -> np.ndarray[Any, np.dtype[np.float32]]:
+        ptr = self._lc.llama_get_logits_ith(self.llm._ctx.ctx, -1)
+        return np.ctypeslib.as_array(ptr, shape=(self.n_vocab,))
+
+    def _is_end(self, token: int) -> bool:
+        return bool(self._lc.llama_vocab_is_eog(self._vocab, token))
+
+    def _feed_prompt(self, tokens: list[int]) -> None:
+        """Evaluate ``tokens``, reusing the context's longest common prefix."""
+        llm = self.llm
+        cached = list(llm.input_ids[: llm.n_tokens])
+        common = 0
+        for a, b in zip(cached, tokens, strict=False):
+            if a != b:
+                break
+            common += 1
+        common = min(common, len(tokens) - 1)  # re-evaluate at least one token for fresh logits
+        if common > 0 and llm._ctx.kv_cache_seq_rm(-1, common, -1):
+            llm.n_tokens = common
+        else:
+            llm.reset()
+            common = 0
+        llm.eval(tokens[common:])
+
+    def generate(
+        self,
+        prompt: Prompt,
+        *,
+        grammar: Constraint | None = None,
+        params: SamplingParams = DEFAULT_PARAMS,
+    ) -> Completion:
+        tokens = self.tokenize(prompt)
+        if len(tokens) >= self.n_ctx:
+            raise BackendError(
+                f"the prompt has {len(tokens)} tokens; the context holds "
+                f"{self.n_ctx} (pass a larger n_ctx)"
+            )
+        max_tokens = min(params.max_tokens, self.n_ctx - len(tokens))
+        if grammar is not None and self.engine == "gbnf":
+            return self._generate_gbnf(tokens, grammar, params, max_tokens)
+        matcher = self.guidance().matcher(grammar) if grammar is not None else None
+        wrap = (
+            WrapUp(self.guidance().tokenizer, grammar, max_tokens)
+            if grammar is not None and grammar.nesting_tags
+            else None
+        )
+        with self._lock:
+            return self._decode(tokens, matcher, params, max_tokens, wrap)
+
+    def generate_batch(
+        self,
+        prompts: Sequence[Prompt],
+        *,
+        grammar: Constraint | None = None,
+        params: SamplingParams = DEFAULT_PARAMS,
+    ) -> list[Completion]:
+        """One prompt after another (one llama.cpp context); prompt ``i`` uses ``seed + i``."""
+        out = []
+        for i, prompt in enumerate(prompts):
+            seed = None if params.seed is None else params.seed + i
+            out.append(self.generate(prompt, grammar=grammar, params=_with_seed(params, seed)))
+        return out
+
+    def _decode(
+        self,
+        tokens: list[int],
+        matcher: Any,
+        params: SamplingParams,
+        max_tokens: int,
+        wrap: WrapUp | None = None,
+    ) -> Completion:
+        started = time.perf_counter()
+        rng = np.random.default_rng(params.seed)
+        self._feed_prompt(tokens)
+        out: list[int] = []
+        forced = 0
+        finish: Literal["stop", "length"] = "length"
+        while len(out) < max_tokens:
+            logits = self._logits()
+            if matcher is None:
+                token = pick_token(logits, params, rng)
+                if self._is_end(token):
+                    finish = "stop"
+                    break
+                out.append(token)
+                batch = [token]
+            else:
+                allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
+                if wrap is not None and wrap.active(len(out)):
+                    allowed = wrap.filter(allowed)
+                token = pick_token(logits, params, rng, allowed)
+                if not matcher.consume_token(token):
+                    raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+                if matcher.is_stopped():
+                    if not self._is_end(token):
+                        out.append(token)
+                    finish = "stop"
+                    break
+                out.append(token)
+                batch = [token]
+                ff = matcher.compute_ff_tokens()[: max_tokens - len(out)]
+                if ff:
+                    if not matcher.consume_tokens(ff):
+                        raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+                    out.extend(ff)
+                    forced += len(ff)
+                    batch.extend(ff)
+                    if matcher.is_stopped():
+                        finish = "stop"
+                        break
+            if len(out) >= max_tokens:
+                break
+            if wrap is not None:
+                wrap.feed(batch)
+            self.llm.eval(batch)
+        text = bytes(self.llm.detokenize(out)).decode("utf-8", "replace") if out else ""
+        return Completion(
+            text=text,
+            tokens_generated=len(out),
+            tokens_forced=forced,
+            seconds=time.perf_counter() - started,
+            finish_reason=finish,
+            constrained=matcher is not None,
+            prompt_tokens=len(tokens),
+        )
+
+    def _generate_gbnf(
+        self, tokens: list[int], grammar: Constraint, params: SamplingParams, max_tokens: int
+    ) -> Completion:
+        if not grammar.gbnf:
+            raise ConfigError("the gbnf engine needs a GBNF grammar (Constraint.gbnf)")
+        check_gbnf(grammar.gbnf)  # a bad grammar can crash llama.cpp: check it first
+        from llama_cpp.llama_grammar import LlamaGrammar
+
+        with self._lock:
+            started = time.perf_counter()
+            compiled = LlamaGrammar.from_string(grammar.gbnf, verbose=False)
+            result: Any = self.llm.create_completion(
+                prompt=tokens,
+                max_tokens=max_tokens,
+                temperature=params.temperature,
+                top_p=params.top_p,
+                top_k=params.top_k,
+                min_p=0.0,
+                repeat_penalty=1.0,
+                seed=params.seed if params.seed is not None else -1,
+                grammar=compiled,
+            )
+            seconds = time.perf_counter() - started
+        choice = result["choices"][0]
+        n = int(result["usage"]["completion_tokens"])
+        finish: Literal["stop", "length"] = (
+            "length" if choice.get("finish_reason") == "length" else "stop"
+        )
+        return Completion(
+            text=choice["text"],
+            tokens_generated=n,
+            tokens_forced=0,
+            seconds=seconds,
+            finish_reason=finish,
+            constrained=True,
+            prompt_tokens=len(tokens),
+        )
+
+
+def _with_seed(params: SamplingParams, seed: int | None) -> SamplingParams:
+    from dataclasses import replace
+
+    return replace(params, seed=seed)

@@ -1,0 +1,130 @@
+"""Arguments shared by the subcommands that run a model (``generate``, ``run``, ``bench``)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..backends import BACKENDS
+from ..prompts import MAX_SHOTS, STYLES
+from ._common import add_agent_arg, add_grammar_arg
+
+
+def add_model_args(parser: argparse.ArgumentParser) -> None:
+    """--model, --backend and the backend's options."""
+    parser.add_argument(
+        "--model",
+        default="default",
+        metavar="M",
+        help="default (embedded SmolLM2-135M), gemma3-270m, a .gguf file, a "
+        "transformers directory, hf:owner/name (downloads), or the served "
+        "model name for --backend openai (default: default)",
+    )
+    parser.add_argument(
+        "--backend",
+        default="llama",
+        metavar="B",
+        help=f"LLM backend: {', '.join(BACKENDS)} (default: llama)",
+    )
+    parser.add_argument(
+        "--engine",
+        default="llguidance",
+        choices=("llguidance", "gbnf"),
+        help="llama backend's grammar engine (default: llguidance)",
+    )
+    parser.add_argument(
+        "--base-url",
+        default=None,
+        metavar="URL",
+        help="server for --backend openai (default: http://127.0.0.1:8080/v1)",
+    )
+    parser.add_argument(
+        "--device",
+        default=None,
+        metavar="D",
+        help="device for --backend hf: cpu, cuda, auto (default: cuda if available)",
+    )
+
+
+def add_generation_args(parser: argparse.ArgumentParser) -> None:
+    """Prompt and sampling options."""
+    add_agent_arg(parser)
+    add_grammar_arg(parser)
+    parser.add_argument(
+        "--style",
+        default="layman",
+        choices=STYLES,
+        help="phrasing of the shot examples (default: layman)",
+    )
+    parser.add_argument(
+        "--shots",
+        type=int,
+        default=0,
+        choices=range(MAX_SHOTS + 1),
+        metavar="K",
+        help=f"examples in the prompt, 0-{MAX_SHOTS} (default: 0)",
+    )
+    parser.add_argument(
+        "--examples",
+        default=None,
+        metavar="FILE",
+        help="shot examples JSON (default: the shipped examples)",
+    )
+    parser.add_argument(
+        "--prompt-format",
+        default="chat",
+        choices=("chat", "modular"),
+        help="chat messages through the model's template, or the paper's "
+        "modular text (default: chat)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
+    parser.add_argument("--temperature", type=float, default=0.0, help="0 is greedy (default: 0)")
+    parser.add_argument("--top-p", type=float, default=1.0, help="nucleus (default: 1)")
+    parser.add_argument("--top-k", type=int, default=0, help="0 keeps all tokens (default: 0)")
+    parser.add_argument(
+        "--max-tokens", type=int, default=384, help="token budget per tree (default: 384)"
+    )
+    parser.add_argument(
+        "--no-constrain",
+        dest="constrain",
+        action="store_false",
+        help="the paper's baseline: free generation, then extraction and validation",
+    )
+
+
+def backend_from_args(args: argparse.Namespace) -> Any:
+    from ..backends import backend_name, load_backend
+
+    name = backend_name(args.backend)
+    kw: dict[str, Any] = {}
+    if name == "llama":
+        kw["engine"] = args.engine
+    elif name == "hf" and args.device:
+        kw["device"] = args.device
+    elif name == "openai" and args.base_url:
+        kw["base_url"] = args.base_url
+    return load_backend(name, args.model, **kw)
+
+
+def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
+    from ..backends import SamplingParams
+    from ..generate import TreeGenerator
+
+    params = SamplingParams(
+        temperature=args.temperature,
+        top_p=args.top_p,
+        top_k=args.top_k,
+        seed=args.seed,
+        max_tokens=args.max_tokens,
+    )
+    return TreeGenerator(
+        backend,
+        agent=args.agent,
+        grammar=args.grammar,
+        style=args.style,
+        shots=args.shots,
+        constrain=args.constrain,
+        examples=args.examples,
+        prompt_format=args.prompt_format,
+        params=params,
+    )
