@@ -10,10 +10,11 @@ interpreter (:class:`minions.execute.TreeRunner`) does:
 * BehaviorTree: its single child.
 
 A leaf is the agent world's vectorised primitive, ``impl(active) -> succeeded``, which acts on
-the agents in ``active`` only. A user's composite node kind (an Inverter, ...) is vectorised by a
-rule registered with :func:`register_vector_rule`; a tree that uses a kind with no vector rule,
-or a primitive with no vector implementation, raises :class:`NotVectorizable` and environments
-fall back to the reference interpreter.
+the agents in ``active`` only. A user's composite node kind (an Inverter, ...) runs its scalar
+rule once per agent over single-agent masks (exact, since within a tick an agent's actions never
+change what another agent senses), or, faster, a mask rule registered with
+:func:`register_vector_rule`. A tree that uses a primitive with no vectorised form raises
+:class:`NotVectorizable`, and environments fall back to the reference interpreter.
 """
 
 from __future__ import annotations
@@ -110,11 +111,12 @@ def _compile(node: Node, path: str, reg: nodes.NodeRegistry,
             raise NotVectorizable(f"{path}: primitive {name!r} has no vectorised form")
         return impl
     rule = VECTOR_RULES.get(node.kind)
-    if rule is None:
-        raise NotVectorizable(f"{path}: node kind {node.kind!r} has no vector rule")
     children = [_compile(child, child_path, reg, impls)
                 for child_path, child in zip(child_paths(node, path), node.children,
                                              strict=True)]
+    if rule is None:
+        assert kind.rule is not None
+        return _per_agent(kind.rule, node.children, children)
     if len(children) == 1 and rule in (_sequence, _selector):
         return children[0]
     if rule is _sequence:
@@ -123,6 +125,28 @@ def _compile(node: Node, path: str, reg: nodes.NodeRegistry,
         return _make_selector(children)
     kids = tuple(children)
     return lambda active: rule(kids, active) & active
+
+
+def _per_agent(rule: nodes.CompositeRule, nodes_: Sequence[Node],
+               children: list[Program]) -> Program:
+    """A composite's scalar rule, run for one agent after another (bit by bit)."""
+    by_node = {id(child): prog for child, prog in zip(nodes_, children, strict=True)}
+
+    def run(active: int) -> int:
+        done = 0
+        rest = active
+        while rest:
+            bit = rest & -rest
+            rest ^= bit
+
+            def tick(child: Node, bit: int = bit) -> bool:
+                return bool(by_node[id(child)](bit))
+
+            if rule(nodes_, tick):
+                done |= bit
+        return done
+
+    return run
 
 
 def _make_sequence(children: list[Program]) -> Program:

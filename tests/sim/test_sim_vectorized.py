@@ -89,31 +89,41 @@ def test_batch_equals_alone() -> None:
         assert got == alone
 
 
-def test_user_composite_vector_rule_and_fallback() -> None:
+def test_user_composites_run_vectorised() -> None:
+    """A user's node kind runs its scalar rule per robot, or a registered mask rule."""
     name = "InverterSimTest"
     nodes.register_composite(name, lambda children, tick: not tick(children[0]),
                              min_children=1, max_children=1)
     try:
         tree = parse_xml(f"""<BehaviorTree><Selector>
             <Sequence><{name}><Condition>is_agent_in_base_area</Condition></{name}>
-              <StateAction>state_seek_base_area</StateAction></Sequence>
-            <StateAction>state_random_walk</StateAction></Selector></BehaviorTree>""")
-        env = make("Foraging-v0", steps=100)
-        with pytest.raises(NotVectorizable):
-            env.run(tree, executor="vector")
+              <Condition>is_good_part_detected</Condition>
+              <ActuatorAction>pick_up_part</ActuatorAction></Sequence>
+            <Sequence><{name}><Condition>is_agent_holding_good_part</Condition></{name}>
+              <StateAction>state_seek_source_area</StateAction></Sequence>
+            <StateAction>state_seek_storage_area</StateAction></Selector></BehaviorTree>""")
+        lockstep(tree, 0, 200)
+        env = make("Foraging-v0", steps=200)
+        ref = env.run(tree, executor="reference")
         env.reset(seed=0)
-        ref = env.run(tree)  # auto falls back to the reference interpreter
-        assert env.executor == "reference"
+        assert env.run(tree) == ref and env.executor == "vector"
         register_vector_rule(name, lambda children, active: active & ~children[0](active))
-        lockstep(tree, 0, 100)
+        lockstep(tree, 0, 200)
         env.reset(seed=0)
-        assert env.run(tree) == ref
-        assert env.executor == "vector"
+        assert env.run(tree) == ref and env.executor == "vector"
+        assert ref["good_parts_picked_up"] > 0
     finally:
         nodes.registry.unregister(name)
         from sim.vectorized import VECTOR_RULES
 
         VECTOR_RULES.pop(name, None)
+
+
+def test_missing_vector_primitive_falls_back() -> None:
+    tree = parse_xml(TREES["find"])
+    with pytest.raises(NotVectorizable, match="pick_up_part"):
+        compile_tree(tree, PSET, {k: v for k, v in ForagingWorld(
+            [np.random.default_rng(0)]).vector_primitives().items() if k != "pick_up_part"})
 
 
 def test_large_swarm_and_edge_sizes_agree() -> None:
