@@ -13,14 +13,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pymunk
-import pymunk.batch as pb
 
 from .geometry import INTERIOR, WALLS
 
 FloatArray = npt.NDArray[np.float64]
 
-_VEL = pb.BodyFields.VELOCITY
-_POS = pb.BodyFields.POSITION
 
 
 class Physics:
@@ -41,10 +38,6 @@ class Physics:
         self._dt = 1.0 / self.substeps
         self.spaces: list[pymunk.Space] = []
         self.bodies: list[pymunk.Body] = []
-        self._in = pb.Buffer()
-        self._out = pb.Buffer()
-        # one extra record for the static body, which batch reads and writes list last
-        self._vel = np.zeros((self.n_robots + 1, 2))
         for s in range(n_sims):
             self.spaces.append(self._build(positions[s * self.n_robots:(s + 1) * self.n_robots]))
         self._setup_fast()
@@ -107,30 +100,28 @@ class Physics:
                 each(space, get_fn, get_data)
             out.reshape(self.n_sims, n, 2)[:] = self._pos_all[:, :n]
             return
-        vel = self._vel
-        buf_in = self._in
-        buf_out = self._out
-        for s, space in enumerate(self.spaces):
+        for s, space in enumerate(self.spaces):  # pymunk's public API, one body at a time
             lo = s * n
-            vel[:n] = velocities[lo:lo + n]
-            buf_in.set_float_buf(vel.tobytes())
-            pb.set_space_bodies(space, _VEL, buf_in)
+            bodies = self.bodies[lo:lo + n]
+            for body, (vx, vy) in zip(bodies, velocities[lo:lo + n].tolist(), strict=True):
+                body.velocity = (vx, vy)
             for _ in range(self.substeps):
                 space.step(self._dt)
-            buf_out.clear()
-            pb.get_space_bodies(space, _POS, buf_out)
-            out[lo:lo + n] = np.frombuffer(buf_out.float_buf(), dtype=np.float64,
-                                           count=2 * n).reshape(n, 2)
+            out[lo:lo + n] = [tuple(body.position) for body in bodies]
 
     def _setup_fast(self) -> None:
         """Bind chipmunk's batch iterators to numpy buffers once (pymunk >= 7 internals).
 
-        Each step then costs three C calls per space and no Python objects; without these
-        internals :meth:`step` uses pymunk's public batch API (slower, same numbers).
+        Each step then costs a few C calls per space and no Python objects; without these
+        internals :meth:`step` sets and reads the bodies one by one (slower, same numbers).
+        The static body comes last in chipmunk's body order, after the robots.
         """
         self._fast: tuple[Any, Any, Any, Any] | None = None
         try:
             from pymunk._chipmunk_cffi import ffi, lib
+            from pymunk.batch import BodyFields
+
+            vel_field, pos_field = BodyFields.VELOCITY, BodyFields.POSITION
 
             n = self.n_robots + 1
             # room to spare: chipmunk's push grows an array that is full, which it must not
@@ -141,7 +132,7 @@ class Physics:
             for s, space in enumerate(self.spaces):
                 space.step(0.0)  # runs pymunk's checks of the bodies once
                 pieces = []
-                for arr, field in ((self._vel_all[s], _VEL), (self._pos_all[s], _POS)):
+                for arr, field in ((self._vel_all[s], vel_field), (self._pos_all[s], pos_field)):
                     farr = lib.pmFloatArrayNew(0)
                     view = ffi.from_buffer("cpFloat[]", arr)
                     farr.arr = view

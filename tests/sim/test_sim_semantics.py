@@ -229,3 +229,19 @@ def test_same_seed_same_metrics_and_no_global_rng() -> None:
     first = env.observe()["positions"].copy()
     env.reset(seed=5)
     assert np.array_equal(env.observe()["positions"], first)
+
+
+def test_physics_fast_path_equals_public_api() -> None:
+    from sim.physics import Physics
+
+    rng = np.random.default_rng(0)
+    start = np.column_stack([rng.uniform(240, 260, 12), rng.uniform(315, 335, 12)])
+    fast = Physics(start.copy(), n_sims=2, radius=2.5)
+    slow = Physics(start.copy(), n_sims=2, radius=2.5)
+    slow._fast = None
+    a, b = np.zeros((12, 2)), np.zeros((12, 2))
+    for t in range(200):
+        vel = np.column_stack([np.cos(t / 9 + np.arange(12)), np.sin(t / 7 - np.arange(12))])
+        fast.step(vel, a)
+        slow.step(vel, b)
+        assert np.array_equal(a, b)
