@@ -12,7 +12,7 @@ import json
 import sys
 from typing import Any
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ExecutionError
 
 DEFAULT_ENV = "Foraging-v0"
 
@@ -41,6 +41,9 @@ def register(sub: Any) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     parser.add_argument("--executor", choices=("auto", "vector", "reference"), default="auto",
                         help="vectorised or per-robot reference execution (default: auto)")
+    parser.add_argument("--runs", type=int, default=1, metavar="N",
+                        help="simulate seeds S..S+N-1 in parallel and report each task's "
+                             "success rate and mean score (the paper's table cells)")
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--render", metavar="OUT", default=None,
                         help="also write a picture: out.gif (animation) or out.png (last step)")
@@ -69,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None:
             params[name] = value
+    if args.runs < 1:
+        raise ConfigError(f"--runs must be >= 1, got {args.runs}")
+    if args.runs > 1:
+        return _many(args, tree, params)
     if args.render:
         from sim.render import animate
 
@@ -96,4 +103,40 @@ def run(args: argparse.Namespace) -> int:
         print(f"  task {task:27s} success {mark:3s}  score {score.get(task, 0.0):.3f}")
     if args.render:
         print(f"wrote {args.render}")
+    return 0
+
+
+def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
+    import sim
+    from minions.tree import to_xml
+
+    sim.make(args.env, **params).load(tree)  # a tree the agent cannot run fails here, once
+    xml = to_xml(tree, pretty=False)
+    recipes = [sim.Recipe(xml, env=args.env, seed=args.seed + k, params=params)
+               for k in range(args.runs)]
+    results = sim.evaluate(recipes, progress=not args.json)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        raise ExecutionError(f"{len(failed)} of {len(results)} runs failed; first: "
+                             f"{failed[0].error}")
+    runs = [r.metrics or {} for r in results]
+    tasks = list(runs[0].get("task_success", {}))
+    summary = {
+        "env": args.env, "runs": len(runs), "seeds": [args.seed, args.seed + args.runs - 1],
+        "success_rate": {t: sum(bool(m["task_success"][t]) for m in runs) / len(runs)
+                         for t in tasks},
+        "mean_score": {t: sum(float(m["task_score"][t]) for m in runs) / len(runs)
+                       for t in tasks},
+        "mean": {key: sum(float(m[key]) for m in runs) / len(runs) for key in _SUMMARY
+                 if key in runs[0] and isinstance(runs[0][key], (int, float))},
+    }
+    if args.json:
+        print(json.dumps({**summary, "metrics": runs}, indent=2, sort_keys=True))
+        return 0
+    print(f"{args.env}  {len(runs)} runs (seeds {args.seed}..{args.seed + args.runs - 1})")
+    for key, value in summary["mean"].items():
+        print(f"  mean {key:27s} {value:.2f}")
+    for task in tasks:
+        print(f"  task {task:27s} success {summary['success_rate'][task]:6.1%}  "
+              f"mean score {summary['mean_score'][task]:.3f}")
     return 0

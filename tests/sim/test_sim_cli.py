@@ -75,3 +75,14 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert figures["robot_steps_per_s"] > 0 and figures["batched_failed"] == 0
     assert [row["agents"] for row in figures["scaling"]] == [10, 100]
     assert figures["reference_robot_steps_per_s"] == 1.9e4
+
+
+def test_simulate_many_runs(tree_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", str(tree_file), "--runs", "4", "--steps", "300", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["runs"] == 4 and len(out["metrics"]) == 4 and out["seeds"] == [0, 3]
+    assert set(out["success_rate"]) == {"find", "clean", "maintain"}
+    assert out["success_rate"]["find"] == 1.0
+    assert main(["simulate", str(tree_file), "--runs", "2", "--steps", "50"]) == 0
+    assert "success" in capsys.readouterr().out
+    assert main(["simulate", str(tree_file), "--runs", "0"]) == 2
