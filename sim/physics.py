@@ -8,6 +8,7 @@ so a simulation's trajectory never depends on which batch it ran in.
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -134,15 +135,19 @@ class Physics:
                 pieces = []
                 for arr, field in ((self._vel_all[s], vel_field), (self._pos_all[s], pos_field)):
                     farr = lib.pmFloatArrayNew(0)
+                    iarr = lib.pmIntArrayNew(0)
                     view = ffi.from_buffer("cpFloat[]", arr)
+                    own = farr.arr
                     farr.arr = view
                     farr.max = 2 * (n + 4)
                     farr.num = 0
                     data = ffi.new("pmBatchedData *")
                     data.fields = field.value
                     data.floatArray = farr
-                    data.intArray = lib.pmIntArrayNew(0)
-                    self._keep.extend([farr, view, data])
+                    data.intArray = iarr
+                    self._keep.extend([view, data])
+                    # give chipmunk its own buffer back before it frees the arrays
+                    weakref.finalize(self, _free, lib, farr, own, iarr)
                     pieces.append(data)
                 handles.append((space._space, pieces[0], pieces[1]))
             self._handles = handles
@@ -151,3 +156,9 @@ class Physics:
                           ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched"))
         except (ImportError, AttributeError):  # pragma: no cover - other pymunk versions
             self._fast = None
+
+
+def _free(lib: Any, farr: Any, own: Any, iarr: Any) -> None:
+    farr.arr = own
+    lib.pmFloatArrayFree(farr)
+    lib.pmIntArrayFree(iarr)
