@@ -20,13 +20,11 @@ from .env import make as make
 from .env import register as register
 from .env import registry as registry
 from .robot import RobotAgent as RobotAgent
-from .tasks import TASKS as TASKS
 from .tasks import reward as reward
 from .tasks import task_score as task_score
 from .tasks import task_success as task_success
 
 __all__ = [
-    "TASKS",
     "Env",
     "EnvSpec",
     "Recipe",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim import TASKS, simulate, task_score, task_success
-from sim.tasks import extract_xml, make_reward, reward
+from sim import simulate, task_score, task_success
+from sim.tasks import TASKS, extract_xml, make_reward, reward
 from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN
 
 SEEDS = range(6)
