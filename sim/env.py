@@ -220,11 +220,12 @@ class Env(ABC):
         elif self._tick is None:
             raise ExecutionError("run() needs a tree (or load(tree) first)")
         self.frames = []
-        if record_every:
+        record = bool(record_every) and self.frame() is not None
+        if record:
             self.frames.append(self.frame())
         while self.t < self.steps:
             self.step()
-            if record_every and (self.t % record_every == 0 or self.t == self.steps):
+            if record and (self.t % record_every == 0 or self.t == self.steps):
                 self.frames.append(self.frame())
         self._fresh = False
         return self.metrics()
