@@ -45,7 +45,7 @@ def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3,
 
 
 def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
-            scaling: tuple[int, ...] = (10, 100, 1000), repeat: int = 3) -> dict[str, Any]:
+            scaling: tuple[int, ...] = (10, 100, 1000), repeat: int = 5) -> dict[str, Any]:
     """Run every figure; returns them as a JSON-able dict."""
     agents = 10
     one_s, one_cpu = one_sim(agents=agents, steps=steps, repeat=repeat)
