@@ -63,7 +63,7 @@ def _valid(checker: Validator, xml: str) -> bool:
     return checker.validate(xml).valid
 
 
-def _error(response: httpx.Response, status: int, match: str) -> None:
+def _error(response: Any, status: int, match: str) -> None:  # httpx or TestClient response
     assert response.status_code == status, response.text
     message = response.json()["error"]["message"]
     assert match in message, message

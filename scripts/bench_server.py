@@ -1,0 +1,370 @@
+"""Load test: ``minions serve`` beside llama.cpp's own server, same model, same grammar, one run.
+
+    python scripts/bench_server.py                 # 1, 4 and 16 clients, a few minutes
+    python scripts/bench_server.py --levels 1,4 --json out.json
+
+Both servers run on loopback ports chosen here, one after the other (never together, so they
+do not share the CPU), and are always stopped at the end. Every request is an OpenAI chat
+completion for a task from a fixed list: ``minions serve`` gets the task as the user message and
+builds the prompt itself; llama.cpp's server gets the very prompt minions builds (system message
+with the primitives, then the task) and the agent's GBNF grammar in the ``grammar`` field, greedy
+(temperature 0, repeat penalty 1), the same ``max_tokens``. Each returned tree is checked with
+the validator; "valid/s" counts only valid trees.
+
+Clients are closed loops (each sends its next request when the previous one returns) over a
+shared, bounded number of requests per level (``--requests``, default ``max(4, clients)``), and no
+client starts a request after ``--max-seconds``. Last, the same tasks are generated in this process
+with a warm :class:`TreeGenerator` (what ``minions generate`` does after loading), for the p99
+latency target at one client.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+HOST = "127.0.0.1"
+TASKS = (
+    "Find the good parts and bring them to the storage area.",
+    "Collect the scrap and drop it in the waste area.",
+    "Keep wandering until a good part is found, then pick it up.",
+    "Clean the base: take any scrap you find there to the waste.",
+    "Bring good parts from the source to the construction area.",
+    "Stay in the base and stop moving.",
+    "Pick up scrap parts and carry them away from the light.",
+    "Search the arena for good parts and take them home.",
+)
+
+
+@dataclass(frozen=True)
+class Level:
+    server: str
+    clients: int
+    requests: int
+    valid: int
+    errors: int
+    seconds: float
+    req_per_s: float
+    valid_per_s: float
+    p50_s: float
+    p99_s: float
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-th percentile (0-100), linear between the two nearest ranks."""
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    k = (len(ordered) - 1) * q / 100
+    lo, hi = int(k), min(int(k) + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (k - lo)
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((HOST, 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def server(name: str, cmd: list[str], port: int, ready: str, timeout: float) -> Iterator[str]:
+    """Start a server process, wait until ``ready`` answers 200, always stop it."""
+    log = tempfile.NamedTemporaryFile(prefix=f"bench-{name}-", suffix=".log", delete=False)
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    url = f"http://{HOST}:{port}"
+    try:
+        deadline = time.monotonic() + timeout
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"{name} exited with {proc.returncode}; log: {log.name}")
+            try:
+                if httpx.get(url + ready, timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{name} not ready after {timeout:g} s; log: {log.name}")
+            time.sleep(0.25)
+        yield url
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=10)
+        log.close()
+
+
+def run_level(
+    name: str,
+    clients: int,
+    total: int,
+    max_seconds: float,
+    request: Callable[[httpx.Client, str], str | None],
+    is_valid: Callable[[str], bool],
+) -> Level:
+    """``clients`` closed-loop clients share ``total`` requests; latencies of the finished ones."""
+    lock = threading.Lock()
+    issued = 0
+    latencies: list[float] = []
+    valid = errors = 0
+    started = time.perf_counter()
+
+    def client(index: int) -> None:
+        nonlocal issued, valid, errors
+        with httpx.Client(timeout=600) as http:
+            while True:
+                with lock:
+                    if issued >= total or time.perf_counter() - started > max_seconds:
+                        return
+                    task = TASKS[issued % len(TASKS)]
+                    issued += 1
+                t0 = time.perf_counter()
+                try:
+                    tree = request(http, task)
+                except httpx.HTTPError as exc:
+                    print(f"  {name}: request failed: {exc!r}", file=sys.stderr)
+                    tree = None
+                elapsed = time.perf_counter() - t0
+                ok = tree is not None and is_valid(tree)
+                with lock:
+                    latencies.append(elapsed)
+                    valid += ok
+                    errors += tree is None
+
+    threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - started
+    done = len(latencies)
+    return Level(
+        name,
+        clients,
+        done,
+        valid,
+        errors,
+        round(wall, 2),
+        round(done / wall, 3),
+        round(valid / wall, 3),
+        round(percentile(latencies, 50), 2),
+        round(percentile(latencies, 99), 2),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--levels", default="1,4,16", help="concurrent clients (default 1,4,16)")
+    parser.add_argument(
+        "--requests", type=int, default=None, help="requests per level (default: max(4, clients))"
+    )
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        default=120.0,
+        help="no request starts after this many seconds of a level",
+    )
+    parser.add_argument("--max-tokens", type=int, default=384)
+    parser.add_argument("--max-batch", type=int, default=16, help="minions serve --max-batch")
+    parser.add_argument("--model", default="default")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="CPU threads for both servers (default: llama.cpp's)",
+    )
+    parser.add_argument("--skip", choices=["minions", "llama.cpp"], action="append", default=[])
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    levels = [int(x) for x in args.levels.split(",")]
+
+    from minions.compile import compile_grammar
+    from minions.grammar import load_grammar
+    from minions.models import resolve_model
+    from minions.primitives import load_agent, primitives_of
+    from minions.prompts import PromptBuilder
+    from minions.validate import Validator
+
+    agent = load_agent("sim.robot:RobotAgent")
+    grammar = load_grammar(None)
+    gbnf = compile_grammar(grammar, primitives_of(agent), format="gbnf").text
+    builder = PromptBuilder(primitives_of(agent), style="layman", shots=0)
+    validator = Validator(grammar, agent)
+    gguf = resolve_model(args.model).path
+
+    def is_valid(tree: str) -> bool:
+        return validator.validate(tree).valid
+
+    def content(r: httpx.Response) -> str | None:
+        if r.status_code != 200:
+            print(f"  HTTP {r.status_code}: {r.text[:200]}", file=sys.stderr)
+            return None
+        return str(r.json()["choices"][0]["message"]["content"])
+
+    def ask_minions(url: str) -> Callable[[httpx.Client, str], str | None]:
+        def ask(http: httpx.Client, task: str) -> str | None:
+            body = {
+                "messages": [{"role": "user", "content": task}],
+                "temperature": 0,
+                "max_tokens": args.max_tokens,
+            }
+            return content(http.post(f"{url}/v1/chat/completions", json=body))
+
+        return ask
+
+    def ask_llama(url: str) -> Callable[[httpx.Client, str], str | None]:
+        def ask(http: httpx.Client, task: str) -> str | None:
+            body = {
+                "messages": builder.build(task, format="chat"),
+                "grammar": gbnf,
+                "temperature": 0,
+                "repeat_penalty": 1.0,
+                "max_tokens": args.max_tokens,
+                "seed": 0,
+            }
+            return content(http.post(f"{url}/v1/chat/completions", json=body))
+
+        return ask
+
+    threads = [] if args.threads is None else ["--threads", str(args.threads)]
+    results: list[Level] = []
+
+    def measure(name: str, ask: Callable[[httpx.Client, str], str | None]) -> None:
+        for clients in levels:
+            total = args.requests or max(4, clients)
+            level = run_level(name, clients, total, args.max_seconds, ask, is_valid)
+            results.append(level)
+            print(
+                f"  {name:9s} {clients:3d} clients: {level.requests} requests, {level.valid} "
+                f"valid, {level.req_per_s:.3f} req/s, p50 {level.p50_s:.2f} s, "
+                f"p99 {level.p99_s:.2f} s",
+                flush=True,
+            )
+
+    t_start = time.perf_counter()
+    if "minions" not in args.skip:
+        port = free_port()
+        cmd = [
+            sys.executable,
+            "-m",
+            "minions.cli",
+            "serve",
+            "--host",
+            HOST,
+            "--port",
+            str(port),
+            "--model",
+            args.model,
+            "--max-batch",
+            str(args.max_batch),
+            "--max-queue",
+            "256",
+            "--log-level",
+            "warning",
+            *threads,
+        ]
+        with server("minions", cmd, port, "/health", 300) as url:
+            ask_minions(url)(httpx.Client(timeout=600), TASKS[0])  # first request, not timed
+            measure("minions", ask_minions(url))
+    if "llama.cpp" not in args.skip:
+        port = free_port()
+        cmd = [
+            sys.executable,
+            "-m",
+            "llama_cpp.server",
+            "--model",
+            gguf,
+            "--host",
+            HOST,
+            "--port",
+            str(port),
+            "--n_ctx",
+            "4096",
+            "--verbose",
+            "False",
+        ]
+        if args.threads is not None:
+            cmd += ["--n_threads", str(args.threads)]
+        with server("llama.cpp", cmd, port, "/v1/models", 300) as url:
+            ask_llama(url)(httpx.Client(timeout=600), TASKS[0])  # the same warm-up
+            measure("llama.cpp", ask_llama(url))
+
+    # `minions generate` in process: warm generator, one tree at a time
+    from minions.backends import load_backend
+    from minions.generate import TreeGenerator
+
+    options: dict[str, Any] = {} if args.threads is None else {"n_threads": args.threads}
+    gen = TreeGenerator(load_backend("llama", args.model, **options))
+    gen.generate(TASKS[0], max_tokens=args.max_tokens)
+    single: list[float] = []
+    for task in TASKS[: max(4, args.requests or 4)]:
+        t0 = time.perf_counter()
+        gen.generate(task, max_tokens=args.max_tokens)
+        single.append(time.perf_counter() - t0)
+    gen_p50, gen_p99 = percentile(single, 50), percentile(single, 99)
+
+    print(
+        f"\n{'server':10s} {'clients':>7s} {'reqs':>5s} {'valid':>5s} {'req/s':>7s} "
+        f"{'valid/s':>8s} {'p50 s':>7s} {'p99 s':>7s}"
+    )
+    for r in results:
+        print(
+            f"{r.server:10s} {r.clients:7d} {r.requests:5d} {r.valid:5d} {r.req_per_s:7.3f} "
+            f"{r.valid_per_s:8.3f} {r.p50_s:7.2f} {r.p99_s:7.2f}"
+        )
+    ratios: dict[int, float] = {}
+    by = {(r.server, r.clients): r for r in results}
+    for c in levels:
+        m, ll = by.get(("minions", c)), by.get(("llama.cpp", c))
+        if m and ll and ll.valid_per_s > 0:
+            ratios[c] = round(m.valid_per_s / ll.valid_per_s, 2)
+    if ratios:
+        print(
+            "valid trees/s, minions serve / llama.cpp server: "
+            + ", ".join(f"{c} clients {x:.2f}x" for c, x in ratios.items())
+        )
+    print(
+        f"in-process generate (warm): p50 {gen_p50:.2f} s, p99 {gen_p99:.2f} s "
+        f"over {len(single)} trees"
+    )
+    one = by.get(("minions", 1))
+    if one:
+        print(f"minions serve p99 at 1 client / generate p99: {one.p99_s / gen_p99:.2f}x")
+    print(f"total {time.perf_counter() - t_start:.0f} s")
+    if args.json:
+        args.json.write_text(
+            json.dumps(
+                {
+                    "levels": [asdict(r) for r in results],
+                    "ratios": ratios,
+                    "generate": {"p50_s": gen_p50, "p99_s": gen_p99, "n": len(single)},
+                    "max_tokens": args.max_tokens,
+                    "model": gguf,
+                },
+                indent=2,
+            )
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
