@@ -25,7 +25,6 @@ import json
 import os
 import signal
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -85,7 +84,9 @@ def free_port() -> int:
 @contextmanager
 def server(name: str, cmd: list[str], port: int, ready: str, timeout: float) -> Iterator[str]:
     """Start a server process, wait until ``ready`` answers 200, always stop it."""
-    log = tempfile.NamedTemporaryFile(prefix=f"bench-{name}-", suffix=".log", delete=False)
+    log = tempfile.NamedTemporaryFile(  # noqa: SIM115 (kept open for the process's lifetime)
+        prefix=f"bench-{name}-", suffix=".log", delete=False
+    )
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     url = f"http://{HOST}:{port}"
     try:
