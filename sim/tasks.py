@@ -107,28 +107,43 @@ def make_reward(task: str | None = None, *, env: str = "Foraging-v0",
         raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
 
     def reward(completions: Sequence[Any], **kwargs: Any) -> list[float]:
-        from .api import simulate
+        from .env import registry
 
         tasks = kwargs.get("task")
-        out: list[float] = []
+        names: list[str | None] = []
+        jobs: list[tuple[str, int]] = []
+        owner: list[int] = []
         for i, completion in enumerate(completions):
             name = task
             if name is None:
-                name = tasks[i] if isinstance(tasks, Sequence) and not isinstance(
-                    tasks, str) else (tasks or "maintain")
+                picked: Any = tasks
+                if isinstance(tasks, Sequence) and not isinstance(tasks, str):
+                    picked = tasks[i] if i < len(tasks) else None
+                name = picked if isinstance(picked, str) else "maintain"
+            names.append(name)
             try:
                 xml = extract_xml(_text(completion))
-                if xml is None or name not in TASK_SPECS:
-                    out.append(0.0)
-                    continue
-                total = 0.0
-                for seed in seeds:
-                    total += simulate(xml, env=env, seed=seed, steps=steps,
-                                      **params)["task_score"][name]
-                out.append(total / len(seeds))
             except Exception:
-                out.append(0.0)
-        return out
+                xml = None
+            if xml is None or name not in TASK_SPECS:
+                continue
+            for seed in seeds:
+                jobs.append((xml, seed))
+                owner.append(i)
+        totals = [0.0] * len(completions)
+        if jobs:
+            try:  # all completions and seeds as one batch (Foraging: one vectorised world)
+                spec = registry[env]
+                outcomes = spec.env_class().run_many(jobs, {**spec.kwargs, **params,
+                                                            "steps": steps})
+            except Exception:
+                outcomes = [RuntimeError("batch failed")] * len(jobs)
+            for i, outcome in zip(owner, outcomes, strict=True):
+                if isinstance(outcome, dict):
+                    name = names[i]
+                    assert name is not None
+                    totals[i] += float(outcome.get("task_score", {}).get(name, 0.0))
+        return [total / len(seeds) for total in totals]
 
     reward.__name__ = f"sim_reward_{task or 'task'}"
     return reward
