@@ -27,8 +27,9 @@ from .tree import Node, parse_xml, to_xml
 from .validate import Issue, ValidationReport, Validator
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
-GENERATION_PARAMS = SamplingParams(temperature=0.0, max_tokens=384)
-"""Defaults for trees: greedy, and enough tokens for a tree of a dozen leaves."""
+GENERATION_PARAMS = SamplingParams(temperature=0.0, max_tokens=384, repetition_penalty=1.3)
+"""Defaults for trees: greedy, enough tokens for a tree of a dozen leaves, and a mild penalty
+on choices already made (without it a greedy 135M model repeats one Sequence to the budget)."""
 
 _TREE = re.compile(r"<BehaviorTree\b.*?</BehaviorTree\s*>", re.DOTALL)
 _OPEN = re.compile(r"<BehaviorTree\b")

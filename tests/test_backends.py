@@ -51,6 +51,7 @@ def _robot_constraint() -> Constraint:
         ({"top_k": -1}, "top_k must be"),
         ({"max_tokens": 0}, "max_tokens must be"),
         ({"seed": -3}, "seed must be"),
+        ({"repetition_penalty": 0.9}, "repetition_penalty must be"),
     ],
 )
 def test_sampling_params_are_checked(kwargs: dict[str, float], match: str) -> None:

@@ -26,11 +26,13 @@ def pick_token(
     params: SamplingParams,
     rng: np.random.Generator,
     allowed: BoolArray | None = None,
+    seen: set[int] | None = None,
 ) -> int:
     """The next token: greedy at temperature 0, else top-k / top-p sampling with ``rng``.
 
     ``allowed`` restricts the choice (the grammar's mask); only those entries are looked at, so a
-    narrow mask makes the step cheaper, not dearer.
+    narrow mask makes the step cheaper, not dearer. ``seen`` are the tokens sampled so far, for
+    ``params.repetition_penalty``.
     """
     if allowed is not None:
         candidates = np.flatnonzero(allowed)
@@ -40,6 +42,12 @@ def pick_token(
     else:
         candidates = None
         values = logits.astype(np.float64)
+    if seen and params.repetition_penalty != 1.0:
+        ids = candidates if candidates is not None else np.arange(values.shape[0])
+        hit = np.isin(ids, np.fromiter(seen, dtype=np.int64, count=len(seen)))
+        if hit.any():
+            pen = params.repetition_penalty
+            values[hit] = np.where(values[hit] > 0, values[hit] / pen, values[hit] * pen)
     if params.temperature == 0:
         best = int(np.argmax(values))
         return int(candidates[best]) if candidates is not None else best

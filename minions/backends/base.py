@@ -29,13 +29,19 @@ FinishReason = Literal["stop", "length"]
 
 @dataclass(frozen=True)
 class SamplingParams:
-    """How to pick tokens. ``temperature == 0`` is greedy; ``top_k == 0`` keeps every token."""
+    """How to pick tokens. ``temperature == 0`` is greedy; ``top_k == 0`` keeps every token.
+
+    ``repetition_penalty`` (CTRL's, 1 = off) divides the logits of tokens already *sampled* in
+    this completion; tokens the grammar forced are not counted, so it acts on the choices
+    (which primitive, which node next) and not on the tags.
+    """
 
     temperature: float = 0.0
     top_p: float = 1.0
     top_k: int = 0
     seed: int | None = 0
     max_tokens: int = 512
+    repetition_penalty: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.temperature >= 0 and math.isfinite(self.temperature)):
@@ -46,6 +52,8 @@ class SamplingParams:
             raise ConfigError(f"top_k must be >= 0, got {self.top_k}")
         if self.max_tokens < 1:
             raise ConfigError(f"max_tokens must be >= 1, got {self.max_tokens}")
+        if not (self.repetition_penalty >= 1.0 and math.isfinite(self.repetition_penalty)):
+            raise ConfigError(f"repetition_penalty must be >= 1, got {self.repetition_penalty}")
         if self.seed is not None and self.seed < 0:
             raise ConfigError(f"seed must be >= 0 or None, got {self.seed}")
 

@@ -232,12 +232,14 @@ class LlamaCppBackend:
         rng = np.random.default_rng(params.seed)
         self._feed_prompt(tokens)
         out: list[int] = []
+        seen: set[int] = set()
         forced = 0
         finish: Literal["stop", "length"] = "length"
         while len(out) < max_tokens:
             logits = self._logits()
             if matcher is None:
-                token = pick_token(logits, params, rng)
+                token = pick_token(logits, params, rng, seen=seen)
+                seen.add(token)
                 if self._is_end(token):
                     finish = "stop"
                     break
@@ -247,7 +249,8 @@ class LlamaCppBackend:
                 allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
                 if wrap is not None and wrap.active(len(out)):
                     allowed = wrap.filter(allowed)
-                token = pick_token(logits, params, rng, allowed)
+                token = pick_token(logits, params, rng, allowed, seen)
+                seen.add(token)
                 if not matcher.consume_token(token):
                     raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
                 if matcher.is_stopped():
@@ -301,7 +304,7 @@ class LlamaCppBackend:
                 top_p=params.top_p,
                 top_k=params.top_k,
                 min_p=0.0,
-                repeat_penalty=1.0,
+                repeat_penalty=params.repetition_penalty,
                 seed=params.seed if params.seed is not None else -1,
                 grammar=compiled,
             )

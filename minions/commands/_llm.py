@@ -85,6 +85,12 @@ def add_generation_args(parser: argparse.ArgumentParser) -> None:
         "--max-tokens", type=int, default=384, help="token budget per tree (default: 384)"
     )
     parser.add_argument(
+        "--repetition-penalty",
+        type=float,
+        default=1.3,
+        help="penalty on choices already sampled, 1 = off (default: 1.3)",
+    )
+    parser.add_argument(
         "--no-constrain",
         dest="constrain",
         action="store_false",
@@ -116,6 +122,7 @@ def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
         top_k=args.top_k,
         seed=args.seed,
         max_tokens=args.max_tokens,
+        repetition_penalty=args.repetition_penalty,
     )
     return TreeGenerator(
         backend,
