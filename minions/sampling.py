@@ -315,7 +315,7 @@ class Sampler:
             if item.children is None:
                 return [Node(item.kind, (), PLACEHOLDER)]
             children = self._expand_seq(
-                item.children, gen, codons, item.terminal, None, depth + 1, budget
+                item.children, gen, codons, item.terminal, rule_parent, depth + 1, budget
             )
             return [Node(item.kind, tuple(children))]
         assert isinstance(item, Ref)
