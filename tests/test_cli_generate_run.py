@@ -148,3 +148,15 @@ def test_run_reports_an_incomplete_tree(tmp_path: Path, capsys: pytest.CaptureFi
     assert code == 1
     assert "token limit (6)" in capsys.readouterr().err
     assert json.loads((tmp_path / "metrics.json").read_text())["simulation"] is None
+
+
+def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "decode", "--quick", "--json", "--backends", "llama,openai"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    llama = figures["backends"]["llama"]
+    for key in ("constrained_tokens_per_s", "unconstrained_tokens_per_s", "forced_share",
+                "constrained_valid_trees_per_s", "gbnf_tokens_per_s", "speed_ratio"):
+        assert key in llama
+    assert llama["constrained_validity"] == 1.0
+    assert 0 < llama["forced_share"] < 1
+    assert "openai" in figures["skipped"]
