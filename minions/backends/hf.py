@@ -1,0 +1,419 @@
+"""Hugging Face transformers backend: a model directory, a GGUF file, or a hub model by name.
+
+Decoding is our own loop over the model's KV cache, batched: every sequence of a batch has its
+own llguidance matcher, and the tokens a grammar forces are appended without sampling, several
+per forward pass — rows of a batch that add different numbers of tokens in one step are padded
+on the right and the padding is masked out of attention. This is the backend the trainer
+samples from (``generate_batch`` with K prompts gives K trees in one batched loop).
+
+A GGUF file is dequantised by transformers on first use (tens of seconds) and saved as a
+transformers directory under :func:`minions.models.cache_dir`, so later loads take seconds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import BackendError, ConfigError, MissingDependency
+from ..models import ModelRef, cache_dir, resolve_model
+from ._guidance import GuidanceCache, WrapUp
+from ._sampling import allowed_from_bitmask, pick_token
+from .base import (
+    DEFAULT_PARAMS,
+    Completion,
+    Constraint,
+    Prompt,
+    SamplingParams,
+    check_messages,
+    is_messages,
+)
+
+
+def _import_torch() -> tuple[Any, Any]:
+    try:
+        import torch
+        import transformers
+    except ImportError as exc:
+        raise MissingDependency("transformers and torch", "hf") from exc
+    return torch, transformers
+
+
+def _converted_dir(gguf: Path) -> Path:
+    stat = gguf.stat()
+    key = hashlib.sha256(f"{gguf.resolve()}:{stat.st_size}:{stat.st_mtime_ns}".encode())
+    return cache_dir() / "hf" / f"{gguf.stem}-{key.hexdigest()[:12]}"
+
+
+class TransformersBackend:
+    """A causal LM on transformers, CPU or GPU."""
+
+    name = "hf"
+
+    def __init__(
+        self,
+        model: ModelRef | str = "default",
+        *,
+        device: str | None = None,
+        dtype: str | None = None,
+        n_threads: int | None = None,
+        cache: bool = True,
+    ) -> None:
+        torch, transformers = _import_torch()
+        self._torch = torch
+        ref = model if isinstance(model, ModelRef) else resolve_model(model)
+        self.model = ref.path
+        if device in (None, "auto"):
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        if device not in ("cpu", "cuda", "mps") and not str(device).startswith("cuda:"):
+            raise ConfigError(f"unknown device {device!r}; valid: cpu, cuda, cuda:N, mps, auto")
+        self.device = str(device)
+        if n_threads or self.device == "cpu":
+            # as for llama.cpp: half the cores; with every core, other processes on the machine
+            # make torch's thread pool 3x slower than one thread (measured on 2 shared cores)
+            import os
+
+            torch.set_num_threads(n_threads or max(1, (os.cpu_count() or 2) // 2))
+        torch_dtype = (
+            getattr(torch, dtype)
+            if dtype
+            else (torch.float32 if self.device == "cpu" else torch.bfloat16)
+        )
+        started = time.perf_counter()
+        self.tokenizer, self.lm = self._load(ref, transformers, torch_dtype, cache)
+        self.lm.to(self.device)
+        self.lm.eval()
+        self.load_seconds = time.perf_counter() - started
+        out = self.lm.get_output_embeddings()
+        self.n_vocab = (
+            int(out.weight.shape[0]) if out is not None else int(self.lm.config.vocab_size)
+        )
+        self._eos = self._end_tokens()
+        self._pad = (
+            self.tokenizer.pad_token_id
+            if self.tokenizer.pad_token_id is not None
+            else sorted(self._eos)[0]
+        )
+        self._guidance: GuidanceCache | None = None
+        self._lock = threading.Lock()
+        import inspect
+
+        names = set(inspect.signature(self.lm.forward).parameters)
+        # transformers 5 renamed past_key_values to cache; older releases only know the first
+        self._cache_kw = "cache" if "cache" in names else "past_key_values"
+        self._keep_kw = next(
+            (k for k in ("logits_to_keep", "num_logits_to_keep") if k in names), None
+        )
+
+    def _forward(self, cache: Any, *, keep_last: bool = False, **inputs: Any) -> tuple[Any, Any]:
+        kw: dict[str, Any] = {**inputs, "use_cache": True}
+        if cache is not None:
+            kw[self._cache_kw] = cache
+        if keep_last and self._keep_kw:
+            kw[self._keep_kw] = 1
+        try:
+            out = self.lm(**kw)
+        except RuntimeError as exc:
+            raise BackendError(f"the model failed: {exc}") from exc
+        new_cache = getattr(out, "cache", None)
+        if new_cache is None:
+            new_cache = out.past_key_values
+        return out.logits, new_cache
+
+    def _load(self, ref: ModelRef, transformers: Any, dtype: Any, cache: bool) -> tuple[Any, Any]:
+        auto_tok, auto_lm = transformers.AutoTokenizer, transformers.AutoModelForCausalLM
+        try:
+            if ref.kind == "gguf":
+                gguf = Path(ref.path)
+                converted = _converted_dir(gguf)
+                if cache and (converted / "config.json").is_file():
+                    return (
+                        auto_tok.from_pretrained(converted, local_files_only=True),
+                        auto_lm.from_pretrained(converted, local_files_only=True, dtype=dtype),
+                    )
+                tok = auto_tok.from_pretrained(
+                    gguf.parent, gguf_file=gguf.name, local_files_only=True
+                )
+                lm = auto_lm.from_pretrained(
+                    gguf.parent, gguf_file=gguf.name, local_files_only=True, dtype=dtype
+                )
+                if cache:
+                    self._save_converted(tok, lm, converted)
+                return tok, lm
+            local = ref.kind == "hf_dir"  # a hub model was asked for by name: it may download
+            return (
+                auto_tok.from_pretrained(ref.path, local_files_only=local),
+                auto_lm.from_pretrained(ref.path, local_files_only=local, dtype=dtype),
+            )
+        except ImportError as exc:
+            raise MissingDependency(getattr(exc, "name", None) or "accelerate", "hf") from exc
+        except (OSError, ValueError) as exc:
+            raise BackendError(f"transformers could not load {ref.path}: {exc}") from exc
+
+    @staticmethod
+    def _save_converted(tok: Any, lm: Any, target: Path) -> None:
+        """Save the dequantised weights as a plain transformers directory (best effort)."""
+        import shutil
+
+        partial = target.with_name(target.name + ".part")
+        quantizer = getattr(lm, "hf_quantizer", None)
+        try:
+            # the weights are dequantised floats; only the GGUF marker forbids saving them
+            lm.hf_quantizer = None
+            if hasattr(lm.config, "quantization_config"):
+                del lm.config.quantization_config
+            lm.save_pretrained(partial)
+            tok.save_pretrained(partial)
+            if not target.exists():
+                partial.replace(target)
+        except (OSError, ValueError, AttributeError):
+            pass  # loading from the GGUF file again next time is slower, not wrong
+        finally:
+            lm.hf_quantizer = quantizer
+            shutil.rmtree(partial, ignore_errors=True)
+
+    def _end_tokens(self) -> set[int]:
+        ends: set[int] = set()
+        for value in (
+            self.tokenizer.eos_token_id,
+            getattr(self.lm.generation_config, "eos_token_id", None),
+        ):
+            if isinstance(value, int):
+                ends.add(value)
+            elif isinstance(value, (list, tuple)):
+                ends.update(int(v) for v in value)
+        for text in ("<|im_end|>", "<end_of_turn>", "<|eot_id|>", "<|endoftext|>"):
+            tid = self.tokenizer.convert_tokens_to_ids(text)
+            if isinstance(tid, int) and tid >= 0 and tid != self.tokenizer.unk_token_id:
+                ends.add(tid)
+        if not ends:
+            raise BackendError(f"{self.model}: the tokenizer has no end-of-sequence token")
+        return ends
+
+    # ----- prompts -------------------------------------------------------------------------
+
+    @property
+    def has_chat_template(self) -> bool:
+        return bool(getattr(self.tokenizer, "chat_template", None))
+
+    def render(self, prompt: Prompt) -> str:
+        if not is_messages(prompt):
+            return str(prompt)
+        messages = check_messages(prompt)  # type: ignore[arg-type]
+        if not self.has_chat_template:
+            return "\n".join(f"{m['content']}\n" for m in messages) + "\n"
+        return str(
+            self.tokenizer.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
+        )
+
+    def tokenize(self, prompt: Prompt) -> list[int]:
+        text = self.render(prompt)
+        templated = is_messages(prompt) and self.has_chat_template
+        ids = self.tokenizer(text, add_special_tokens=not templated)["input_ids"]
+        return [int(i) for i in ids]
+
+    def guidance(self) -> GuidanceCache:
+        if self._guidance is None:
+            import llguidance.hf
+
+            self._guidance = GuidanceCache(
+                llguidance.hf.from_tokenizer(
+                    self.tokenizer, n_vocab=self.n_vocab, eos_token=sorted(self._eos)[0]
+                )
+            )
+        return self._guidance
+
+    # ----- decoding ------------------------------------------------------------------------
+
+    def generate(
+        self,
+        prompt: Prompt,
+        *,
+        grammar: Constraint | None = None,
+        params: SamplingParams = DEFAULT_PARAMS,
+    ) -> Completion:
+        return self._run([prompt], grammar, [params])[0]
+
+    def generate_batch(
+        self,
+        prompts: Sequence[Prompt],
+        *,
+        grammar: Constraint | None = None,
+        params: SamplingParams = DEFAULT_PARAMS,
+    ) -> list[Completion]:
+        """One batched loop; prompt ``i`` samples with ``seed + i``."""
+        if not prompts:
+            return []
+        per = [
+            replace(params, seed=None if params.seed is None else params.seed + i)
+            for i in range(len(prompts))
+        ]
+        return self._run(list(prompts), grammar, per)
+
+    def _run(
+        self, prompts: list[Prompt], grammar: Constraint | None, params: list[SamplingParams]
+    ) -> list[Completion]:
+        token_lists = [self.tokenize(p) for p in prompts]
+        matchers: list[Any] = []
+        wraps: list[WrapUp | None] = []
+        if grammar is not None:
+            cache = self.guidance()
+            matchers = [cache.matcher(grammar) for _ in prompts]
+            wraps = [
+                WrapUp(cache.tokenizer, grammar, p.max_tokens) if grammar.nesting_tags else None
+                for p in params
+            ]
+        with self._lock, self._torch.inference_mode():
+            return self._decode(token_lists, matchers, wraps, params)
+
+    def _decode(
+        self,
+        prompts: list[list[int]],
+        matchers: list[Any],
+        wraps: list[WrapUp | None],
+        params: list[SamplingParams],
+    ) -> list[Completion]:
+        torch = self._torch
+        started = time.perf_counter()
+        b = len(prompts)
+        width = max(len(p) for p in prompts)
+        ids = torch.full((b, width), self._pad, dtype=torch.long)
+        attn = torch.zeros((b, width), dtype=torch.long)
+        for i, p in enumerate(prompts):
+            ids[i, width - len(p) :] = torch.tensor(p, dtype=torch.long)
+            attn[i, width - len(p) :] = 1
+        pos = (attn.cumsum(-1) - 1).clamp(min=0)
+        ids, attn, pos = ids.to(self.device), attn.to(self.device), pos.to(self.device)
+        logits, past = self._forward(
+            None, keep_last=True, input_ids=ids, attention_mask=attn, position_ids=pos
+        )
+        last = logits[:, -1, :].float().cpu().numpy()
+        lengths = [len(p) for p in prompts]
+        rngs = [np.random.default_rng(p.seed) for p in params]
+        outs: list[list[int]] = [[] for _ in range(b)]
+        seen: list[set[int]] = [set() for _ in range(b)]
+        forced = [0] * b
+        finish: list[Literal["stop", "length"] | None] = [None] * b
+        while True:
+            new: list[list[int]] = []
+            for i in range(b):
+                step: list[int] = []
+                if finish[i] is None:
+                    step = self._step(
+                        i,
+                        last[i],
+                        matchers,
+                        wraps,
+                        params[i],
+                        rngs[i],
+                        outs[i],
+                        seen[i],
+                        forced,
+                        finish,
+                    )
+                new.append(step)
+            k = max(len(s) for s in new)
+            if k == 0:
+                break
+            step_ids = torch.full((b, k), self._pad, dtype=torch.long)
+            step_mask = torch.zeros((b, k), dtype=torch.long)
+            step_pos = torch.zeros((b, k), dtype=torch.long)
+            for i, s in enumerate(new):
+                if s:
+                    step_ids[i, : len(s)] = torch.tensor(s, dtype=torch.long)
+                    step_mask[i, : len(s)] = 1
+                step_pos[i] = torch.arange(lengths[i], lengths[i] + k)
+                lengths[i] += len(s)
+            attn = torch.cat([attn, step_mask.to(self.device)], dim=1)
+            logits, past = self._forward(
+                past,
+                input_ids=step_ids.to(self.device),
+                attention_mask=attn,
+                position_ids=step_pos.to(self.device),
+            )
+            index = torch.tensor([max(0, len(s) - 1) for s in new], device=logits.device)
+            last = logits[torch.arange(b, device=logits.device), index].float().cpu().numpy()
+        seconds = time.perf_counter() - started
+        results = []
+        for i in range(b):
+            text = self.tokenizer.decode(outs[i], skip_special_tokens=False) if outs[i] else ""
+            results.append(
+                Completion(
+                    text=text,
+                    tokens_generated=len(outs[i]),
+                    tokens_forced=forced[i],
+                    seconds=seconds,
+                    finish_reason=finish[i] or "length",
+                    constrained=bool(matchers),
+                    prompt_tokens=len(prompts[i]),
+                )
+            )
+        return results
+
+    def _step(
+        self,
+        i: int,
+        logits: Any,
+        matchers: list[Any],
+        wraps: list[WrapUp | None],
+        params: SamplingParams,
+        rng: np.random.Generator,
+        out: list[int],
+        seen: set[int],
+        forced: list[int],
+        finish: list[Literal["stop", "length"] | None],
+    ) -> list[int]:
+        """Tokens row ``i`` appends this step (empty when it has finished)."""
+        budget = params.max_tokens
+        if len(out) >= budget:
+            finish[i] = "length"
+            return []
+        if not matchers:
+            token = pick_token(logits[: self.n_vocab], params, rng, seen=seen)
+            seen.add(token)
+            if token in self._eos:
+                finish[i] = "stop"
+                return []
+            out.append(token)
+            if len(out) >= budget:
+                finish[i] = "length"
+            return [token]
+        matcher = matchers[i]
+        allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
+        wrap = wraps[i]
+        if wrap is not None and wrap.active(len(out)):
+            allowed = wrap.filter(allowed)
+        token = pick_token(logits[: self.n_vocab], params, rng, allowed, seen)
+        seen.add(token)
+        if not matcher.consume_token(token):
+            raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+        if matcher.is_stopped():
+            finish[i] = "stop"
+            if token in self._eos:
+                return []
+            out.append(token)
+            return []
+        step = [token]
+        ff = matcher.compute_ff_tokens()[: budget - len(out) - 1]
+        if ff:
+            if not matcher.consume_tokens(ff):
+                raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+            step.extend(ff)
+            forced[i] += len(ff)
+        out.extend(step)
+        if matcher.is_stopped():
+            finish[i] = "stop"
+            return []
+        if len(out) >= budget:
+            finish[i] = "length"
+            return []
+        if wrap is not None:
+            wrap.feed(step)
+        return step
