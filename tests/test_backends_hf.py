@@ -58,6 +58,12 @@ def test_batch_rows_match_single_runs_greedy() -> None:
     batch = gen.generate_many(tasks)
     single = [gen.generate(t) for t in tasks]
     assert [b.text for b in batch] == [s.text for s in single]
+    backend = hf_backend()
+    backend.prefix_cache = False  # the shared-prefix KV cache must not change the output
+    try:
+        assert [gen.generate(t).text for t in tasks] == [s.text for s in single]
+    finally:
+        backend.prefix_cache = True
 
 
 def test_grammar_forbids_foreign_primitives() -> None:

@@ -65,6 +65,7 @@ class TransformersBackend:
         dtype: str | None = None,
         n_threads: int | None = None,
         cache: bool = True,
+        prefix_cache: bool = True,
     ) -> None:
         torch, transformers = _import_torch()
         self._torch = torch
@@ -102,6 +103,8 @@ class TransformersBackend:
             else sorted(self._eos)[0]
         )
         self._guidance: GuidanceCache | None = None
+        self.prefix_cache = prefix_cache
+        self._prefix: tuple[tuple[int, ...], Any] | None = None
         self._lock = threading.Lock()
         import inspect
 
@@ -273,6 +276,79 @@ class TransformersBackend:
         with self._lock, self._torch.inference_mode():
             return self._decode(token_lists, matchers, wraps, params)
 
+    PREFIX_MIN = 32
+    """Shortest shared prompt prefix worth keeping in the prefix cache."""
+
+    def _prefill(self, prompts: list[list[int]]) -> tuple[Any, Any, Any]:
+        """Run the prompts; return the last logits, the KV cache and the attention mask.
+
+        The prompts' longest common prefix (the system prompt and the shots) is computed once
+        and kept: the next call with the same prefix starts from a copy of its KV cache. The
+        rows' different suffixes follow it, left-padded, the padding masked out.
+        """
+        torch = self._torch
+        b = len(prompts)
+        common = len(prompts[0])
+        for p in prompts[1:]:
+            common = min(
+                common,
+                next(
+                    (k for k, (x, y) in enumerate(zip(prompts[0], p, strict=False)) if x != y),
+                    min(len(prompts[0]), len(p)),
+                ),
+            )
+        common = min(common, min(len(p) for p in prompts) - 1)  # every row keeps a suffix
+        cache = None
+        if self.prefix_cache and common >= self.PREFIX_MIN:
+            common, cache = self._cached_prefix(prompts[0], common)
+            if b > 1:
+                cache.batch_repeat_interleave(b)
+        else:
+            common = 0
+        width = max(len(p) for p in prompts) - common
+        ids = torch.full((b, width), self._pad, dtype=torch.long)
+        attn = torch.zeros((b, common + width), dtype=torch.long)
+        attn[:, :common] = 1
+        for i, p in enumerate(prompts):
+            suffix = p[common:]
+            ids[i, width - len(suffix) :] = torch.tensor(suffix, dtype=torch.long)
+            attn[i, common + width - len(suffix) :] = 1
+        pos = (attn.cumsum(-1) - 1).clamp(min=0)[:, common:]
+        ids, attn, pos = ids.to(self.device), attn.to(self.device), pos.to(self.device)
+        logits, cache = self._forward(
+            cache, keep_last=True, input_ids=ids, attention_mask=attn, position_ids=pos
+        )
+        return logits, cache, attn
+
+    def _cached_prefix(self, prompt: list[int], common: int) -> tuple[int, Any]:
+        """A copy of the KV cache of ``prompt[:n]`` for the longest usable ``n <= common``."""
+        import copy
+
+        torch = self._torch
+        if self._prefix is not None:
+            key, stored = self._prefix
+            shared = next(
+                (k for k, (x, y) in enumerate(zip(key, prompt[:common], strict=False)) if x != y),
+                min(len(key), common),
+            )
+            if shared >= self.PREFIX_MIN:
+                if shared < len(key):
+                    stored.crop(shared - len(key))  # negative: drop that many (any version)
+                    self._prefix = (key[:shared], stored)
+                return shared, copy.deepcopy(stored)
+        key = tuple(prompt[:common])
+        ids = torch.tensor([list(key)], dtype=torch.long, device=self.device)
+        pos = torch.arange(common, device=self.device).unsqueeze(0)
+        _, stored = self._forward(
+            None,
+            keep_last=True,
+            input_ids=ids,
+            attention_mask=torch.ones_like(ids),
+            position_ids=pos,
+        )
+        self._prefix = (key, stored)
+        return common, copy.deepcopy(stored)
+
     def _decode(
         self,
         prompts: list[list[int]],
@@ -283,17 +359,7 @@ class TransformersBackend:
         torch = self._torch
         started = time.perf_counter()
         b = len(prompts)
-        width = max(len(p) for p in prompts)
-        ids = torch.full((b, width), self._pad, dtype=torch.long)
-        attn = torch.zeros((b, width), dtype=torch.long)
-        for i, p in enumerate(prompts):
-            ids[i, width - len(p) :] = torch.tensor(p, dtype=torch.long)
-            attn[i, width - len(p) :] = 1
-        pos = (attn.cumsum(-1) - 1).clamp(min=0)
-        ids, attn, pos = ids.to(self.device), attn.to(self.device), pos.to(self.device)
-        logits, past = self._forward(
-            None, keep_last=True, input_ids=ids, attention_mask=attn, position_ids=pos
-        )
+        logits, past, attn = self._prefill(prompts)
         last = logits[:, -1, :].float().cpu().numpy()
         lengths = [len(p) for p in prompts]
         rngs = [np.random.default_rng(p.seed) for p in params]
