@@ -77,7 +77,13 @@ def test_health_when_loaded(client: TestClient) -> None:
     assert r.status_code == 200
     body = r.json()
     assert body["status"] == "ok" and body["backend"] == "llama"
-    assert body["batching"] is False  # llama.cpp queues
+    assert body["batching"] is True  # llama.cpp through the multi-sequence context
+
+
+@pytest.mark.parametrize("settings", [{"max_batch": 1}, {"batch_llama": False}])
+def test_llama_without_batching_queues(generator: TreeGenerator, settings: dict[str, Any]) -> None:
+    with TestClient(create_app(generator, settings=_settings(**settings))) as c:
+        assert c.get("/health").json()["batching"] is False
 
 
 def test_health_is_503_before_the_model_is_loaded() -> None:

@@ -20,6 +20,7 @@ on ``app.state.minions``.
 from __future__ import annotations
 
 import asyncio
+import copy
 import json
 import logging
 import threading
@@ -93,6 +94,7 @@ class ServerState:
         self.sim_pool: ThreadPoolExecutor | None = None
         self.sim_running = 0
         self._loader: threading.Thread | None = None
+        self._batched: Any = None
 
     # ----- lifecycle -----------------------------------------------------------------------
 
@@ -127,6 +129,13 @@ class ServerState:
 
     def _start_worker(self, generator: TreeGenerator) -> None:
         s = self.settings
+        backend = generator.backend
+        if s.max_batch > 1 and s.batch_llama and _is_llama(backend):
+            from .llama_batch import BatchedLlama
+
+            self._batched = BatchedLlama(backend, max_batch=s.max_batch)
+            generator = copy.copy(generator)  # the caller's generator keeps its backend
+            generator.backend = self._batched
         worker = ModelWorker(
             generator, max_batch=s.max_batch, max_queue=s.max_queue, batch_wait_s=s.batch_wait_s
         )
@@ -139,6 +148,8 @@ class ServerState:
             self._loader.join(timeout=60)
         if self.worker is not None:
             self.worker.stop()
+        if self._batched is not None:
+            self._batched.close()
         if self.sim_pool is not None:
             self.sim_pool.shutdown(wait=False, cancel_futures=True)
 
@@ -197,6 +208,15 @@ class ServerState:
         except MinionsError as exc:
             status = 422 if isinstance(exc, ValueError) else 500
             raise HTTPException(status, str(exc)) from None
+
+
+def _is_llama(backend: Any) -> bool:
+    """A llama.cpp backend that decodes one prompt at a time (the server can batch it)."""
+    return (
+        getattr(backend, "name", "") == "llama"
+        and hasattr(backend, "llm")
+        and not getattr(backend, "batched", False)
+    )
 
 
 def _grammar(spec: str | None) -> Any:

@@ -31,7 +31,10 @@ class ServerSettings:
     """Most requests one ``generate_batch`` call serves (backends that batch)."""
     max_queue: int = 64
     """Most requests waiting for the model; one more gets 503."""
-    batch_wait_s: float = 0.005
+    batch_llama: bool = True
+    """With the llama backend and ``max_batch > 1``, decode waiting requests together in a
+    multi-sequence context (:mod:`minions.server.llama_batch`); else queue them."""
+    batch_wait_s: float = 0.02
     """How long the worker waits for more requests before it starts a batch."""
     request_timeout_s: float = 120.0
     """A request that has no tree after this long (queueing included) gets 504."""

@@ -2,10 +2,11 @@
 
 A request becomes a :class:`Job` (one or more tasks with one set of sampling parameters) that
 the event loop puts on the queue without blocking; a full queue is :class:`QueueFull` (the app
-answers 503). The worker thread takes the next job and, when the backend batches (transformers),
+answers 503). The worker thread takes the next job and, when the backend batches (transformers;
+llama.cpp through :class:`~minions.server.llama_batch.BatchedLlama`, which the app builds),
 also every job that arrives within ``batch_wait_s`` up to ``max_batch`` tasks, and serves jobs
-that can share one ``generate_batch`` call together. A backend that does not batch (llama.cpp)
-serves the jobs one after another in arrival order. A job runs to its end once started: a new
+that can share one ``generate_batch`` call together. A backend that does not batch serves the
+jobs one after another in arrival order. A job runs to its end once started: a new
 request never interrupts it. A job whose caller gave up (timeout, disconnect) before it started
 is dropped.
 
@@ -98,7 +99,7 @@ class ModelWorker:
         *,
         max_batch: int = 8,
         max_queue: int = 64,
-        batch_wait_s: float = 0.005,
+        batch_wait_s: float = 0.02,
         batching: bool | None = None,
     ) -> None:
         if max_batch < 1 or max_queue < 1 or batch_wait_s < 0:
