@@ -3,19 +3,23 @@
     python scripts/bench_server.py                 # 1, 4 and 16 clients, a few minutes
     python scripts/bench_server.py --levels 1,4 --json out.json
 
-Both servers run on loopback ports chosen here, one after the other (never together, so they
-do not share the CPU), and are always stopped at the end. Every request is an OpenAI chat
-completion for a task from a fixed list: ``minions serve`` gets the task as the user message and
-builds the prompt itself; llama.cpp's server gets the very prompt minions builds (system message
-with the primitives, then the task) and the agent's GBNF grammar in the ``grammar`` field, greedy
-(temperature 0, repeat penalty 1), the same ``max_tokens``. Each returned tree is checked with
-the validator; "valid/s" counts only valid trees.
+Each server runs on a loopback port chosen here, a fresh process per level, one at a time (never
+two together, so they do not share the CPU), and is always stopped. Every request is an OpenAI
+chat completion for a task from a fixed list: ``minions serve`` gets the task as the user message
+and builds the prompt itself (its defaults: greedy, repetition penalty 1.3 on sampled choices);
+llama.cpp's server gets the very prompt minions builds (system message with the primitives, then
+the task), the agent's GBNF grammar in its ``grammar`` field, temperature 0 and the same
+``max_tokens``, its other sampling settings left at the server's defaults. Each returned tree is
+checked with the validator; "valid/s" counts only valid trees. The first request to each fresh
+server (the prompt's evaluation) is not timed.
 
 Clients are closed loops (each sends its next request when the previous one returns) over a
-shared, bounded number of requests per level (``--requests``, default ``max(4, clients)``), and no
-client starts a request after ``--max-seconds``. Last, the same tasks are generated in this process
-with a warm :class:`TreeGenerator` (what ``minions generate`` does after loading), for the p99
-latency target at one client.
+shared number of requests per level (``--requests``, default ``max(4, clients)``). No request
+starts after ``--max-seconds``; at ``--hard-seconds`` the level ends, and a request still running
+counts as unfinished, with the time it had run as a lower bound of its latency (p99 is then
+marked ``>``). Last, the same tasks are generated in this process with a warm
+:class:`TreeGenerator` (what ``minions generate`` does after loading), for the p99 latency target
+at one client. The default run takes about five minutes on two cores.
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ class Level:
     requests: int
     valid: int
     errors: int
+    unfinished: int
     seconds: float
     req_per_s: float
     valid_per_s: float
@@ -119,19 +124,22 @@ def run_level(
     clients: int,
     total: int,
     max_seconds: float,
-    request: Callable[[httpx.Client, str], str | None],
+    hard_seconds: float,
+    request: Callable[[httpx.Client, str, float], str | None],
     is_valid: Callable[[str], bool],
 ) -> Level:
-    """``clients`` closed-loop clients share ``total`` requests; latencies of the finished ones."""
+    """``clients`` closed-loop clients share ``total`` requests. No request starts after
+    ``max_seconds``; one still running at ``hard_seconds`` is abandoned and counted unfinished,
+    with ``hard_seconds`` as its (lower-bound) latency."""
     lock = threading.Lock()
     issued = 0
     latencies: list[float] = []
-    valid = errors = 0
+    valid = errors = unfinished = 0
     started = time.perf_counter()
 
     def client(index: int) -> None:
-        nonlocal issued, valid, errors
-        with httpx.Client(timeout=600) as http:
+        nonlocal issued, valid, errors, unfinished
+        with httpx.Client() as http:
             while True:
                 with lock:
                     if issued >= total or time.perf_counter() - started > max_seconds:
@@ -139,8 +147,14 @@ def run_level(
                     task = TASKS[issued % len(TASKS)]
                     issued += 1
                 t0 = time.perf_counter()
+                left = max(1.0, hard_seconds - (t0 - started))
                 try:
-                    tree = request(http, task)
+                    tree = request(http, task, left)
+                except httpx.TimeoutException:
+                    with lock:
+                        unfinished += 1
+                        latencies.append(hard_seconds - (t0 - started))
+                    return
                 except httpx.HTTPError as exc:
                     print(f"  {name}: request failed: {exc!r}", file=sys.stderr)
                     tree = None
@@ -156,14 +170,15 @@ def run_level(
         t.start()
     for t in threads:
         t.join()
-    wall = time.perf_counter() - started
-    done = len(latencies)
+    wall = min(time.perf_counter() - started, hard_seconds)
+    done = len(latencies) - unfinished
     return Level(
         name,
         clients,
         done,
         valid,
         errors,
+        unfinished,
         round(wall, 2),
         round(done / wall, 3),
         round(valid / wall, 3),
@@ -193,7 +208,6 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="CPU threads for both servers (default: llama.cpp's)",
     )
-    parser.add_argument("--skip", choices=["minions", "llama.cpp"], action="append", default=[])
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = parser.parse_args(argv)
     levels = [int(x) for x in args.levels.split(",")]
@@ -221,73 +235,55 @@ def main(argv: list[str] | None = None) -> int:
             return None
         return str(r.json()["choices"][0]["message"]["content"])
 
-    def ask_minions(url: str) -> Callable[[httpx.Client, str], str | None]:
-        def ask(http: httpx.Client, task: str) -> str | None:
+    def ask_minions(url: str) -> Callable[[httpx.Client, str, float], str | None]:
+        def ask(http: httpx.Client, task: str, timeout: float) -> str | None:
             body = {
                 "messages": [{"role": "user", "content": task}],
                 "temperature": 0,
                 "max_tokens": args.max_tokens,
             }
-            return content(http.post(f"{url}/v1/chat/completions", json=body))
+            return content(http.post(f"{url}/v1/chat/completions", json=body, timeout=timeout))
 
         return ask
 
-    def ask_llama(url: str) -> Callable[[httpx.Client, str], str | None]:
-        def ask(http: httpx.Client, task: str) -> str | None:
+    def ask_llama(url: str) -> Callable[[httpx.Client, str, float], str | None]:
+        def ask(http: httpx.Client, task: str, timeout: float) -> str | None:
             body = {
                 "messages": builder.build(task, format="chat"),
                 "grammar": gbnf,
                 "temperature": 0,
-                "repeat_penalty": 1.0,
                 "max_tokens": args.max_tokens,
                 "seed": 0,
             }
-            return content(http.post(f"{url}/v1/chat/completions", json=body))
+            return content(http.post(f"{url}/v1/chat/completions", json=body, timeout=timeout))
 
         return ask
 
     threads = [] if args.threads is None else ["--threads", str(args.threads)]
     results: list[Level] = []
 
-    def measure(name: str, ask: Callable[[httpx.Client, str], str | None]) -> None:
-        for clients in levels:
-            total = args.requests or max(4, clients)
-            level = run_level(name, clients, total, args.max_seconds, ask, is_valid)
-            results.append(level)
-            print(
-                f"  {name:9s} {clients:3d} clients: {level.requests} requests, {level.valid} "
-                f"valid, {level.req_per_s:.3f} req/s, p50 {level.p50_s:.2f} s, "
-                f"p99 {level.p99_s:.2f} s",
-                flush=True,
-            )
-
-    t_start = time.perf_counter()
-    if "minions" not in args.skip:
-        port = free_port()
-        cmd = [
-            sys.executable,
-            "-m",
-            "minions.cli",
-            "serve",
-            "--host",
-            HOST,
-            "--port",
-            str(port),
-            "--model",
-            args.model,
-            "--max-batch",
-            str(args.max_batch),
-            "--max-queue",
-            "256",
-            "--log-level",
-            "warning",
-            *threads,
-        ]
-        with server("minions", cmd, port, "/health", 300) as url:
-            ask_minions(url)(httpx.Client(timeout=600), TASKS[0])  # first request, not timed
-            measure("minions", ask_minions(url))
-    if "llama.cpp" not in args.skip:
-        port = free_port()
+    def command(kind: str, port: int) -> tuple[list[str], str]:
+        if kind.startswith("minions"):
+            batch = "1" if kind == "minions-queue" else str(args.max_batch)
+            return [
+                sys.executable,
+                "-m",
+                "minions.cli",
+                "serve",
+                "--host",
+                HOST,
+                "--port",
+                str(port),
+                "--model",
+                args.model,
+                "--max-batch",
+                batch,
+                "--max-queue",
+                "256",
+                "--log-level",
+                "warning",
+                *threads,
+            ], "/health"
         cmd = [
             sys.executable,
             "-m",
@@ -304,10 +300,33 @@ def main(argv: list[str] | None = None) -> int:
             "False",
         ]
         if args.threads is not None:
-            cmd += ["--n_threads", str(args.threads)]
-        with server("llama.cpp", cmd, port, "/v1/models", 300) as url:
-            ask_llama(url)(httpx.Client(timeout=600), TASKS[0])  # the same warm-up
-            measure("llama.cpp", ask_llama(url))
+            cmd += ["--n_threads", str(args.threads), "--n_threads_batch", str(args.threads)]
+        return cmd, "/v1/models"
+
+    t_start = time.perf_counter()
+    kinds = [k.strip() for k in args.servers.split(",") if k.strip()]
+    for kind in kinds:
+        if kind not in ("minions", "minions-queue", "llama.cpp"):
+            parser.error(f"unknown server {kind!r}; choose minions, minions-queue, llama.cpp")
+        for clients in levels:
+            # a fresh server per level: a level's abandoned requests cannot slow the next one
+            port = free_port()
+            cmd, ready = command(kind, port)
+            with server(kind, cmd, port, ready, 300) as url:
+                ask = ask_llama(url) if kind == "llama.cpp" else ask_minions(url)
+                with httpx.Client() as http:
+                    ask(http, TASKS[0], 300)  # the first request (prompt evaluation), not timed
+                total = args.requests or max(4, clients)
+                level = run_level(
+                    kind, clients, total, args.max_seconds, args.hard_seconds, ask, is_valid
+                )
+            results.append(level)
+            print(
+                f"  {kind:13s} {clients:3d} clients: {level.requests} done, {level.valid} "
+                f"valid, {level.unfinished} unfinished, {level.valid_per_s:.3f} valid/s, "
+                f"p50 {level.p50_s:.2f} s, p99 {level.p99_s:.2f} s",
+                flush=True,
+            )
 
     # `minions generate` in process: warm generator, one tree at a time
     from minions.backends import load_backend
