@@ -33,14 +33,16 @@ AREA_COLOURS = {
     "waste": (217, 217, 217),
 }
 PART_COLOURS = ((46, 160, 67), (140, 86, 45))
+LABEL = (90, 90, 90)
 ROBOT = (30, 90, 200)
 ROBOT_CARRY = ((20, 140, 60), (150, 80, 30))
 CROP = (40, 130, 460, 370)
 """The part of the 500×500 window worth drawing (the arena and its walls)."""
 
 
-def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None) -> Image.Image:
-    """One picture of a :class:`~sim.world.Frame`."""
+def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None,
+               labels: bool = True) -> Image.Image:
+    """One picture of a :class:`~sim.world.Frame`, with the areas named when ``labels``."""
     x0, y0, x1, y1 = CROP
     w, h = int((x1 - x0) * scale), int((y1 - y0) * scale)
     img = Image.new("RGB", (w, h + (18 if caption else 0)), BACKGROUND)
@@ -59,6 +61,9 @@ def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None) 
         a = AREAS[name]
         d.rectangle(box((max(a.x0, INTERIOR.x0), max(a.y0, INTERIOR.y0),
                          min(a.x1, INTERIOR.x1), min(a.y1, INTERIOR.y1))), fill=colour)
+        if labels:
+            lx, ly = box((max(a.x0, INTERIOR.x0), max(a.y0, INTERIOR.y0), 0, 0))[:2]
+            d.text((lx + 3, ly + 2), name, fill=LABEL)
     d.ellipse(dot(LIGHT[0], LIGHT[1], 5), fill=(255, 200, 0), outline=(200, 140, 0))
     for (x, y), kind, state in zip(frame.parts, frame.part_types, frame.part_states,
                                    strict=True):
@@ -93,7 +98,8 @@ def _frames(source: Env | Frame | Sequence[Frame]) -> list[Frame]:
 def _caption(frame: Frame) -> str:
     placed = int((frame.part_states == PLACED).sum())
     carried = int((frame.holding >= 0).sum())
-    return f"step {frame.step}   carrying {carried}   placed {placed}"
+    return (f"step {frame.step}   carrying {carried}   placed {placed}   "
+            "(green: good part, brown: scrap, blue: robot; outlined parts are placed)")
 
 
 def save_png(source: Env | Frame | Sequence[Frame], path: str | Path, *,
