@@ -74,10 +74,15 @@ class LlamaCppBackend:
         self._lc = llama_cpp
         self.model = str(model_path)
         self.engine: Engine = engine
-        # Half the cores for single tokens *and* for batches: llama.cpp's default gives batches
-        # every core, and when other processes share the machine its spinning thread barrier
-        # makes a batch of two forced tokens 10-20x slower than one sampled token.
+        # Decoding (one sampled token plus the forced ones) runs on half the cores: llama.cpp's
+        # default gives batches every core, and when other processes share the machine its
+        # spinning thread barrier makes a batch of two forced tokens 10-20x slower than one
+        # sampled token. Long prompt batches get ``n_threads_batch`` threads when given (2 threads
+        # doubled prompt speed on 2 idle cores, and halved it on 2 busy ones, so the default is
+        # the same count as for decoding); it is switched around the prompt's evaluation.
         threads = n_threads or max(1, (os.cpu_count() or 2) // 2)
+        self.n_threads = threads
+        self.n_threads_prompt = n_threads_batch or threads
         started = time.perf_counter()
         try:
             self.llm = llama_cpp.Llama(
@@ -85,7 +90,7 @@ class LlamaCppBackend:
                 n_ctx=n_ctx,
                 n_batch=n_batch,
                 n_threads=threads,
-                n_threads_batch=n_threads_batch or threads,
+                n_threads_batch=threads,
                 n_gpu_layers=n_gpu_layers,
                 verbose=verbose,
                 seed=0,
@@ -164,6 +169,9 @@ class LlamaCppBackend:
     def _is_end(self, token: int) -> bool:
         return bool(self._lc.llama_vocab_is_eog(self._vocab, token))
 
+    PROMPT_BATCH = 64
+    """Prompt suffixes at least this long are evaluated with ``n_threads_prompt`` threads."""
+
     def _feed_prompt(self, tokens: list[int]) -> None:
         """Evaluate ``tokens``, reusing the context's longest common prefix."""
         llm = self.llm
@@ -179,7 +187,15 @@ class LlamaCppBackend:
         else:
             llm.reset()
             common = 0
-        llm.eval(tokens[common:])
+        rest = tokens[common:]
+        if len(rest) >= self.PROMPT_BATCH and self.n_threads_prompt != self.n_threads:
+            self._lc.llama_set_n_threads(llm._ctx.ctx, self.n_threads, self.n_threads_prompt)
+            try:
+                llm.eval(rest)
+            finally:
+                self._lc.llama_set_n_threads(llm._ctx.ctx, self.n_threads, self.n_threads)
+        else:
+            llm.eval(rest)
 
     def generate(
         self,

@@ -46,7 +46,7 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_generation_args(parser: argparse.ArgumentParser) -> None:
+def add_generation_args(parser: argparse.ArgumentParser, *, shots: int = 0) -> None:
     """Prompt and sampling options."""
     add_agent_arg(parser)
     add_grammar_arg(parser)
@@ -59,10 +59,10 @@ def add_generation_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--shots",
         type=int,
-        default=0,
+        default=shots,
         choices=range(MAX_SHOTS + 1),
         metavar="K",
-        help=f"examples in the prompt, 0-{MAX_SHOTS} (default: 0)",
+        help=f"examples in the prompt, 0-{MAX_SHOTS} (default: {shots})",
     )
     parser.add_argument(
         "--examples",

@@ -62,7 +62,7 @@ def register(sub: Any) -> None:
         default=1.3,
         help="for every mode (1.3, the generation default)",
     )
-    parser.add_argument("--quick", action="store_true", help="one round, two tasks, 160 tokens")
+    parser.add_argument("--quick", action="store_true", help="one round, one task, 128 tokens")
     parser.set_defaults(func=run)
 
 
@@ -226,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
 
     tasks, rounds, max_tokens = DEFAULT_TASKS, args.rounds, args.max_tokens
     if args.quick:
-        tasks, rounds, max_tokens = DEFAULT_TASKS[:2], 1, 160
+        tasks, rounds, max_tokens = DEFAULT_TASKS[:1], 1, 128
     figures: dict[str, Any] = {"backends": {}, "skipped": {}}
     for raw in args.backends.split(","):
         name = backend_name(raw.strip())

@@ -60,8 +60,8 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     add_model_args(parser)
-    add_generation_args(parser)
-    parser.set_defaults(func=run, shots=2)
+    add_generation_args(parser, shots=1)
+    parser.set_defaults(func=run)
 
 
 def _out_dir(arg: str | None) -> Path:
