@@ -154,8 +154,14 @@ def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "decode", "--quick", "--json", "--backends", "llama,openai"]) == 0
     figures = json.loads(capsys.readouterr().out)
     llama = figures["backends"]["llama"]
-    for key in ("constrained_tokens_per_s", "unconstrained_tokens_per_s", "forced_share",
-                "constrained_valid_trees_per_s", "gbnf_tokens_per_s", "speed_ratio"):
+    for key in (
+        "constrained_tokens_per_s",
+        "unconstrained_tokens_per_s",
+        "forced_share",
+        "constrained_valid_trees_per_s",
+        "gbnf_tokens_per_s",
+        "speed_ratio",
+    ):
         assert key in llama
     assert llama["constrained_validity"] == 1.0
     assert 0 < llama["forced_share"] < 1
