@@ -19,7 +19,7 @@ starts after ``--max-seconds``; at ``--hard-seconds`` the level ends, and a requ
 counts as unfinished, with the time it had run as a lower bound of its latency (p99 is then
 marked ``>``). Last, the same tasks are generated in this process with a warm
 :class:`TreeGenerator` (what ``minions generate`` does after loading), for the p99 latency target
-at one client. The default run takes about five minutes on two cores.
+at one client. The default run (minions and llama.cpp) takes about five minutes on two cores.
 """
 
 from __future__ import annotations
@@ -196,11 +196,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--max-seconds",
         type=float,
-        default=120.0,
+        default=45.0,
         help="no request starts after this many seconds of a level",
     )
+    parser.add_argument(
+        "--hard-seconds",
+        type=float,
+        default=60.0,
+        help="a level ends here; requests still running count as unfinished",
+    )
+    parser.add_argument(
+        "--servers",
+        default="minions,llama.cpp",
+        help="comma list of minions, minions-batch (minions serve --batch-llama), llama.cpp",
+    )
     parser.add_argument("--max-tokens", type=int, default=384)
-    parser.add_argument("--max-batch", type=int, default=16, help="minions serve --max-batch")
+    parser.add_argument("--max-batch", type=int, default=16, help="minions-batch: --max-batch")
     parser.add_argument("--model", default="default")
     parser.add_argument(
         "--threads",
@@ -264,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def command(kind: str, port: int) -> tuple[list[str], str]:
         if kind.startswith("minions"):
-            batch = "1" if kind == "minions-queue" else str(args.max_batch)
+            extra = ["--batch-llama", "--max-batch", str(args.max_batch)]
             return [
                 sys.executable,
                 "-m",
@@ -276,12 +287,11 @@ def main(argv: list[str] | None = None) -> int:
                 str(port),
                 "--model",
                 args.model,
-                "--max-batch",
-                batch,
                 "--max-queue",
                 "256",
                 "--log-level",
                 "warning",
+                *(extra if kind == "minions-batch" else []),
                 *threads,
             ], "/health"
         cmd = [
@@ -306,8 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     kinds = [k.strip() for k in args.servers.split(",") if k.strip()]
     for kind in kinds:
-        if kind not in ("minions", "minions-queue", "llama.cpp"):
-            parser.error(f"unknown server {kind!r}; choose minions, minions-queue, llama.cpp")
+        if kind not in ("minions", "minions-batch", "llama.cpp"):
+            parser.error(f"unknown server {kind!r}; choose minions, minions-batch, llama.cpp")
         for clients in levels:
             # a fresh server per level: a level's abandoned requests cannot slow the next one
             port = free_port()
@@ -343,24 +353,26 @@ def main(argv: list[str] | None = None) -> int:
     gen_p50, gen_p99 = percentile(single, 50), percentile(single, 99)
 
     print(
-        f"\n{'server':10s} {'clients':>7s} {'reqs':>5s} {'valid':>5s} {'req/s':>7s} "
-        f"{'valid/s':>8s} {'p50 s':>7s} {'p99 s':>7s}"
+        f"\n{'server':13s} {'clients':>7s} {'done':>5s} {'valid':>5s} {'unfin':>5s} "
+        f"{'req/s':>7s} {'valid/s':>8s} {'p50 s':>7s} {'p99 s':>8s}"
     )
     for r in results:
+        mark = ">" if r.unfinished else " "
         print(
-            f"{r.server:10s} {r.clients:7d} {r.requests:5d} {r.valid:5d} {r.req_per_s:7.3f} "
-            f"{r.valid_per_s:8.3f} {r.p50_s:7.2f} {r.p99_s:7.2f}"
+            f"{r.server:13s} {r.clients:7d} {r.requests:5d} {r.valid:5d} {r.unfinished:5d} "
+            f"{r.req_per_s:7.3f} {r.valid_per_s:8.3f} {r.p50_s:7.2f} {mark}{r.p99_s:7.2f}"
         )
-    ratios: dict[int, float] = {}
+    ratios: dict[str, dict[int, float]] = {}
     by = {(r.server, r.clients): r for r in results}
-    for c in levels:
-        m, ll = by.get(("minions", c)), by.get(("llama.cpp", c))
-        if m and ll and ll.valid_per_s > 0:
-            ratios[c] = round(m.valid_per_s / ll.valid_per_s, 2)
-    if ratios:
+    for name in ("minions", "minions-batch"):
+        for c in levels:
+            m, ll = by.get((name, c)), by.get(("llama.cpp", c))
+            if m and ll and ll.valid_per_s > 0:
+                ratios.setdefault(name, {})[c] = round(m.valid_per_s / ll.valid_per_s, 2)
+    for name, row in ratios.items():
         print(
-            "valid trees/s, minions serve / llama.cpp server: "
-            + ", ".join(f"{c} clients {x:.2f}x" for c, x in ratios.items())
+            f"valid trees/s, {name} / llama.cpp server: "
+            + ", ".join(f"{c} clients {x:.2f}x" for c, x in row.items())
         )
     print(
         f"in-process generate (warm): p50 {gen_p50:.2f} s, p99 {gen_p99:.2f} s "

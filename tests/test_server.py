@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import sys
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -77,13 +78,18 @@ def test_health_when_loaded(client: TestClient) -> None:
     assert r.status_code == 200
     body = r.json()
     assert body["status"] == "ok" and body["backend"] == "llama"
-    assert body["batching"] is True  # llama.cpp through the multi-sequence context
+    assert body["batching"] is False  # llama.cpp queues unless --batch-llama
 
 
-@pytest.mark.parametrize("settings", [{"max_batch": 1}, {"batch_llama": False}])
-def test_llama_without_batching_queues(generator: TreeGenerator, settings: dict[str, Any]) -> None:
+@pytest.mark.parametrize(
+    ("settings", "batching"),
+    [({}, False), ({"batch_llama": True, "max_batch": 1}, False), ({"batch_llama": True}, True)],
+)
+def test_llama_batching_is_opt_in(
+    generator: TreeGenerator, settings: dict[str, Any], batching: bool
+) -> None:
     with TestClient(create_app(generator, settings=_settings(**settings))) as c:
-        assert c.get("/health").json()["batching"] is False
+        assert c.get("/health").json()["batching"] is batching
 
 
 def test_health_is_503_before_the_model_is_loaded() -> None:
@@ -421,7 +427,10 @@ async def _post_many(
             return list(await asyncio.gather(*(c.post(url, json=b) for url, b in bodies)))
 
 
-def test_concurrent_requests_are_all_valid(generator: TreeGenerator, checker: Validator) -> None:
+@pytest.mark.parametrize("batch_llama", [False, True])
+def test_concurrent_requests_are_all_valid(
+    generator: TreeGenerator, checker: Validator, batch_llama: bool
+) -> None:
     tasks = [
         "Collect the scrap and drop it in the waste area.",
         TASK,
@@ -431,7 +440,8 @@ def test_concurrent_requests_are_all_valid(generator: TreeGenerator, checker: Va
     bodies = [("/v1/trees", {"task": t}) for t in tasks[:2]] + [
         ("/v1/chat/completions", {"messages": [{"role": "user", "content": t}]}) for t in tasks[2:]
     ]
-    responses = asyncio.run(_post_many(create_app(generator, settings=_settings()), bodies))
+    app = create_app(generator, settings=_settings(batch_llama=batch_llama))
+    responses = asyncio.run(_post_many(app, bodies))
     assert [r.status_code for r in responses] == [200] * 4
     trees = [r.json()["tree"] for r in responses[:2]] + [
         r.json()["choices"][0]["message"]["content"] for r in responses[2:]
@@ -457,3 +467,40 @@ def test_request_timeout_is_504(generator: TreeGenerator) -> None:
     responses = asyncio.run(_post_many(app, [("/v1/trees", {"task": TASK, "max_tokens": 64})] * 2))
     for r in responses:
         _error(r, 504, "no tree after 0.05 s")
+
+
+# ----- the command line ----------------------------------------------------------------------
+
+
+def test_serve_rejects_an_unknown_backend(capsys: pytest.CaptureFixture[str]) -> None:
+    from minions.cli import main
+
+    assert main(["serve", "--backend", "nope"]) == 2
+    assert "unknown backend 'nope'; valid: llama, hf, openai" in capsys.readouterr().err
+
+
+def test_serve_without_fastapi_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from minions.cli import main
+
+    monkeypatch.setitem(sys.modules, "fastapi", None)  # import fastapi -> ImportError
+    assert main(["serve"]) == 2
+    assert "pip install 'minions[server]'" in capsys.readouterr().err
+
+
+def test_serve_settings_from_flags() -> None:
+    from minions.cli import build_parser
+    from minions.commands.serve import settings_from_args
+
+    args = build_parser().parse_args(
+        ["serve", "--api-key", "k", "--max-batch", "4", "--batch-llama", "--threads", "2"]
+    )
+    s = settings_from_args(args)
+    assert (s.api_key, s.max_batch, s.batch_llama, s.backend_options) == (
+        "k",
+        4,
+        True,
+        {"n_threads": 2},
+    )
+    assert args.host == "127.0.0.1"  # loopback by default

@@ -57,6 +57,12 @@ def register(sub: Any) -> None:
         f"(default: {defaults.max_batch})",
     )
     parser.add_argument(
+        "--batch-llama",
+        action="store_true",
+        help="llama backend: decode concurrent requests together in a multi-sequence context "
+        "instead of queueing them (see minions.server.llama_batch)",
+    )
+    parser.add_argument(
         "--max-queue",
         type=int,
         default=defaults.max_queue,
@@ -97,6 +103,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         env=args.env,
         api_key=args.api_key or os.environ.get("MINIONS_API_KEY") or None,
         max_batch=args.max_batch,
+        batch_llama=args.batch_llama,
         max_queue=args.max_queue,
         request_timeout_s=args.timeout,
         backend_options=options,

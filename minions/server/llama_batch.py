@@ -16,8 +16,14 @@ sequences of a second llama.cpp context over the same weights:
   the wrap-up near the token limit; prompt ``i`` samples with ``seed + i``), adds the tokens
   the grammar forces, and all of them are evaluated in one ``llama_decode``.
 
-A decode step over 16 sequences costs far less than 16 steps over one on a CPU (the weights are
-read once per step), which is where the server's throughput at many clients comes from.
+A decode step over many sequences reads the weights once, but on a CPU the step is compute-bound
+and the single-prompt path already evaluates forced tokens several at a time, so the gain is
+small. Measured on two shared cores (one llama.cpp thread, SmolLM2-135M): 16 prompts in process
+20.2 s batched against 28.1 s one at a time (1.39x); through ``minions serve``, 0.570 against
+0.564 valid trees/s at 16 clients and 0.33 against 0.53 at 4 (a step in which sequences add
+different numbers of forced tokens is split by llama.cpp into several micro-batches, since each
+sequence has its own KV stream). Hence the server uses it only with ``--batch-llama``; it should
+pay where a step is memory-bound (GPU offload, more cores), which is not measured yet.
 Every tree is constrained by the grammar, and a batch is deterministic (same prompts, same
 trees). It is not batch-invariant: the prompt logits equal the single-prompt path's bit for bit,
 but llama.cpp splits a step in which sequences add different numbers of tokens (forced tokens)
@@ -26,8 +32,8 @@ tree, and rarely a greedy one, can differ from the tree the same request gets al
 whose prompt plus ``max_tokens`` does not fit a sequence's ``seq_ctx`` tokens is generated one
 prompt at a time instead.
 
-This belongs next to the backend (see the report of the server issue); the server builds it only
-for the llama backend with ``max_batch > 1``.
+This belongs next to the backend (see the report of the server issue); the server builds it for
+the llama backend with ``--batch-llama`` and ``max_batch > 1``.
 """
 
 from __future__ import annotations
@@ -76,7 +82,9 @@ class BatchedLlama:
     name = "llama"
     batched = True
 
-    def __init__(self, backend: Any, *, max_batch: int = 16, seq_ctx: int = 1536) -> None:
+    def __init__(
+        self, backend: Any, *, max_batch: int = 16, seq_ctx: int = 1536, unified: bool = False
+    ) -> None:
         if max_batch < 1 or seq_ctx < 64:
             raise ConfigError(
                 f"max_batch must be >= 1 and seq_ctx >= 64, got {max_batch}, {seq_ctx}"
@@ -96,7 +104,7 @@ class BatchedLlama:
         params.n_batch = 512
         params.n_ubatch = 512
         params.n_seq_max = n_seq
-        params.kv_unified = False
+        params.kv_unified = unified
         ctx = lc.llama_init_from_model(backend.llm._model.model, params)
         if not ctx:
             raise BackendError(

@@ -31,9 +31,11 @@ class ServerSettings:
     """Most requests one ``generate_batch`` call serves (backends that batch)."""
     max_queue: int = 64
     """Most requests waiting for the model; one more gets 503."""
-    batch_llama: bool = True
+    batch_llama: bool = False
     """With the llama backend and ``max_batch > 1``, decode waiting requests together in a
-    multi-sequence context (:mod:`minions.server.llama_batch`); else queue them."""
+    multi-sequence context (:mod:`minions.server.llama_batch`) instead of queueing them. Off by
+    default: on two CPU cores it gained at most 1.4x in throughput at 16 clients and lost latency
+    at 4 (see that module)."""
     batch_wait_s: float = 0.02
     """How long the worker waits for more requests before it starts a batch."""
     request_timeout_s: float = 120.0
