@@ -13,6 +13,7 @@ primitives constrains the decoder so every tree is valid; a fast simulator (``si
 ``import minions`` stays light: torch, transformers and llama_cpp load only when a backend is used.
 """
 
+from .backends import load_backend as load_backend
 from .btcpp import from_btcpp as from_btcpp
 from .btcpp import to_btcpp as to_btcpp
 from .compile import CompiledGrammar as CompiledGrammar
@@ -30,6 +31,8 @@ from .errors import TreeParseError as TreeParseError
 from .errors import TreeValidationError as TreeValidationError
 from .execute import TreeRunner as TreeRunner
 from .execute import tick as tick
+from .generate import Generation as Generation
+from .generate import TreeGenerator as TreeGenerator
 from .grammar import Grammar as Grammar
 from .grammar import default_grammar as default_grammar
 from .grammar import load_grammar as load_grammar
@@ -66,6 +69,7 @@ __all__ = [
     "CompiledGrammar",
     "ConfigError",
     "ExecutionError",
+    "Generation",
     "Grammar",
     "GrammarError",
     "Issue",
@@ -78,6 +82,7 @@ __all__ = [
     "PrimitiveSet",
     "Sampler",
     "SamplingParams",
+    "TreeGenerator",
     "TreeParseError",
     "TreeRunner",
     "TreeValidationError",
@@ -91,6 +96,7 @@ __all__ = [
     "describe_all",
     "from_btcpp",
     "load_agent",
+    "load_backend",
     "load_grammar",
     "parse_file",
     "parse_xml",
