@@ -1,8 +1,11 @@
 """``minions serve``: the HTTP service (FastAPI), built by :func:`create_app`.
 
 Modules: :mod:`.settings` (``ServerSettings``), :mod:`.schemas` (request and response bodies),
-:mod:`.worker` (the model worker: bounded queue, batching), :mod:`.security` (API key, body
-limit, error shape), :mod:`.app` (the endpoints). fastapi is imported only when an app is built.
+:mod:`.security` (API key, body limit, error shape), :mod:`.worker` (the model worker: bounded
+queue, batching), :mod:`.llama_batch` (multi-sequence decoding on llama.cpp, opt-in),
+:mod:`.state` (what one app owns: loading, warm-up, the worker), :mod:`.openai_compat` (chat
+answers and server-sent events), :mod:`.app` (the endpoints). fastapi is imported only when an
+app is built.
 """
 
 from __future__ import annotations

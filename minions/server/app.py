@@ -10,8 +10,9 @@
 ``POST /v1/validate``          a tree → the validation report
 =============================  ==============================================================
 
-Given a :class:`TreeGenerator` the app serves it at once; given :class:`ServerSettings` alone
-it loads the model in a background thread at startup. Generation goes through the
+Given a :class:`TreeGenerator` the app serves it (after a short warm-up unless
+``settings.warmup`` is off); given :class:`ServerSettings` alone it loads the model in a
+background thread at startup (:mod:`.state`). Generation goes through the
 :class:`ModelWorker` (a bounded queue, batching where the backend batches); simulation through a
 small thread pool with a timeout; validation in FastAPI's thread pool. Each app holds its state
 on ``app.state.minions``.
@@ -20,50 +21,39 @@ on ``app.state.minions``.
 from __future__ import annotations
 
 import asyncio
-import copy
-import json
 import logging
-import threading
 import time
 import uuid
 from collections.abc import AsyncIterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
-from dataclasses import replace
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ..backends.base import SamplingParams
 from ..errors import MinionsError, TreeParseError
-from ..generate import Generation, TreeGenerator
-from ..primitives import load_agent
-from ..validate import ValidationReport, Validator
+from ..generate import TreeGenerator
+from .openai_compat import chat_response, chat_stream, chat_task, issues
 from .schemas import (
-    ChatChoice,
-    ChatChoiceMessage,
     ChatRequest,
     ChatResponse,
     ErrorResponse,
     Health,
-    IssueOut,
     ModelCard,
     ModelList,
     SimulateRequest,
     SimulateResponse,
     TreeRequest,
     TreeResponse,
-    Usage,
     ValidateRequest,
     ValidateResponse,
 )
 from .security import ApiKeyMiddleware, BodyLimitMiddleware, error_body
 from .settings import ServerSettings
-from .worker import Job, ModelWorker, QueueFull, WorkerStopped
+from .state import ServerState
+from .worker import Job, QueueFull, WorkerStopped
 
 log = logging.getLogger("minions.server")
 
@@ -72,190 +62,9 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 }
 
 
-class ServerState:
-    """What one app owns: settings, the generator and its worker, the simulation pool."""
-
-    def __init__(
-        self, settings: ServerSettings, generator: TreeGenerator | None, model_id: str | None
-    ) -> None:
-        self.settings = settings
-        self.generator = generator
-        self.worker: ModelWorker | None = None
-        self.status: Literal["ok", "loading", "error"] = "loading"
-        self.detail: str | None = None
-        self.model_id = model_id or _model_id(settings, generator)
-        self.created = int(time.time())
-        self.agent = load_agent(settings.agent)
-        self.validator = (
-            generator.validator
-            if generator is not None
-            else Validator(_grammar(settings.grammar), self.agent)
-        )
-        self.sim_pool: ThreadPoolExecutor | None = None
-        self.sim_running = 0
-        self._loader: threading.Thread | None = None
-        self._batched: Any = None
-
-    # ----- lifecycle -----------------------------------------------------------------------
-
-    def open(self) -> None:
-        self.sim_pool = ThreadPoolExecutor(
-            self.settings.simulate_workers, thread_name_prefix="minions-sim"
-        )
-        if self.generator is not None and not self.settings.warmup:
-            self._start_worker(self.generator)
-            return
-        self._loader = threading.Thread(target=self._load, name="minions-model-loader", daemon=True)
-        self._loader.start()
-
-    def _load(self) -> None:
-        s = self.settings
-        try:
-            generator = self.generator
-            if generator is None:
-                from ..backends import load_backend
-
-                backend = load_backend(s.backend, s.model, **s.backend_options)
-                generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
-            if s.warmup:
-                generator.generate("warm up", params=replace(generator.params, max_tokens=8))
-        except Exception as exc:  # reported by /health, never raised into the loop
-            log.exception("loading the model failed")
-            self.status, self.detail = "error", f"loading the model failed: {exc}"
-            return
-        self.generator = generator
-        self.validator = generator.validator
-        self._start_worker(generator)
-
-    def _start_worker(self, generator: TreeGenerator) -> None:
-        s = self.settings
-        backend = generator.backend
-        if s.max_batch > 1 and s.batch_llama and _is_llama(backend):
-            from .llama_batch import BatchedLlama
-
-            self._batched = BatchedLlama(backend, max_batch=s.max_batch)
-            generator = copy.copy(generator)  # the caller's generator keeps its backend
-            generator.backend = self._batched
-        worker = ModelWorker(
-            generator, max_batch=s.max_batch, max_queue=s.max_queue, batch_wait_s=s.batch_wait_s
-        )
-        worker.start()
-        self.worker = worker
-        self.status = "ok"
-
-    def close(self) -> None:
-        if self._loader is not None:
-            self._loader.join(timeout=60)
-        if self.worker is not None:
-            self.worker.stop()
-        if self._batched is not None:
-            self._batched.close()
-        if self.sim_pool is not None:
-            self.sim_pool.shutdown(wait=False, cancel_futures=True)
-
-    # ----- generation ----------------------------------------------------------------------
-
-    def ready_worker(self) -> ModelWorker:
-        if self.worker is None or self.status != "ok":
-            message = self.detail or "the model is still loading; retry shortly"
-            raise HTTPException(503, message, headers={"Retry-After": "5"})
-        return self.worker
-
-    def params(
-        self,
-        *,
-        temperature: float | None,
-        top_p: float | None,
-        seed: int | None,
-        max_tokens: int | None,
-    ) -> SamplingParams:
-        assert self.generator is not None
-        limit = self.settings.max_tokens_limit
-        if max_tokens is not None and max_tokens > limit:
-            raise HTTPException(
-                422, f"max_tokens: must be at most {limit} (the server's limit), got {max_tokens}"
-            )
-        changes: dict[str, Any] = {}
-        if temperature is not None:
-            changes["temperature"] = temperature
-        if top_p is not None:
-            changes["top_p"] = top_p
-        if max_tokens is not None:
-            changes["max_tokens"] = max_tokens
-        if seed is not None:
-            changes["seed"] = seed
-        return replace(self.generator.params, **changes)
-
-    async def generate(self, job: Job) -> list[Generation]:
-        worker = self.ready_worker()
-        try:
-            future = worker.submit(job)
-        except QueueFull as exc:
-            raise HTTPException(503, str(exc), headers={"Retry-After": "1"}) from None
-        except WorkerStopped as exc:
-            raise HTTPException(503, str(exc)) from None
-        timeout = self.settings.request_timeout_s
-        try:
-            return await asyncio.wait_for(asyncio.wrap_future(future), timeout)
-        except TimeoutError:
-            raise HTTPException(
-                504,
-                f"no tree after {timeout:g} s (the server is busy or "
-                "the tree is long); retry or lower max_tokens",
-            ) from None
-        except WorkerStopped as exc:
-            raise HTTPException(503, str(exc)) from None
-        except MinionsError as exc:
-            status = 422 if isinstance(exc, ValueError) else 500
-            raise HTTPException(status, str(exc)) from None
-
-
-def _is_llama(backend: Any) -> bool:
-    """A llama.cpp backend that decodes one prompt at a time (the server can batch it)."""
-    return (
-        getattr(backend, "name", "") == "llama"
-        and hasattr(backend, "llm")
-        and not getattr(backend, "batched", False)
-    )
-
-
-def _grammar(spec: str | None) -> Any:
-    from ..grammar import load_grammar
-
-    return load_grammar(spec)
-
-
-def _model_id(settings: ServerSettings, generator: TreeGenerator | None) -> str:
-    if generator is None:
-        return settings.model
-    return Path(str(generator.backend.model)).stem or str(generator.backend.model)
-
-
 def _state(request: Request) -> ServerState:
     state: ServerState = request.app.state.minions
     return state
-
-
-def _issues(report: ValidationReport) -> list[IssueOut]:
-    return [IssueOut(**issue.to_dict()) for issue in report.issues]
-
-
-def _chat_task(request: ChatRequest) -> str:
-    """The task of a chat request: the text of its last user message."""
-    for message in reversed(request.messages):
-        if message.role != "user":
-            continue
-        content = message.content
-        if isinstance(content, list):
-            texts = [str(p.get("text", "")) for p in content if p.get("type") == "text"]
-            content = "\n".join(t for t in texts if t)
-        if content and content.strip():
-            return content.strip()
-        break
-    raise HTTPException(
-        422,
-        "messages: no user message with text; the last user message is the task the tree is for",
-    )
 
 
 def _validation_message(exc: RequestValidationError) -> tuple[int, str]:
@@ -371,7 +180,7 @@ def create_app(
         return TreeResponse(
             tree=gen.xml,
             valid=gen.valid,
-            issues=_issues(gen.report),
+            issues=issues(gen.report),
             reason=gen.reason,
             constrained=gen.constrained,
             finish_reason=gen.finish_reason,
@@ -392,7 +201,7 @@ def create_app(
     async def chat(body: ChatRequest, request: Request) -> Any:
         st = _state(request)
         st.ready_worker()
-        task = _chat_task(body)
+        task = chat_task(body)
         if body.n > st.settings.max_n:
             raise HTTPException(422, f"n: must be at most {st.settings.max_n}, got {body.n}")
         params = st.params(
@@ -406,7 +215,7 @@ def create_app(
         created = int(time.time())
         if not body.stream:
             gens = await st.generate(job)
-            return _chat_response(ident, created, st.model_id, gens)
+            return chat_response(ident, created, st.model_id, gens)
         # submit before answering, so a full queue is a real 503 and not a broken stream
         worker = st.ready_worker()
         try:
@@ -414,7 +223,7 @@ def create_app(
         except (QueueFull, WorkerStopped) as exc:
             raise HTTPException(503, str(exc), headers={"Retry-After": "1"}) from None
         return StreamingResponse(
-            _chat_stream(ident, created, st, body.n, asyncio.wrap_future(future)),
+            chat_stream(ident, created, st, body.n, asyncio.wrap_future(future)),
             media_type="text/event-stream",
             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
         )
@@ -424,7 +233,7 @@ def create_app(
     @app.post("/v1/validate", response_model=ValidateResponse, tags=["trees"], responses=ERRORS)
     def validate(body: ValidateRequest, request: Request) -> ValidateResponse:
         report = _state(request).validator.validate(body.tree)
-        return ValidateResponse(valid=report.valid, issues=_issues(report))
+        return ValidateResponse(valid=report.valid, issues=issues(report))
 
     @app.post(
         "/v1/simulate", response_model=SimulateResponse, tags=["simulation"], responses=ERRORS
@@ -495,71 +304,3 @@ def _run_simulation(
         tree, env=state.settings.env, seed=seed, agent=state.agent, **options
     )
     return result
-
-
-def _chat_response(
-    ident: str, created: int, model: str, gens: Sequence[Generation]
-) -> ChatResponse:
-    prompt = gens[0].prompt_tokens if gens else 0
-    completion = sum(g.tokens_generated for g in gens)
-    return ChatResponse(
-        id=ident,
-        created=created,
-        model=model,
-        choices=[
-            ChatChoice(
-                index=i,
-                message=ChatChoiceMessage(content=g.xml),
-                finish_reason=g.finish_reason,
-                valid=g.valid,
-                issues=_issues(g.report),
-            )
-            for i, g in enumerate(gens)
-        ],
-        usage=Usage(
-            prompt_tokens=prompt, completion_tokens=completion, total_tokens=prompt + completion
-        ),
-    )
-
-
-def _sse(data: dict[str, Any] | str) -> bytes:
-    text = data if isinstance(data, str) else json.dumps(data, separators=(",", ":"))
-    return f"data: {text}\n\n".encode()
-
-
-async def _chat_stream(
-    ident: str, created: int, state: ServerState, n: int, future: asyncio.Future[list[Generation]]
-) -> AsyncIterator[bytes]:
-    """Server-sent events in OpenAI's chunk format: the role, the tree line by line, the end.
-
-    The tree is sent once it is complete (the backends do not stream tokens yet)."""
-
-    def chunk(index: int, delta: dict[str, str], finish: str | None = None) -> bytes:
-        return _sse(
-            {
-                "id": ident,
-                "object": "chat.completion.chunk",
-                "created": created,
-                "model": state.model_id,
-                "choices": [{"index": index, "delta": delta, "finish_reason": finish}],
-            }
-        )
-
-    for i in range(n):
-        yield chunk(i, {"role": "assistant", "content": ""})
-    timeout = state.settings.request_timeout_s
-    try:
-        gens = await asyncio.wait_for(future, timeout)
-    except TimeoutError:
-        yield _sse(error_body(504, f"no tree after {timeout:g} s"))
-        yield _sse("[DONE]")
-        return
-    except Exception as exc:
-        yield _sse(error_body(500, f"generation failed: {exc}"))
-        yield _sse("[DONE]")
-        return
-    for i, gen in enumerate(gens):
-        for line in gen.xml.splitlines(keepends=True):
-            yield chunk(i, {"content": line})
-        yield chunk(i, {}, gen.finish_reason)
-    yield _sse("[DONE]")
