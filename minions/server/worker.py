@@ -107,7 +107,9 @@ class ModelWorker:
         self.generator = generator
         self.max_batch = max_batch
         self.batch_wait_s = batch_wait_s
-        self.batching = backend_batches(generator) if batching is None else batching
+        self.batching = max_batch > 1 and (
+            backend_batches(generator) if batching is None else batching
+        )
         self._queue: queue.Queue[Job] = queue.Queue(maxsize=max_queue)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
