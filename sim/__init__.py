@@ -42,5 +42,8 @@ __all__ = [
     "task_success",
 ]
 
-register("Foraging-v0", "sim.foraging:ForagingEnv",
-         description="the paper's foraging / base-maintenance arena (10 robots, 20 parts)")
+register(
+    "Foraging-v0",
+    "sim.foraging:ForagingEnv",
+    description="the paper's foraging / base-maintenance arena (10 robots, 20 parts)",
+)

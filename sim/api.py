@@ -7,8 +7,14 @@ from typing import Any
 from .env import TreeLike, make
 
 
-def simulate(tree: TreeLike, *, env: str = "Foraging-v0", seed: int = 0,
-             executor: str = "auto", **params: Any) -> dict[str, Any]:
+def simulate(
+    tree: TreeLike,
+    *,
+    env: str = "Foraging-v0",
+    seed: int = 0,
+    executor: str = "auto",
+    **params: Any,
+) -> dict[str, Any]:
     """Run ``tree`` (a Node or XML) once in ``env`` and return its metrics.
 
     ``params`` are the environment's (``agents``, ``parts``, ``steps``, ...). Raises

@@ -80,8 +80,9 @@ _Job = tuple[int, str, int]
 _Out = tuple[int, dict[str, Any] | None, str | None, float, float]
 
 
-def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job],
-              spec: EnvSpec | None = None) -> list[_Out]:
+def run_chunk(
+    env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job], spec: EnvSpec | None = None
+) -> list[_Out]:
     """Run one chunk of jobs ``(index, xml, seed)`` of one environment; never raises.
 
     ``spec`` registers the environment in a worker that does not know it (a spawned process
@@ -111,8 +112,9 @@ def run_chunk(env_id: str, params: Mapping[str, Any], jobs: Sequence[_Job],
     return out
 
 
-def _chunks(recipes: Sequence[Recipe], size: int) -> Iterator[tuple[str, dict[str, Any],
-                                                                   list[_Job]]]:
+def _chunks(
+    recipes: Sequence[Recipe], size: int
+) -> Iterator[tuple[str, dict[str, Any], list[_Job]]]:
     groups: dict[tuple[str, str], list[int]] = {}
     for index, recipe in enumerate(recipes):
         key = (recipe.env, repr(sorted(recipe.params.items())))
@@ -120,9 +122,12 @@ def _chunks(recipes: Sequence[Recipe], size: int) -> Iterator[tuple[str, dict[st
     for indices in groups.values():
         first = recipes[indices[0]]
         for lo in range(0, len(indices), size):
-            part = indices[lo:lo + size]
-            yield first.env, dict(first.params), [(i, recipes[i].xml, recipes[i].seed)
-                                                  for i in part]
+            part = indices[lo : lo + size]
+            yield (
+                first.env,
+                dict(first.params),
+                [(i, recipes[i].xml, recipes[i].seed) for i in part],
+            )
 
 
 def _bar_class() -> Any:
@@ -141,9 +146,15 @@ def _context() -> Any:
     return multiprocessing.get_context(method)
 
 
-def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | None = None,
-             executor: ExecutorName = "process", progress: bool = True,
-             chunk_size: int | None = None, mp_context: Any = None) -> list[Result]:
+def evaluate(
+    recipes: Iterable[Recipe | Mapping[str, Any]],
+    *,
+    workers: int | None = None,
+    executor: ExecutorName = "process",
+    progress: bool = True,
+    chunk_size: int | None = None,
+    mp_context: Any = None,
+) -> list[Result]:
     """Run every recipe; results come back in the recipes' order.
 
     ``workers`` defaults to the CPU count; ``chunk_size`` (simulations per task) defaults to
@@ -165,8 +176,9 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
         # made after the pool forked its workers; never starts tqdm's monitor thread (a
         # thread alive in this process would make later pools spawn instead of fork)
         if not bars:
-            bars.append(_bar_class()(total=len(items), disable=not progress, desc="simulate",
-                                     unit="sim"))
+            bars.append(
+                _bar_class()(total=len(items), disable=not progress, desc="simulate", unit="sim")
+            )
         return bars[0]
 
     def collect(outs: list[_Out]) -> None:
@@ -186,11 +198,13 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
             for env_id, params, jobs in chunks:
                 collect(run_chunk(env_id, params, jobs))
         elif executor == "process":
-            with ProcessPoolExecutor(max_workers=min(n_workers, len(chunks)),
-                                     mp_context=mp_context or _context()) as pool:
+            with ProcessPoolExecutor(
+                max_workers=min(n_workers, len(chunks)), mp_context=mp_context or _context()
+            ) as pool:
                 futures: dict[Future[list[_Out]], list[_Job]] = {
                     pool.submit(run_chunk, env_id, params, jobs, registry.get(env_id)): jobs
-                    for env_id, params, jobs in chunks}
+                    for env_id, params, jobs in chunks
+                }
                 progress_bar()
                 for future in as_completed(futures):
                     try:
@@ -208,8 +222,9 @@ def evaluate(recipes: Iterable[Recipe | Mapping[str, Any]], *, workers: int | No
     return results
 
 
-def _evaluate_ray(chunks: list[tuple[str, dict[str, Any], list[_Job]]], collect: Any,
-                  fail: Any) -> None:
+def _evaluate_ray(
+    chunks: list[tuple[str, dict[str, Any], list[_Job]]], collect: Any, fail: Any
+) -> None:
     try:
         import ray
     except ImportError:
@@ -217,8 +232,10 @@ def _evaluate_ray(chunks: list[tuple[str, dict[str, Any], list[_Job]]], collect:
     if not ray.is_initialized():
         ray.init(ignore_reinit_error=True, log_to_driver=False)
     remote = ray.remote(run_chunk)
-    refs = {remote.remote(env_id, params, jobs, registry.get(env_id)): jobs
-            for env_id, params, jobs in chunks}
+    refs = {
+        remote.remote(env_id, params, jobs, registry.get(env_id)): jobs
+        for env_id, params, jobs in chunks
+    }
     pending = list(refs)
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)

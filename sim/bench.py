@@ -30,8 +30,9 @@ REFERENCE_ROBOT_STEPS_PER_S = 1.9e4
 TARGETS = {"robot_steps_per_s": 1.9e5, "batched_robot_steps_per_s": 1.0e6}
 
 
-def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3,
-            seed: int = 0) -> tuple[float, float]:
+def one_sim(
+    *, agents: int = 10, steps: int = 1000, repeat: int = 3, seed: int = 0
+) -> tuple[float, float]:
     """Best wall time and best CPU time (s) of one simulation of the maintain tree."""
     best = best_cpu = float("inf")
     for k in range(repeat):
@@ -44,8 +45,14 @@ def one_sim(*, agents: int = 10, steps: int = 1000, repeat: int = 3,
     return best, best_cpu
 
 
-def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
-            scaling: tuple[int, ...] = (10, 100, 1000), repeat: int = 5) -> dict[str, Any]:
+def measure(
+    *,
+    steps: int = 1000,
+    sims: int = 128,
+    workers: int | None = None,
+    scaling: tuple[int, ...] = (10, 100, 1000),
+    repeat: int = 5,
+) -> dict[str, Any]:
     """Run every figure; returns them as a JSON-able dict."""
     agents = 10
     one_s, one_cpu = one_sim(agents=agents, steps=steps, repeat=repeat)
@@ -60,8 +67,9 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
     n_workers = workers or os.cpu_count() or 1
     recipes = [Recipe(MAINTAIN, seed=s, params={"steps": steps}) for s in range(sims)]
     start = time.perf_counter()
-    results = evaluate(recipes, workers=n_workers, progress=False,
-                       chunk_size=max(1, -(-sims // (2 * n_workers))))
+    results = evaluate(
+        recipes, workers=n_workers, progress=False, chunk_size=max(1, -(-sims // (2 * n_workers)))
+    )
     wall = time.perf_counter() - start
     failed = sum(not r.ok for r in results)
     batched = sims * agents * steps / wall
@@ -72,10 +80,17 @@ def measure(*, steps: int = 1000, sims: int = 128, workers: int | None = None,
     for n in scaling:
         n_steps = max(50, min(steps, 100_000 // n))
         secs, cpu = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
-        rows.append({"agents": n, "steps": n_steps, "seconds": secs, "cpu_seconds": cpu,
-                     "us_per_robot_step": cpu / (n * n_steps) * 1e6,
-                     "us_per_robot_step_wall": secs / (n * n_steps) * 1e6,
-                     "robot_steps_per_s": n * n_steps / secs})
+        rows.append(
+            {
+                "agents": n,
+                "steps": n_steps,
+                "seconds": secs,
+                "cpu_seconds": cpu,
+                "us_per_robot_step": cpu / (n * n_steps) * 1e6,
+                "us_per_robot_step_wall": secs / (n * n_steps) * 1e6,
+                "robot_steps_per_s": n * n_steps / secs,
+            }
+        )
     base = rows[0]["us_per_robot_step"] if rows else 1.0
     for row in rows:
         row["cost_vs_10_robots"] = row["us_per_robot_step"] / base
@@ -117,14 +132,18 @@ def report(figures: dict[str, Any]) -> str:
         f"({figures['batched_vs_reference']:.1f}x; target 1,000,000/s)"
         f"   {figures['batched_sims']} simulations",
     ]
-    lines.append(f"CPU-time figures (what an idle machine would give): one simulation "
-                 f"{figures['robot_steps_per_cpu_s']:,.0f}/s, batched one core "
-                 f"{figures['batched_one_core_robot_steps_per_cpu_s']:,.0f}/s, batched "
-                 f"{figures['batched_workers']} workers "
-                 f"{figures['batched_robot_steps_per_s_cpu_bound']:,.0f}/s "
-                 f"(load average now {load:.1f})")
+    lines.append(
+        f"CPU-time figures (what an idle machine would give): one simulation "
+        f"{figures['robot_steps_per_cpu_s']:,.0f}/s, batched one core "
+        f"{figures['batched_one_core_robot_steps_per_cpu_s']:,.0f}/s, batched "
+        f"{figures['batched_workers']} workers "
+        f"{figures['batched_robot_steps_per_s_cpu_bound']:,.0f}/s "
+        f"(load average now {load:.1f})"
+    )
     for row in figures["scaling"]:
-        lines.append(f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us CPU "
-                     f"per robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
-                     f"wall {row['us_per_robot_step_wall']:.2f} us)")
+        lines.append(
+            f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us CPU "
+            f"per robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
+            f"wall {row['us_per_robot_step_wall']:.2f} us)"
+        )
     return "\n".join(lines)

@@ -45,21 +45,30 @@ def probe_tree(primitives: PrimitiveSet) -> Node:
     conds = [Node.leaf(p.node_type, p.name) for p in primitives if p.node_type == "Condition"]
     acts = [Node.leaf(p.node_type, p.name) for p in primitives if p.node_type != "Condition"]
     children = [Node.composite("Sequence", c, a) for c, a in zip(conds, acts, strict=False)]
-    children += [Node.composite("Sequence", c) for c in conds[len(acts):]]
-    children += acts[len(conds):]
+    children += [Node.composite("Sequence", c) for c in conds[len(acts) :]]
+    children += acts[len(conds) :]
     children += acts[:1]
     return Node.composite("BehaviorTree", Node.composite("Selector", *children))
 
 
-def check_env(env: str | Callable[..., Env], *, tree: Node | str | None = None,
-              steps: int = 60, seed: int = 0, **params: Any) -> CheckReport:
+def check_env(
+    env: str | Callable[..., Env],
+    *,
+    tree: Node | str | None = None,
+    steps: int = 60,
+    seed: int = 0,
+    **params: Any,
+) -> CheckReport:
     """Run every conformance check on a registered id or an Env factory (class)."""
     name = env if isinstance(env, str) else getattr(env, "__name__", repr(env))
     report = CheckReport(name)
 
     def build() -> Env:
-        built = make(env, steps=steps, seed=seed, **params) if isinstance(env, str) else env(
-            steps=steps, seed=seed, **params)
+        built = (
+            make(env, steps=steps, seed=seed, **params)
+            if isinstance(env, str)
+            else env(steps=steps, seed=seed, **params)
+        )
         if not isinstance(built, Env):
             raise TypeError(f"{name} did not build an Env (got {type(built).__name__})")
         return built
@@ -85,8 +94,12 @@ def check_env(env: str | Callable[..., Env], *, tree: Node | str | None = None,
         if len(first.primitives) == 0:
             return "the agent declares no primitives"
         out = first.reset(seed=seed)
-        if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], dict)
-                and isinstance(out[1], dict)):
+        if not (
+            isinstance(out, tuple)
+            and len(out) == 2
+            and isinstance(out[0], dict)
+            and isinstance(out[1], dict)
+        ):
             return "reset() must return (observation: dict, info: dict)"
         if not isinstance(first.np_random, np.random.Generator):
             return "np_random must be a numpy.random.Generator"
@@ -118,7 +131,8 @@ def check_env(env: str | Callable[..., Env], *, tree: Node | str | None = None,
         again.reset(seed=seed)
         metrics = again.run(probe)
         if "first" in results and json.dumps(metrics, sort_keys=True) != json.dumps(
-                results["first"], sort_keys=True):
+            results["first"], sort_keys=True
+        ):
             return "same seed and tree gave different metrics"
         other = build()
         other.reset(seed=seed + 1)

@@ -49,8 +49,9 @@ class Env(ABC):
     spec: EnvSpec | None = None
     metadata: ClassVar[dict[str, Any]] = {}
 
-    def __init__(self, *, steps: int = 1000, seed: int | None = 0,
-                 agent: type | str | None = None) -> None:
+    def __init__(
+        self, *, steps: int = 1000, seed: int | None = 0, agent: type | str | None = None
+    ) -> None:
         if int(steps) < 0:
             raise ConfigError(f"steps must be >= 0, got {steps}")
         self.steps = int(steps)
@@ -75,8 +76,9 @@ class Env(ABC):
             self._np_random = np.random.default_rng(self.seed)
         return self._np_random
 
-    def reset(self, *, seed: int | None = None,
-              options: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start an episode; ``seed`` reseeds the generator (else it continues). Returns
         ``(observation, info)``."""
         if seed is not None:
@@ -179,8 +181,9 @@ class Env(ABC):
                 self.executor = "vector"
                 self.on_executor("vector")
                 return self.executor
-        runners = [TreeRunner(node, view, primitives=self.primitives)
-                   for view in self.agent_views()]
+        runners = [
+            TreeRunner(node, view, primitives=self.primitives) for view in self.agent_views()
+        ]
 
         def tick_all() -> None:
             for runner in runners:
@@ -203,8 +206,14 @@ class Env(ABC):
         self.t += 1
         return self.t >= self.steps
 
-    def run(self, tree: TreeLike | None = None, *, steps: int | None = None,
-            executor: Executor = "auto", record_every: int = 0) -> dict[str, Any]:
+    def run(
+        self,
+        tree: TreeLike | None = None,
+        *,
+        steps: int | None = None,
+        executor: Executor = "auto",
+        record_every: int = 0,
+    ) -> dict[str, Any]:
         """Run an episode and return its metrics (the paper's ``run()``).
 
         A fresh environment (just made or reset) runs as it is; one that already stepped is
@@ -237,8 +246,11 @@ class Env(ABC):
     # -- many episodes --------------------------------------------------------------------
 
     @classmethod
-    def run_many(cls, jobs: Sequence[tuple[TreeLike, int]], params: Mapping[str, Any],
-                 ) -> list[dict[str, Any] | BaseException]:
+    def run_many(
+        cls,
+        jobs: Sequence[tuple[TreeLike, int]],
+        params: Mapping[str, Any],
+    ) -> list[dict[str, Any] | BaseException]:
         """Run ``(tree, seed)`` jobs with the same params; an error is returned, not raised.
 
         Environments override this to run a batch at once (Foraging runs the whole batch in one
@@ -320,8 +332,10 @@ class EnvRegistry(Mapping[str, EnvSpec]):
         try:
             return self._specs[env_id]
         except KeyError:
-            raise ConfigError(f"unknown environment {env_id!r}; registered: "
-                              f"{', '.join(sorted(self._specs)) or 'none'}") from None
+            raise ConfigError(
+                f"unknown environment {env_id!r}; registered: "
+                f"{', '.join(sorted(self._specs)) or 'none'}"
+            ) from None
 
     def __contains__(self, env_id: object) -> bool:
         return env_id in self._specs
@@ -340,11 +354,18 @@ registry = EnvRegistry()
 """The process-wide environment registry."""
 
 
-def register(env_id: str, entry_point: str | type[Env], *, description: str = "",
-             replace: bool = False, **kwargs: Any) -> EnvSpec:
+def register(
+    env_id: str,
+    entry_point: str | type[Env],
+    *,
+    description: str = "",
+    replace: bool = False,
+    **kwargs: Any,
+) -> EnvSpec:
     """Register an environment under a versioned id; ``kwargs`` are its default params."""
-    return registry.register(EnvSpec(env_id, entry_point, dict(kwargs), description),
-                             replace=replace)
+    return registry.register(
+        EnvSpec(env_id, entry_point, dict(kwargs), description), replace=replace
+    )
 
 
 def make(env_id: str, **params: Any) -> Env:

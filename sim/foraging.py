@@ -30,10 +30,18 @@ class ForagingEnv(Env):
     agent_class = RobotAgent
     metadata: ClassVar[dict[str, Any]] = {"render_fps": 30}
 
-    def __init__(self, *, agents: int = 10, parts: int = 10, steps: int = 1000,
-                 speed: float = 1.0, detection_radius: float = 50.0,
-                 robot_radius: float = 2.5, seed: int | None = 0,
-                 agent: type | str | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        agents: int = 10,
+        parts: int = 10,
+        steps: int = 1000,
+        speed: float = 1.0,
+        detection_radius: float = 50.0,
+        robot_radius: float = 2.5,
+        seed: int | None = 0,
+        agent: type | str | None = None,
+    ) -> None:
         super().__init__(steps=steps, seed=seed, agent=agent)
         if int(agents) < 1:
             raise ConfigError(f"agents must be >= 1, got {agents}")
@@ -51,8 +59,13 @@ class ForagingEnv(Env):
         self.world: ForagingWorld | None = None
 
     def params(self) -> dict[str, Any]:
-        return {"agents": self.n_agents, "parts": self.n_parts, "speed": self.speed,
-                "detection_radius": self.detection_radius, "robot_radius": self.robot_radius}
+        return {
+            "agents": self.n_agents,
+            "parts": self.n_parts,
+            "speed": self.speed,
+            "detection_radius": self.detection_radius,
+            "robot_radius": self.robot_radius,
+        }
 
     def setup(self) -> None:
         self.world = ForagingWorld([self.np_random], **self.params())
@@ -88,9 +101,15 @@ class ForagingEnv(Env):
     def step(self) -> bool:
         world, tick = self.world, self._tick
         cls = type(self)
-        if world is None or tick is None or not (
-                cls.begin_tick is ForagingEnv.begin_tick and cls.end_tick is ForagingEnv.end_tick
-                and cls.advance is ForagingEnv.advance):
+        if (
+            world is None
+            or tick is None
+            or not (
+                cls.begin_tick is ForagingEnv.begin_tick
+                and cls.end_tick is ForagingEnv.end_tick
+                and cls.advance is ForagingEnv.advance
+            )
+        ):
             return super().step()  # a subclass hooks a stage: go through the methods
         self._fresh = False
         world.begin_tick()
@@ -111,16 +130,24 @@ class ForagingEnv(Env):
     def observe(self) -> dict[str, Any]:
         w = self._world()
         f = w.frame(0)
-        return {"positions": f.robots, "holding": f.holding, "modes": f.modes,
-                "part_positions": f.parts, "part_types": f.part_types,
-                "part_states": f.part_states}
+        return {
+            "positions": f.robots,
+            "holding": f.holding,
+            "modes": f.modes,
+            "part_positions": f.parts,
+            "part_types": f.part_types,
+            "part_states": f.part_states,
+        }
 
     def frame(self) -> Any:
         return self._world().frame(0)
 
     @classmethod
-    def run_many(cls, jobs: Sequence[tuple[TreeLike, int]], params: Mapping[str, Any],
-                 ) -> list[dict[str, Any] | BaseException]:
+    def run_many(
+        cls,
+        jobs: Sequence[tuple[TreeLike, int]],
+        params: Mapping[str, Any],
+    ) -> list[dict[str, Any] | BaseException]:
         """Run every ``(tree, seed)`` job in one batched world (one pymunk space each)."""
         return run_batch(jobs, params, env_cls=cls)
 
@@ -132,13 +159,19 @@ def vector_impls(agent: type, world: ForagingWorld) -> dict[str, Program]:
     impls = world.vector_primitives()
     if agent is RobotAgent:
         return impls
-    return {name: impl for name, impl in impls.items()
-            if getattr(agent, name, None) is getattr(RobotAgent, name)}
+    return {
+        name: impl
+        for name, impl in impls.items()
+        if getattr(agent, name, None) is getattr(RobotAgent, name)
+    }
 
 
-def run_batch(jobs: Sequence[tuple[TreeLike, int]], params: Mapping[str, Any], *,
-              env_cls: type[ForagingEnv] = ForagingEnv,
-              ) -> list[dict[str, Any] | BaseException]:
+def run_batch(
+    jobs: Sequence[tuple[TreeLike, int]],
+    params: Mapping[str, Any],
+    *,
+    env_cls: type[ForagingEnv] = ForagingEnv,
+) -> list[dict[str, Any] | BaseException]:
     """Simulate many ``(tree, seed)`` pairs with the same params in one vectorised world.
 
     Each simulation keeps its own generator and pymunk space, so its metrics equal those of a
@@ -168,19 +201,22 @@ def run_batch(jobs: Sequence[tuple[TreeLike, int]], params: Mapping[str, Any], *
     return [r if r is not None else ExecutionError("job did not run") for r in results]
 
 
-def _run_alone(env_cls: type[ForagingEnv], params: Mapping[str, Any], tree: Any,
-               seed: int) -> dict[str, Any] | BaseException:
+def _run_alone(
+    env_cls: type[ForagingEnv], params: Mapping[str, Any], tree: Any, seed: int
+) -> dict[str, Any] | BaseException:
     try:
         return env_cls(**{**params, "seed": seed}).run(tree)
     except Exception as exc:
         return exc
 
 
-def _run_world(batch: list[tuple[int, Any, int]], proto: ForagingEnv,
-               env_cls: type[ForagingEnv], params: Mapping[str, Any],
-               ) -> dict[int, dict[str, Any] | BaseException]:
-    world = ForagingWorld([np.random.default_rng(seed) for _, _, seed in batch],
-                          **proto.params())
+def _run_world(
+    batch: list[tuple[int, Any, int]],
+    proto: ForagingEnv,
+    env_cls: type[ForagingEnv],
+    params: Mapping[str, Any],
+) -> dict[int, dict[str, Any] | BaseException]:
+    world = ForagingWorld([np.random.default_rng(seed) for _, _, seed in batch], **proto.params())
     world.set_executor("vector")
     impls = vector_impls(proto.agent, world)
     programs: dict[Any, tuple[Program, int]] = {}

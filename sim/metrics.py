@@ -34,10 +34,11 @@ def world_metrics(w: ForagingWorld, s: int = 0) -> dict[str, Any]:
     per_area: dict[str, list[int]] = {}
     for code, name in enumerate(PLACE_AREAS, start=1):
         here = placed & (area == code)
-        per_area[name] = [int((here & (types == GOOD)).sum()),
-                          int((here & (types == SCRAP)).sum())]
-    base = [per_area["storage"][0] + per_area["construction"][0],
-            per_area["storage"][1] + per_area["construction"][1]]
+        per_area[name] = [int((here & (types == GOOD)).sum()), int((here & (types == SCRAP)).sum())]
+    base = [
+        per_area["storage"][0] + per_area["construction"][0],
+        per_area["storage"][1] + per_area["construction"][1],
+    ]
     out["good_parts_in_storage"] = per_area["storage"][0]
     out["scrap_parts_in_waste"] = per_area["waste"][1]
     out["parts_dropped_in_base"] = base
@@ -55,16 +56,25 @@ def world_metrics(w: ForagingWorld, s: int = 0) -> dict[str, Any]:
         code = PLACE_AREAS.index(target_name) + 1
         sel = types == kind
         out[f"{PART_TYPES[kind]}_progress_to_{target_name}"] = _progress(
-            w.part_spawn[ps][sel], w.part_pos[ps][sel], picked[sel],
-            placed[sel] & (area[sel] == code), target)
+            w.part_spawn[ps][sel],
+            w.part_pos[ps][sel],
+            picked[sel],
+            placed[sel] & (area[sel] == code),
+            target,
+        )
     out["n_parts"] = w.P
     out["n_agents"] = w.agents
     out["steps"] = w.t
     return out
 
 
-def _progress(spawn: FloatArray, now: FloatArray, picked: npt.NDArray[np.bool_],
-              delivered: npt.NDArray[np.bool_], target: Rect) -> float:
+def _progress(
+    spawn: FloatArray,
+    now: FloatArray,
+    picked: npt.NDArray[np.bool_],
+    delivered: npt.NDArray[np.bool_],
+    target: Rect,
+) -> float:
     """Mean over parts: 1 when delivered, the share of the way carried toward it when picked up."""
     if spawn.shape[0] == 0:
         return 0.0

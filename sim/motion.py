@@ -48,9 +48,13 @@ class Mode(IntEnum):
 
 N_MODES = len(Mode)
 _TARGET = np.zeros(N_MODES, dtype=np.complex128)
-for _mode, (_x, _y) in ((Mode.BASE, BASE.centre), (Mode.STORAGE, STORAGE.centre),
-                        (Mode.CONSTRUCTION, CONSTRUCTION.centre), (Mode.SOURCE, LIGHT),
-                        (Mode.WASTE, WASTE.centre)):
+for _mode, (_x, _y) in (
+    (Mode.BASE, BASE.centre),
+    (Mode.STORAGE, STORAGE.centre),
+    (Mode.CONSTRUCTION, CONSTRUCTION.centre),
+    (Mode.SOURCE, LIGHT),
+    (Mode.WASTE, WASTE.centre),
+):
     _TARGET[_mode] = complex(_x, _y)
 _MOVES = np.ones(N_MODES)
 _MOVES[Mode.FREEZE] = 0.0
@@ -132,8 +136,9 @@ class Motion:
         self._next_due = int(self.next_turn[walk].min()) if self._any_walk else 0
         self._moving = bool(mode.any())
 
-    def velocities(self, mode: IntArray, pos: FloatArray, t: int, *,
-                   changed: bool = True) -> FloatArray:
+    def velocities(
+        self, mode: IntArray, pos: FloatArray, t: int, *, changed: bool = True
+    ) -> FloatArray:
         """The velocity every robot wants at step ``t`` (px/step), shape (R, 2).
 
         ``changed=False`` promises that ``mode`` equals the previous call's.

@@ -20,12 +20,12 @@ from .geometry import INTERIOR, WALLS
 FloatArray = npt.NDArray[np.float64]
 
 
-
 class Physics:
     """``n_sims`` independent spaces of ``n_robots`` circles in the walled arena."""
 
-    def __init__(self, positions: FloatArray, *, n_sims: int, radius: float,
-                 substeps: int = 2) -> None:
+    def __init__(
+        self, positions: FloatArray, *, n_sims: int, radius: float, substeps: int = 2
+    ) -> None:
         n_total = positions.shape[0]
         if n_sims <= 0 or n_total % n_sims:
             raise ValueError("positions must hold n_sims equal groups of robots")
@@ -40,7 +40,7 @@ class Physics:
         self.spaces: list[pymunk.Space] = []
         self.bodies: list[pymunk.Body] = []
         for s in range(n_sims):
-            self.spaces.append(self._build(positions[s * self.n_robots:(s + 1) * self.n_robots]))
+            self.spaces.append(self._build(positions[s * self.n_robots : (s + 1) * self.n_robots]))
         self._setup_fast()
 
     def _build(self, positions: FloatArray) -> pymunk.Space:
@@ -57,11 +57,13 @@ class Physics:
         right = INTERIOR.x1 + (WALLS.x1 - INTERIOR.x1) / 2
         segments = [
             pymunk.Segment(static, (WALLS.x0, top), (WALLS.x1, top), half_y),
-            pymunk.Segment(static, (WALLS.x0, bottom), (WALLS.x1, bottom),
-                           (WALLS.y1 - INTERIOR.y1) / 2),
+            pymunk.Segment(
+                static, (WALLS.x0, bottom), (WALLS.x1, bottom), (WALLS.y1 - INTERIOR.y1) / 2
+            ),
             pymunk.Segment(static, (left, WALLS.y0), (left, WALLS.y1), half_x),
-            pymunk.Segment(static, (right, WALLS.y0), (right, WALLS.y1),
-                           (WALLS.x1 - INTERIOR.x1) / 2),
+            pymunk.Segment(
+                static, (right, WALLS.y0), (right, WALLS.y1), (WALLS.x1 - INTERIOR.x1) / 2
+            ),
         ]
         for seg in segments:
             seg.friction = 0.0
@@ -103,12 +105,12 @@ class Physics:
             return
         for s, space in enumerate(self.spaces):  # pymunk's public API, one body at a time
             lo = s * n
-            bodies = self.bodies[lo:lo + n]
-            for body, (vx, vy) in zip(bodies, velocities[lo:lo + n].tolist(), strict=True):
+            bodies = self.bodies[lo : lo + n]
+            for body, (vx, vy) in zip(bodies, velocities[lo : lo + n].tolist(), strict=True):
                 body.velocity = (vx, vy)
             for _ in range(self.substeps):
                 space.step(self._dt)
-            out[lo:lo + n] = [tuple(body.position) for body in bodies]
+            out[lo : lo + n] = [tuple(body.position) for body in bodies]
 
     def _setup_fast(self) -> None:
         """Bind chipmunk's batch iterators to numpy buffers once (pymunk >= 7 internals).
@@ -151,9 +153,12 @@ class Physics:
                     pieces.append(data)
                 handles.append((space._space, pieces[0], pieces[1]))
             self._handles = handles
-            self._fast = (lib.cpSpaceStep, lib.cpSpaceEachBody,
-                          ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched"),
-                          ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched"))
+            self._fast = (
+                lib.cpSpaceStep,
+                lib.cpSpaceEachBody,
+                ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched"),
+                ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched"),
+            )
         except (ImportError, AttributeError):  # pragma: no cover - other pymunk versions
             self._fast = None
 

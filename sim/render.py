@@ -40,8 +40,9 @@ CROP = (40, 130, 460, 370)
 """The part of the 500×500 window worth drawing (the arena and its walls)."""
 
 
-def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None,
-               labels: bool = True) -> Image.Image:
+def draw_frame(
+    frame: Frame, *, scale: float = 2.0, caption: str | None = None, labels: bool = True
+) -> Image.Image:
     """One picture of a :class:`~sim.world.Frame`, with the areas named when ``labels``."""
     x0, y0, x1, y1 = CROP
     w, h = int((x1 - x0) * scale), int((y1 - y0) * scale)
@@ -49,8 +50,7 @@ def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None,
     d = ImageDraw.Draw(img)
 
     def box(r: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-        return ((r[0] - x0) * scale, (r[1] - y0) * scale, (r[2] - x0) * scale,
-                (r[3] - y0) * scale)
+        return ((r[0] - x0) * scale, (r[1] - y0) * scale, (r[2] - x0) * scale, (r[3] - y0) * scale)
 
     def dot(x: float, y: float, r: float) -> tuple[float, float, float, float]:
         return box((x - r, y - r, x + r, y + r))
@@ -59,14 +59,22 @@ def draw_frame(frame: Frame, *, scale: float = 2.0, caption: str | None = None,
     d.rectangle(box((INTERIOR.x0, INTERIOR.y0, INTERIOR.x1, INTERIOR.y1)), fill=FLOOR)
     for name, colour in AREA_COLOURS.items():
         a = AREAS[name]
-        d.rectangle(box((max(a.x0, INTERIOR.x0), max(a.y0, INTERIOR.y0),
-                         min(a.x1, INTERIOR.x1), min(a.y1, INTERIOR.y1))), fill=colour)
+        d.rectangle(
+            box(
+                (
+                    max(a.x0, INTERIOR.x0),
+                    max(a.y0, INTERIOR.y0),
+                    min(a.x1, INTERIOR.x1),
+                    min(a.y1, INTERIOR.y1),
+                )
+            ),
+            fill=colour,
+        )
         if labels:
             lx, ly = box((max(a.x0, INTERIOR.x0), max(a.y0, INTERIOR.y0), 0, 0))[:2]
             d.text((lx + 3, ly + 2), name, fill=LABEL)
     d.ellipse(dot(LIGHT[0], LIGHT[1], 5), fill=(255, 200, 0), outline=(200, 140, 0))
-    for (x, y), kind, state in zip(frame.parts, frame.part_types, frame.part_states,
-                                   strict=True):
+    for (x, y), kind, state in zip(frame.parts, frame.part_types, frame.part_states, strict=True):
         if state == CARRIED:
             continue
         outline = (0, 0, 0) if state == PLACED else None
@@ -98,12 +106,15 @@ def _frames(source: Env | Frame | Sequence[Frame]) -> list[Frame]:
 def _caption(frame: Frame) -> str:
     placed = int((frame.part_states == PLACED).sum())
     carried = int((frame.holding >= 0).sum())
-    return (f"step {frame.step}   carrying {carried}   placed {placed}   "
-            "(green: good part, brown: scrap, blue: robot; outlined parts are placed)")
+    return (
+        f"step {frame.step}   carrying {carried}   placed {placed}   "
+        "(green: good part, brown: scrap, blue: robot; outlined parts are placed)"
+    )
 
 
-def save_png(source: Env | Frame | Sequence[Frame], path: str | Path, *,
-             scale: float = 2.0) -> Path:
+def save_png(
+    source: Env | Frame | Sequence[Frame], path: str | Path, *, scale: float = 2.0
+) -> Path:
     """Write a PNG of the last frame of ``source`` (an env, a frame or frames)."""
     frames = _frames(source)
     if not frames:
@@ -113,22 +124,42 @@ def save_png(source: Env | Frame | Sequence[Frame], path: str | Path, *,
     return out
 
 
-def save_gif(source: Env | Sequence[Frame], path: str | Path, *, scale: float = 1.5,
-             fps: int = 20) -> Path:
+def save_gif(
+    source: Env | Sequence[Frame], path: str | Path, *, scale: float = 1.5, fps: int = 20
+) -> Path:
     """Write an animated GIF of the recorded frames of ``source`` (an env or frames)."""
     frames = _frames(source)
     if not frames:
         raise ConfigError("nothing to draw: run with record_every=k first")
-    images = [draw_frame(f, scale=scale, caption=_caption(f)).convert(
-        "P", palette=Image.Palette.ADAPTIVE, colors=64) for f in frames]
+    images = [
+        draw_frame(f, scale=scale, caption=_caption(f)).convert(
+            "P", palette=Image.Palette.ADAPTIVE, colors=64
+        )
+        for f in frames
+    ]
     out = Path(path)
-    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
-                   duration=max(1, int(1000 / fps)), loop=0, optimize=False)
+    images[0].save(
+        out,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=max(1, int(1000 / fps)),
+        loop=0,
+        optimize=False,
+    )
     return out
 
 
-def animate(tree: TreeLike, path: str | Path, *, env: str = "Foraging-v0", seed: int = 0,
-            frames: int = 100, executor: str = "auto", **params: Any) -> dict[str, Any]:
+def animate(
+    tree: TreeLike,
+    path: str | Path,
+    *,
+    env: str = "Foraging-v0",
+    seed: int = 0,
+    frames: int = 100,
+    executor: str = "auto",
+    **params: Any,
+) -> dict[str, Any]:
     """Simulate ``tree`` and write a picture; returns the metrics.
 
     ``path`` ending in ``.gif`` gives an animation of about ``frames`` frames; ``.png`` the

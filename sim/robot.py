@@ -38,8 +38,9 @@ class RobotAgent:
     @property
     def world(self) -> ForagingWorld:
         if self._world is None:
-            raise ExecutionError("this RobotAgent is not attached to a world; "
-                                 "make it with RobotAgent(world, index)")
+            raise ExecutionError(
+                "this RobotAgent is not attached to a world; make it with RobotAgent(world, index)"
+            )
         return self._world
 
     # -- the reference semantics, for robot ``index`` ---------------------------------------
@@ -55,8 +56,7 @@ class RobotAgent:
     def _holding(self, kind: int) -> bool:
         return bool(self.world.th[self.index] == kind + 1)
 
-    def _scan(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_],
-                             npt.NDArray[np.int8]]:
+    def _scan(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
         """Distances to the parts of this robot's simulation, which are in range on the floor,
         and their types."""
         from .world import FLOOR
@@ -112,115 +112,147 @@ class RobotAgent:
 
     # -- conditions -------------------------------------------------------------------------
 
-    @condition(description="The robot is inside the base area.",
-               technical="the agent is in the base area",
-               spoonfed="If you are in the base area")
+    @condition(
+        description="The robot is inside the base area.",
+        technical="the agent is in the base area",
+        spoonfed="If you are in the base area",
+    )
     def is_agent_in_base_area(self) -> bool:
         return self._in_area(_BASE)
 
-    @condition(description="The robot is in the storage half of the base.",
-               technical="the agent is in the storage area",
-               spoonfed="If you are in the storage area")
+    @condition(
+        description="The robot is in the storage half of the base.",
+        technical="the agent is in the storage area",
+        spoonfed="If you are in the storage area",
+    )
     def is_agent_in_storage_area(self) -> bool:
         return self._in_area(_STORAGE)
 
-    @condition(description="The robot is in the construction half of the base.",
-               technical="the agent is in the construction area",
-               spoonfed="If you are in the construction area")
+    @condition(
+        description="The robot is in the construction half of the base.",
+        technical="the agent is in the construction area",
+        spoonfed="If you are in the construction area",
+    )
     def is_agent_in_construction_area(self) -> bool:
         return self._in_area(_CONSTRUCTION)
 
-    @condition(description="The robot is in the source area, where good parts lie.",
-               technical="the agent is in the source area",
-               spoonfed="If you are in the source area")
+    @condition(
+        description="The robot is in the source area, where good parts lie.",
+        technical="the agent is in the source area",
+        spoonfed="If you are in the source area",
+    )
     def is_agent_in_source_area(self) -> bool:
         return self._in_area(_SOURCE)
 
-    @condition(description="The robot is in the waste area.",
-               technical="the agent is in the waste area",
-               spoonfed="If you are in the waste area")
+    @condition(
+        description="The robot is in the waste area.",
+        technical="the agent is in the waste area",
+        spoonfed="If you are in the waste area",
+    )
     def is_agent_in_waste_area(self) -> bool:
         return self._in_area(_WASTE)
 
-    @condition(description="The robot is carrying a good part.",
-               technical="the agent is holding a good part",
-               spoonfed="If you are holding a good part")
+    @condition(
+        description="The robot is carrying a good part.",
+        technical="the agent is holding a good part",
+        spoonfed="If you are holding a good part",
+    )
     def is_agent_holding_good_part(self) -> bool:
         return self._holding(_GOOD)
 
-    @condition(description="The robot is carrying a scrap part.",
-               technical="the agent is holding a scrap part",
-               spoonfed="If you are holding a scrap part")
+    @condition(
+        description="The robot is carrying a scrap part.",
+        technical="the agent is holding a scrap part",
+        spoonfed="If you are holding a scrap part",
+    )
     def is_agent_holding_scrap_part(self) -> bool:
         return self._holding(_SCRAP)
 
-    @condition(description="A good part lies within the robot's pick-up range.",
-               technical="a good part is detected",
-               spoonfed="If you detect a good part")
+    @condition(
+        description="A good part lies within the robot's pick-up range.",
+        technical="a good part is detected",
+        spoonfed="If you detect a good part",
+    )
     def is_good_part_detected(self) -> bool:
         return self._detect(_GOOD)
 
-    @condition(description="A scrap part lies within the robot's pick-up range.",
-               technical="a scrap part is detected",
-               spoonfed="If you detect a scrap part")
+    @condition(
+        description="A scrap part lies within the robot's pick-up range.",
+        technical="a scrap part is detected",
+        spoonfed="If you detect a scrap part",
+    )
     def is_scrap_part_detected(self) -> bool:
         return self._detect(_SCRAP)
 
     # -- actuator actions -------------------------------------------------------------------
 
-    @actuator_action(description="Pick up a part in range if the robot holds none (after a "
-                                 "detection, a part of the detected type).",
-                     technical="pick up the part",
-                     spoonfed="pick up the part")
+    @actuator_action(
+        description="Pick up a part in range if the robot holds none (after a "
+        "detection, a part of the detected type).",
+        technical="pick up the part",
+        spoonfed="pick up the part",
+    )
     def pick_up_part(self) -> bool:
         return self._pick()
 
-    @actuator_action(description="Drop the carried part where the robot is.",
-                     technical="drop the part",
-                     spoonfed="drop the part you are holding")
+    @actuator_action(
+        description="Drop the carried part where the robot is.",
+        technical="drop the part",
+        spoonfed="drop the part you are holding",
+    )
     def drop_part(self) -> bool:
         return self._drop()
 
     # -- state actions ----------------------------------------------------------------------
 
-    @state_action(description="Head for the base.",
-                  technical="seek the base area",
-                  spoonfed="move towards the base area")
+    @state_action(
+        description="Head for the base.",
+        technical="seek the base area",
+        spoonfed="move towards the base area",
+    )
     def state_seek_base_area(self) -> bool:
         return self._set_mode(Mode.BASE)
 
-    @state_action(description="Head for the storage half of the base.",
-                  technical="seek the storage area",
-                  spoonfed="move towards the storage area")
+    @state_action(
+        description="Head for the storage half of the base.",
+        technical="seek the storage area",
+        spoonfed="move towards the storage area",
+    )
     def state_seek_storage_area(self) -> bool:
         return self._set_mode(Mode.STORAGE)
 
-    @state_action(description="Head for the construction half of the base.",
-                  technical="seek the construction area",
-                  spoonfed="move towards the construction area")
+    @state_action(
+        description="Head for the construction half of the base.",
+        technical="seek the construction area",
+        spoonfed="move towards the construction area",
+    )
     def state_seek_construction_area(self) -> bool:
         return self._set_mode(Mode.CONSTRUCTION)
 
-    @state_action(description="Head toward the light, which marks the source area.",
-                  technical="seek the source area",
-                  spoonfed="move towards the source area")
+    @state_action(
+        description="Head toward the light, which marks the source area.",
+        technical="seek the source area",
+        spoonfed="move towards the source area",
+    )
     def state_seek_source_area(self) -> bool:
         return self._set_mode(Mode.SOURCE)
 
-    @state_action(description="Head away from the light, toward the waste area.",
-                  technical="seek the waste area",
-                  spoonfed="move towards the waste area")
+    @state_action(
+        description="Head away from the light, toward the waste area.",
+        technical="seek the waste area",
+        spoonfed="move towards the waste area",
+    )
     def state_seek_waste_area(self) -> bool:
         return self._set_mode(Mode.WASTE)
 
-    @state_action(description="Wander: a new random heading every 20 steps.",
-                  technical="walk randomly",
-                  spoonfed="walk around randomly")
+    @state_action(
+        description="Wander: a new random heading every 20 steps.",
+        technical="walk randomly",
+        spoonfed="walk around randomly",
+    )
     def state_random_walk(self) -> bool:
         return self._set_mode(Mode.WALK)
 
-    @state_action(description="Stop moving.",
-                  technical="freeze movement",
-                  spoonfed="stop moving")
+    @state_action(description="Stop moving.", technical="freeze movement", spoonfed="stop moving")
     def state_movement_freeze(self) -> bool:
         return self._set_mode(Mode.FREEZE)

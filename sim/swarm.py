@@ -30,6 +30,7 @@ def vector_primitives(world: ForagingWorld) -> dict[str, Program]:
     def area(k: int) -> Program:
         def in_area(active: int) -> int:
             return active & w._v_areas()[k]
+
         return in_area
 
     for k, name in enumerate(AREA_NAMES):
@@ -101,6 +102,7 @@ def vector_primitives(world: ForagingWorld) -> dict[str, Program]:
                 modes[k] &= keep
             modes[mode] |= active
             return active
+
         return state
 
     for name, mode in STATE_MODES.items():

@@ -33,12 +33,22 @@ class Task:
 
 TASK_SPECS: dict[str, Task] = {
     "find": Task("find", ("good_parts_picked_up",), "Find a good part and pick it up."),
-    "clean": Task("clean", ("scrap_parts_picked_up", "scrap_parts_in_waste"),
-                  "Find as many scrap parts as you can and bring them to the waste."),
-    "maintain": Task("maintain", ("good_parts_picked_up", "good_parts_in_storage",
-                                  "scrap_parts_picked_up", "scrap_parts_in_waste"),
-                     "Find as many parts as you can, bring good parts to the storage, while "
-                     "taking any scrap parts you find to the waste."),
+    "clean": Task(
+        "clean",
+        ("scrap_parts_picked_up", "scrap_parts_in_waste"),
+        "Find as many scrap parts as you can and bring them to the waste.",
+    ),
+    "maintain": Task(
+        "maintain",
+        (
+            "good_parts_picked_up",
+            "good_parts_in_storage",
+            "scrap_parts_picked_up",
+            "scrap_parts_in_waste",
+        ),
+        "Find as many parts as you can, bring good parts to the storage, while "
+        "taking any scrap parts you find to the waste.",
+    ),
 }
 
 
@@ -47,17 +57,22 @@ def _share(metrics: Mapping[str, Any], key: str, kind: str) -> float:
     return min(1.0, float(metrics.get(key, 0)) / n) if n else 0.0
 
 
-def _deliver(metrics: Mapping[str, Any], kind: str, picked: str, target: str,
-             delivered: str) -> float:
-    return (0.25 * _share(metrics, picked, kind)
-            + 0.25 * float(metrics.get(f"{kind}_progress_to_{target}", 0.0))
-            + 0.5 * _share(metrics, delivered, kind))
+def _deliver(
+    metrics: Mapping[str, Any], kind: str, picked: str, target: str, delivered: str
+) -> float:
+    return (
+        0.25 * _share(metrics, picked, kind)
+        + 0.25 * float(metrics.get(f"{kind}_progress_to_{target}", 0.0))
+        + 0.5 * _share(metrics, delivered, kind)
+    )
 
 
 def task_success(metrics: Mapping[str, Any]) -> dict[str, bool]:
     """Per task: every one of its metrics is above zero."""
-    return {name: all(float(metrics.get(key, 0)) > 0 for key in task.metrics)
-            for name, task in TASK_SPECS.items()}
+    return {
+        name: all(float(metrics.get(key, 0)) > 0 for key in task.metrics)
+        for name, task in TASK_SPECS.items()
+    }
 
 
 def task_score(metrics: Mapping[str, Any]) -> dict[str, float]:
@@ -92,12 +107,17 @@ def extract_xml(text: str) -> str | None:
     end = text.rfind("</BehaviorTree>")
     if start < 0 or end < start:
         return None
-    return text[start:end + len("</BehaviorTree>")]
+    return text[start : end + len("</BehaviorTree>")]
 
 
-def make_reward(task: str | None = None, *, env: str = "Foraging-v0",
-                seeds: Sequence[int] = (0,), steps: int = 500,
-                **params: Any) -> Callable[..., list[float]]:
+def make_reward(
+    task: str | None = None,
+    *,
+    env: str = "Foraging-v0",
+    seeds: Sequence[int] = (0,),
+    steps: int = 500,
+    **params: Any,
+) -> Callable[..., list[float]]:
     """A trl-shaped reward: the mean task score over ``seeds`` (invalid trees score 0.0).
 
     The task comes from ``task`` or, per completion, from a ``task`` column in ``kwargs``
@@ -134,8 +154,9 @@ def make_reward(task: str | None = None, *, env: str = "Foraging-v0",
         if jobs:
             try:  # all completions and seeds as one batch (Foraging: one vectorised world)
                 spec = registry[env]
-                outcomes = spec.env_class().run_many(jobs, {**spec.kwargs, **params,
-                                                            "steps": steps})
+                outcomes = spec.env_class().run_many(
+                    jobs, {**spec.kwargs, **params, "steps": steps}
+                )
             except Exception:
                 outcomes = [RuntimeError("batch failed")] * len(jobs)
             for i, outcome in zip(owner, outcomes, strict=True):

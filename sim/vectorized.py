@@ -71,38 +71,47 @@ def register_vector_rule(name: str, rule: VectorRule, *, replace: bool = False) 
     VECTOR_RULES[name] = rule
 
 
-def check_tree(tree: Node, primitives: PrimitiveSet, *,
-               registry: nodes.NodeRegistry | None = None) -> None:
+def check_tree(
+    tree: Node, primitives: PrimitiveSet, *, registry: nodes.NodeRegistry | None = None
+) -> None:
     """Raise :class:`ExecutionError` (with the node path) if the agent cannot run ``tree``."""
     reg = registry or nodes.registry
     for path, node in tree.walk_paths():
         kind = reg.get(node.kind)
         if kind is None:
-            raise ExecutionError(f"{path}: unknown node kind {node.kind!r}; "
-                                 f"known: {', '.join(reg.names())}")
+            raise ExecutionError(
+                f"{path}: unknown node kind {node.kind!r}; known: {', '.join(reg.names())}"
+            )
         if kind.is_leaf:
             name = (node.text or "").strip()
             prim = primitives.get(name)
             if prim is None:
                 allowed = ", ".join(primitives.names(node.kind)) or "none"
-                raise ExecutionError(f"{path}: {primitives.owner} has no {node.kind} "
-                                     f"{name!r}; allowed: {allowed}")
+                raise ExecutionError(
+                    f"{path}: {primitives.owner} has no {node.kind} {name!r}; allowed: {allowed}"
+                )
             if prim.node_type != node.kind:
                 raise ExecutionError(f"{path}: {name} is a {prim.node_type}, not a {node.kind}")
         elif not node.children:
             raise ExecutionError(f"{path}: a {node.kind} needs at least one child")
 
 
-def compile_tree(tree: Node, primitives: PrimitiveSet, impls: Mapping[str, Program], *,
-                 registry: nodes.NodeRegistry | None = None) -> Program:
+def compile_tree(
+    tree: Node,
+    primitives: PrimitiveSet,
+    impls: Mapping[str, Program],
+    *,
+    registry: nodes.NodeRegistry | None = None,
+) -> Program:
     """Compile ``tree`` into one program over agent masks (checks the tree first)."""
     check_tree(tree, primitives, registry=registry)
     reg = registry or nodes.registry
     return _compile(tree, "/" + tree.kind, reg, impls)
 
 
-def _compile(node: Node, path: str, reg: nodes.NodeRegistry,
-             impls: Mapping[str, Program]) -> Program:
+def _compile(
+    node: Node, path: str, reg: nodes.NodeRegistry, impls: Mapping[str, Program]
+) -> Program:
     kind = reg[node.kind]
     if kind.is_leaf:
         name = (node.text or "").strip()
@@ -111,9 +120,10 @@ def _compile(node: Node, path: str, reg: nodes.NodeRegistry,
             raise NotVectorizable(f"{path}: primitive {name!r} has no vectorised form")
         return impl
     rule = VECTOR_RULES.get(node.kind)
-    children = [_compile(child, child_path, reg, impls)
-                for child_path, child in zip(child_paths(node, path), node.children,
-                                             strict=True)]
+    children = [
+        _compile(child, child_path, reg, impls)
+        for child_path, child in zip(child_paths(node, path), node.children, strict=True)
+    ]
     if rule is None:
         assert kind.rule is not None
         return _per_agent(kind.rule, node.children, children)
@@ -127,8 +137,9 @@ def _compile(node: Node, path: str, reg: nodes.NodeRegistry,
     return lambda active: rule(kids, active) & active
 
 
-def _per_agent(rule: nodes.CompositeRule, nodes_: Sequence[Node],
-               children: list[Program]) -> Program:
+def _per_agent(
+    rule: nodes.CompositeRule, nodes_: Sequence[Node], children: list[Program]
+) -> Program:
     """A composite's scalar rule, run for one agent after another (bit by bit)."""
     by_node = {id(child): prog for child, prog in zip(nodes_, children, strict=True)}
 

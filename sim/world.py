@@ -61,7 +61,7 @@ def _area_grid() -> npt.NDArray[np.uint8]:
     grid = np.zeros((501, 501), dtype=np.uint8)
     for k, name in enumerate(AREA_NAMES):
         r = AREAS[name]
-        grid[int(r.y0):int(r.y1), int(r.x0):int(r.x1)] |= np.uint8(1 << k)
+        grid[int(r.y0) : int(r.y1), int(r.x0) : int(r.x1)] |= np.uint8(1 << k)
     return grid
 
 
@@ -69,7 +69,7 @@ def _place_grid() -> npt.NDArray[np.int8]:
     grid = np.zeros((501, 501), dtype=np.int8)
     for code, name in enumerate(PLACE_AREAS, start=1):
         r = AREAS[name]
-        grid[int(r.y0):int(r.y1), int(r.x0):int(r.x1)] = code
+        grid[int(r.y0) : int(r.y1), int(r.x0) : int(r.x1)] = code
     return grid
 
 
@@ -83,8 +83,7 @@ AREA_FLAT = AREA_GRID.reshape(-1)
 def area_flags(pos: FloatArray) -> npt.NDArray[np.uint8]:
     """The area bits of each robot's pixel (an index outside the window is clipped to it)."""
     cells = pos.astype(np.intp)
-    flat: npt.NDArray[np.uint8] = np.take(AREA_FLAT, cells[:, 1] * 501 + cells[:, 0],
-                                          mode="clip")
+    flat: npt.NDArray[np.uint8] = np.take(AREA_FLAT, cells[:, 1] * 501 + cells[:, 0], mode="clip")
     return flat
 
 
@@ -113,9 +112,16 @@ class Frame:
 class ForagingWorld:
     """``n_sims`` simulations of ``agents`` robots and ``2 * parts`` parts (good, then scrap)."""
 
-    def __init__(self, rngs: Sequence[np.random.Generator], *, agents: int = 10,
-                 parts: int = 10, speed: float = 1.0, detection_radius: float = 50.0,
-                 robot_radius: float = 2.5) -> None:
+    def __init__(
+        self,
+        rngs: Sequence[np.random.Generator],
+        *,
+        agents: int = 10,
+        parts: int = 10,
+        speed: float = 1.0,
+        detection_radius: float = 50.0,
+        robot_radius: float = 2.5,
+    ) -> None:
         if agents < 1 or parts < 0:
             raise ValueError("need at least one robot and a non-negative number of parts")
         self.rngs = list(rngs)
@@ -136,8 +142,8 @@ class ForagingWorld:
         pos = np.empty((R, 2))
         part_pos = np.empty((self.Q, 2))
         for s, rng in enumerate(self.rngs):
-            pos[s * N:(s + 1) * N] = self._spawn_robots(rng)
-            part_pos[s * P:(s + 1) * P] = self._spawn_parts(rng)
+            pos[s * N : (s + 1) * N] = self._spawn_robots(rng)
+            part_pos[s * P : (s + 1) * P] = self._spawn_parts(rng)
         self.pos = pos
         self.part_pos = part_pos
         self.part_spawn = part_pos.copy()
@@ -242,8 +248,7 @@ class ForagingWorld:
                 self._resolve(unpack(self.v_drop_init), claim, unpack(self.v_drop_claim))
             if self.v_modes != self._mode_masks:
                 # a robot whose mode changed joined exactly one mode: write just those
-                for k, (now, before) in enumerate(zip(self.v_modes, self._mode_masks,
-                                                      strict=True)):
+                for k, (now, before) in enumerate(zip(self.v_modes, self._mode_masks, strict=True)):
                     joined = now & ~before
                     if joined:
                         self.mode[self.packer.unpack(joined)] = k
@@ -270,8 +275,12 @@ class ForagingWorld:
                 self.part_pos[self._carried] = self.pos[self._carriers]
         self.t += 1
 
-    def _resolve(self, drop_init: npt.NDArray[np.bool_], claim: npt.NDArray[np.int8],
-                 drop_claim: npt.NDArray[np.bool_]) -> None:
+    def _resolve(
+        self,
+        drop_init: npt.NDArray[np.bool_],
+        claim: npt.NDArray[np.int8],
+        drop_claim: npt.NDArray[np.bool_],
+    ) -> None:
         N, P = self.agents, self.P
         claimers = np.flatnonzero(claim)
         targets = np.empty(0, dtype=np.intp)
@@ -281,8 +290,11 @@ class ForagingWorld:
             idx = sims[:, None] * P + np.arange(P)[None, :]
             z = self.pos.view(np.complex128)[claimers, 0][:, None]
             dist = np.abs(z - self.part_pos.view(np.complex128)[idx, 0])
-            ok = ((dist <= self.detection_radius) & (self.part_state[idx] == FLOOR)
-                  & (self.part_type[idx] == (claim[claimers] - 1)[:, None]))
+            ok = (
+                (dist <= self.detection_radius)
+                & (self.part_state[idx] == FLOOR)
+                & (self.part_type[idx] == (claim[claimers] - 1)[:, None])
+            )
             best = np.where(ok, dist, np.inf).argmin(axis=1)
             rows = np.arange(claimers.size)
             valid = ok[rows, best]
@@ -354,8 +366,9 @@ class ForagingWorld:
                     bit <<= 1
                 self._areas = masks
             else:
-                bits = np.unpackbits(flags[None, :], axis=0, count=len(AREA_NAMES),
-                                     bitorder="little").view(np.bool_)
+                bits = np.unpackbits(
+                    flags[None, :], axis=0, count=len(AREA_NAMES), bitorder="little"
+                ).view(np.bool_)
                 self._areas = self.packer.pack_rows(bits)
         return self._areas
 
@@ -376,7 +389,7 @@ class ForagingWorld:
         """Of ``candidates`` (robots with a part in range), those whose nearest part is good."""
         dist, inr = self._scan_all()
         best = np.where(inr, dist, np.inf).argmin(axis=2)  # (B, N)
-        near_good = self.part_type[:self.P][best] == GOOD
+        near_good = self.part_type[: self.P][best] == GOOD
         return candidates & self.packer.pack(near_good.reshape(-1))
 
     def vector_primitives(self) -> dict[str, Program]:
@@ -419,9 +432,17 @@ class ForagingWorld:
     def frame(self, s: int = 0) -> Frame:
         rs, ps = self.sim_slice(s)
         holding = (self.held_types()[rs] - 1).astype(np.int8)
-        return Frame(self.t, self.pos[rs].copy(), holding, self.mode[rs].copy(),
-                     self.part_pos[ps].copy(), self.part_type[ps].copy(),
-                     self.part_state[ps].copy(), self.robot_radius, self.detection_radius)
+        return Frame(
+            self.t,
+            self.pos[rs].copy(),
+            holding,
+            self.mode[rs].copy(),
+            self.part_pos[ps].copy(),
+            self.part_type[ps].copy(),
+            self.part_state[ps].copy(),
+            self.robot_radius,
+            self.detection_radius,
+        )
 
     def metrics(self, s: int = 0) -> dict[str, Any]:
         """The metrics of simulation ``s`` (JSON-able)."""

@@ -13,14 +13,16 @@ from typing import Any
 
 
 def register(sub: Any) -> None:
-    parser = sub.add_parser("sim", help="simulator robot-steps/s, alone, batched, scaling",
-                            description=__doc__)
+    parser = sub.add_parser(
+        "sim", help="simulator robot-steps/s, alone, batched, scaling", description=__doc__
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--steps", type=int, default=1000, help="steps per simulation")
     parser.add_argument("--sims", type=int, default=128, help="simulations in the batched run")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
-    parser.add_argument("--quick", action="store_true",
-                        help="a fast smoke run (few steps, 10 and 100 robots only)")
+    parser.add_argument(
+        "--quick", action="store_true", help="a fast smoke run (few steps, 10 and 100 robots only)"
+    )
     parser.set_defaults(func=run)
 
 

@@ -17,36 +17,68 @@ from ..errors import ConfigError, ExecutionError
 DEFAULT_ENV = "Foraging-v0"
 
 _SUMMARY = (
-    "good_parts_picked_up", "scrap_parts_picked_up", "good_parts_in_storage",
-    "scrap_parts_in_waste", "parts_dropped_in_base", "parts_dropped_in_storage",
-    "parts_dropped_in_construction", "parts_dropped_in_source", "parts_dropped_in_waste",
-    "total_parts_placed", "parts_carried", "pickup_events", "drop_events", "agents_frozen",
+    "good_parts_picked_up",
+    "scrap_parts_picked_up",
+    "good_parts_in_storage",
+    "scrap_parts_in_waste",
+    "parts_dropped_in_base",
+    "parts_dropped_in_storage",
+    "parts_dropped_in_construction",
+    "parts_dropped_in_source",
+    "parts_dropped_in_waste",
+    "total_parts_placed",
+    "parts_carried",
+    "pickup_events",
+    "drop_events",
+    "agents_frozen",
 )
 
 
 def register(sub: Any) -> None:
-    parser = sub.add_parser("simulate", help="run a tree in the simulator and print its metrics",
-                            description=__doc__,
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = sub.add_parser(
+        "simulate",
+        help="run a tree in the simulator and print its metrics",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("tree", metavar="TREE.xml", help="the tree's XML file ('-' for stdin)")
-    parser.add_argument("--env", default=DEFAULT_ENV,
-                        help=f"registered environment id (default: {DEFAULT_ENV})")
-    parser.add_argument("--agent", default=None, metavar="A",
-                        help="agent class as package.module:Class or file.py:Class "
-                             "(default: the environment's, sim.robot:RobotAgent)")
+    parser.add_argument(
+        "--env", default=DEFAULT_ENV, help=f"registered environment id (default: {DEFAULT_ENV})"
+    )
+    parser.add_argument(
+        "--agent",
+        default=None,
+        metavar="A",
+        help="agent class as package.module:Class or file.py:Class "
+        "(default: the environment's, sim.robot:RobotAgent)",
+    )
     parser.add_argument("--agents", type=int, default=None, metavar="N", help="robots (10)")
-    parser.add_argument("--parts", type=int, default=None, metavar="N",
-                        help="parts of each type (10, so 20 parts)")
+    parser.add_argument(
+        "--parts", type=int, default=None, metavar="N", help="parts of each type (10, so 20 parts)"
+    )
     parser.add_argument("--steps", type=int, default=None, metavar="N", help="steps (1000)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
-    parser.add_argument("--executor", choices=("auto", "vector", "reference"), default="auto",
-                        help="vectorised or per-robot reference execution (default: auto)")
-    parser.add_argument("--runs", type=int, default=1, metavar="N",
-                        help="simulate seeds S..S+N-1 in parallel and report each task's "
-                             "success rate and mean score (the paper's table cells)")
+    parser.add_argument(
+        "--executor",
+        choices=("auto", "vector", "reference"),
+        default="auto",
+        help="vectorised or per-robot reference execution (default: auto)",
+    )
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="simulate seeds S..S+N-1 in parallel and report each task's "
+        "success rate and mean score (the paper's table cells)",
+    )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    parser.add_argument("--render", metavar="OUT", default=None,
-                        help="also write a picture: out.gif (animation) or out.png (last step)")
+    parser.add_argument(
+        "--render",
+        metavar="OUT",
+        default=None,
+        help="also write a picture: out.gif (animation) or out.png (last step)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -79,22 +111,28 @@ def run(args: argparse.Namespace) -> int:
     if args.render:
         from sim.render import animate
 
-        metrics = animate(tree, args.render, env=args.env, seed=args.seed,
-                          executor=args.executor, **params)
+        metrics = animate(
+            tree, args.render, env=args.env, seed=args.seed, executor=args.executor, **params
+        )
     else:
-        metrics = sim.simulate(tree, env=args.env, seed=args.seed, executor=args.executor,
-                               **params)
+        metrics = sim.simulate(tree, env=args.env, seed=args.seed, executor=args.executor, **params)
     if args.json:
         print(json.dumps(metrics, indent=2, sort_keys=True))
         return 0
-    print(f"{metrics.get('env', args.env)}  seed {args.seed}  steps {metrics.get('steps', '?')}  "
-          f"agents {metrics.get('n_agents', '?')}  parts {metrics.get('n_parts', '?')}")
+    print(
+        f"{metrics.get('env', args.env)}  seed {args.seed}  steps {metrics.get('steps', '?')}  "
+        f"agents {metrics.get('n_agents', '?')}  parts {metrics.get('n_parts', '?')}"
+    )
     for key in _SUMMARY:
         if key in metrics:
             print(f"  {key:32s} {metrics[key]}")
     for key, value in metrics.items():
-        if key not in _SUMMARY and isinstance(value, (int, float)) and not isinstance(
-                value, bool) and key not in ("steps", "n_agents", "n_parts", "seed"):
+        if (
+            key not in _SUMMARY
+            and isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and key not in ("steps", "n_agents", "n_parts", "seed")
+        ):
             print(f"  {key:32s} {value}")
     success = metrics.get("task_success", {})
     score = metrics.get("task_score", {})
@@ -112,23 +150,30 @@ def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
 
     sim.make(args.env, **params).load(tree)  # a tree the agent cannot run fails here, once
     xml = to_xml(tree, pretty=False)
-    recipes = [sim.Recipe(xml, env=args.env, seed=args.seed + k, params=params)
-               for k in range(args.runs)]
+    recipes = [
+        sim.Recipe(xml, env=args.env, seed=args.seed + k, params=params) for k in range(args.runs)
+    ]
     results = sim.evaluate(recipes, progress=not args.json)
     failed = [r for r in results if not r.ok]
     if failed:
-        raise ExecutionError(f"{len(failed)} of {len(results)} runs failed; first: "
-                             f"{failed[0].error}")
+        raise ExecutionError(
+            f"{len(failed)} of {len(results)} runs failed; first: {failed[0].error}"
+        )
     runs = [r.metrics or {} for r in results]
     tasks = list(runs[0].get("task_success", {}))
     summary = {
-        "env": args.env, "runs": len(runs), "seeds": [args.seed, args.seed + args.runs - 1],
-        "success_rate": {t: sum(bool(m["task_success"][t]) for m in runs) / len(runs)
-                         for t in tasks},
-        "mean_score": {t: sum(float(m["task_score"][t]) for m in runs) / len(runs)
-                       for t in tasks},
-        "mean": {key: sum(float(m[key]) for m in runs) / len(runs) for key in _SUMMARY
-                 if key in runs[0] and isinstance(runs[0][key], (int, float))},
+        "env": args.env,
+        "runs": len(runs),
+        "seeds": [args.seed, args.seed + args.runs - 1],
+        "success_rate": {
+            t: sum(bool(m["task_success"][t]) for m in runs) / len(runs) for t in tasks
+        },
+        "mean_score": {t: sum(float(m["task_score"][t]) for m in runs) / len(runs) for t in tasks},
+        "mean": {
+            key: sum(float(m[key]) for m in runs) / len(runs)
+            for key in _SUMMARY
+            if key in runs[0] and isinstance(runs[0][key], (int, float))
+        },
     }
     if args.json:
         print(json.dumps({**summary, "metrics": runs}, indent=2, sort_keys=True))
@@ -137,6 +182,8 @@ def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
     for key, value in summary["mean"].items():
         print(f"  mean {key:27s} {value:.2f}")
     for task in tasks:
-        print(f"  task {task:27s} success {summary['success_rate'][task]:6.1%}  "
-              f"mean score {summary['mean_score'][task]:.3f}")
+        print(
+            f"  task {task:27s} success {summary['success_rate'][task]:6.1%}  "
+            f"mean score {summary['mean_score'][task]:.3f}"
+        )
     return 0

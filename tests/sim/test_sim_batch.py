@@ -52,8 +52,13 @@ def recipes() -> list[Recipe]:
 @pytest.mark.parametrize("executor", ["serial", "process"])
 def test_failures_stay_with_their_item(executor: str) -> None:
     items = recipes()
-    results = evaluate(items, executor=executor, workers=2, progress=False,  # type: ignore[arg-type]
-                       chunk_size=3)
+    results = evaluate(
+        items,
+        executor=executor,
+        workers=2,
+        progress=False,  # type: ignore[arg-type]
+        chunk_size=3,
+    )
     assert [r.recipe for r in results] == items
     errors = {i: r.error for i, r in enumerate(results) if not r.ok}
     assert set(errors) == {2, 4, 8, 10}
@@ -68,9 +73,14 @@ def test_failures_stay_with_their_item(executor: str) -> None:
 
 
 def test_recipes_from_dicts_and_progress(capsys: pytest.CaptureFixture[str]) -> None:
-    results = evaluate([{"xml": FIND, "seed": 1, "steps": 60, "tag": "a"},
-                        {"xml": FIND, "seed": 1, "params": {"steps": 60}}],
-                       executor="serial", progress=True)
+    results = evaluate(
+        [
+            {"xml": FIND, "seed": 1, "steps": 60, "tag": "a"},
+            {"xml": FIND, "seed": 1, "params": {"steps": 60}},
+        ],
+        executor="serial",
+        progress=True,
+    )
     assert results[0].recipe.params == {"steps": 60} and results[0].recipe.tag == "a"
     assert results[0].metrics == results[1].metrics
     assert "simulate" in capsys.readouterr().err
@@ -87,11 +97,16 @@ def test_spawned_workers_learn_runtime_envs() -> None:
     import multiprocessing
 
     items = [Recipe(FIND, env="CrashySim-v0", seed=s, params={"steps": 30}) for s in (12, 13)]
-    results = evaluate(items, workers=2, progress=False, chunk_size=1,
-                       mp_context=multiprocessing.get_context("spawn"))
-    assert results[0].ok and results[0].metrics == make("CrashySim-v0", steps=30,
-                                                        seed=12).run(FIND) | {
-        "env": "CrashySim-v0"}
+    results = evaluate(
+        items,
+        workers=2,
+        progress=False,
+        chunk_size=1,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
+    assert results[0].ok and results[0].metrics == make("CrashySim-v0", steps=30, seed=12).run(
+        FIND
+    ) | {"env": "CrashySim-v0"}
     assert "boom" in (results[1].error or "")
 
 

@@ -19,33 +19,73 @@ def tree_file(tmp_path: Path) -> Path:
 
 
 def test_simulate_json(tree_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["simulate", str(tree_file), "--steps", "200", "--agents", "6", "--parts", "4",
-                 "--seed", "3", "--json"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                str(tree_file),
+                "--steps",
+                "200",
+                "--agents",
+                "6",
+                "--parts",
+                "4",
+                "--seed",
+                "3",
+                "--json",
+            ]
+        )
+        == 0
+    )
     m = json.loads(capsys.readouterr().out)
     assert m["n_agents"] == 6 and m["n_parts"] == 8 and m["steps"] == 200 and m["seed"] == 3
     assert set(m["task_success"]) == {"find", "clean", "maintain"}
 
 
-def test_simulate_text_and_render(tree_file: Path, tmp_path: Path,
-                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_text_and_render(
+    tree_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run.gif"
     assert main(["simulate", str(tree_file), "--steps", "100", "--render", str(out)]) == 0
     text = capsys.readouterr().out
     assert "good_parts_picked_up" in text and "task maintain" in text and out.stat().st_size
-    assert main(["simulate", str(tree_file), "--steps", "50", "--render",
-                 str(tmp_path / "x.png"), "--executor", "reference"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                str(tree_file),
+                "--steps",
+                "50",
+                "--render",
+                str(tmp_path / "x.png"),
+                "--executor",
+                "reference",
+            ]
+        )
+        == 0
+    )
 
 
-@pytest.mark.parametrize(("xml", "code", "message"), [
-    ("<BehaviorTree><Condition>kill</Condition></BehaviorTree>", 1,
-     "RobotAgent has no Condition 'kill'"),
-    ("<BehaviorTree><StateAction>is_agent_in_base_area</StateAction></BehaviorTree>", 1,
-     "is a Condition, not a StateAction"),
-    ("<BehaviorTree><Condition>", 2, "malformed XML"),
-    ("", 2, "empty document"),
-])
-def test_simulate_errors_are_messages(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                      xml: str, code: int, message: str) -> None:
+@pytest.mark.parametrize(
+    ("xml", "code", "message"),
+    [
+        (
+            "<BehaviorTree><Condition>kill</Condition></BehaviorTree>",
+            1,
+            "RobotAgent has no Condition 'kill'",
+        ),
+        (
+            "<BehaviorTree><StateAction>is_agent_in_base_area</StateAction></BehaviorTree>",
+            1,
+            "is a Condition, not a StateAction",
+        ),
+        ("<BehaviorTree><Condition>", 2, "malformed XML"),
+        ("", 2, "empty document"),
+    ],
+)
+def test_simulate_errors_are_messages(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], xml: str, code: int, message: str
+) -> None:
     path = tmp_path / "t.xml"
     path.write_text(xml)
     assert main(["simulate", str(path)]) == code
@@ -53,8 +93,9 @@ def test_simulate_errors_are_messages(tmp_path: Path, capsys: pytest.CaptureFixt
     assert message in err and "Traceback" not in err and err.startswith("minions simulate:")
 
 
-def test_simulate_usage_errors(tmp_path: Path, tree_file: Path,
-                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_usage_errors(
+    tmp_path: Path, tree_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["simulate", str(tmp_path / "missing.xml")]) == 2
     assert "cannot read" in capsys.readouterr().err
     assert main(["simulate", str(tree_file), "--render", "x.jpg"]) == 2

@@ -23,8 +23,15 @@ from sim.trees import MAINTAIN
 class LineWorld(Env):
     """Walkers on a line who must reach x >= goal."""
 
-    def __init__(self, *, agents: int = 4, goal: float = 10.0, steps: int = 50,
-                 seed: int | None = 0, agent: type | str | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        agents: int = 4,
+        goal: float = 10.0,
+        steps: int = 50,
+        seed: int | None = 0,
+        agent: type | str | None = None,
+    ) -> None:
         super().__init__(steps=steps, seed=seed, agent=agent)
         self.n = agents
         self.goal = goal
@@ -52,13 +59,17 @@ class Walker:
         self.env = env
         self.i = i
 
-    @condition(description="At the goal.", technical="the walker is at the goal",
-               spoonfed="If you are at the goal")
+    @condition(
+        description="At the goal.",
+        technical="the walker is at the goal",
+        spoonfed="If you are at the goal",
+    )
     def at_goal(self) -> bool:
         return bool(self.env.x[self.i] >= self.env.goal)
 
-    @actuator_action(description="Raise a flag.", technical="raise the flag",
-                     spoonfed="raise your flag")
+    @actuator_action(
+        description="Raise a flag.", technical="raise the flag", spoonfed="raise your flag"
+    )
     def raise_flag(self) -> bool:
         self.env.flags += 1
         return True
@@ -136,13 +147,20 @@ def test_user_env_runs_through_the_same_api() -> None:
     m = env.run(GOAL_TREE)
     assert env.executor == "reference" and m["at_goal"] == 4 and m["flags"] > 0
     assert make("LineWorld-v0", steps=40, seed=3).run(GOAL_TREE) == m
-    with pytest.raises(ExecutionError, match=r"Sequence\[1\]/Condition\[1\]: Walker has no "
-                       r"Condition 'is_agent_holding_good_part'; allowed: at_goal"):
+    with pytest.raises(
+        ExecutionError,
+        match=r"Sequence\[1\]/Condition\[1\]: Walker has no "
+        r"Condition 'is_agent_holding_good_part'; allowed: at_goal",
+    ):
         env.run(MAINTAIN)
-    results = evaluate([sim.Recipe(GOAL_TREE, env="LineWorld-v0", seed=s, params={"steps": 40})
-                        for s in range(4)], workers=2, progress=False)
+    results = evaluate(
+        [sim.Recipe(GOAL_TREE, env="LineWorld-v0", seed=s, params={"steps": 40}) for s in range(4)],
+        workers=2,
+        progress=False,
+    )
     assert all(r.ok for r in results) and results[3].metrics == make(
-        "LineWorld-v0", steps=40, seed=3).run(GOAL_TREE) | {"env": "LineWorld-v0"}
+        "LineWorld-v0", steps=40, seed=3
+    ).run(GOAL_TREE) | {"env": "LineWorld-v0"}
     assert probe_tree(env.primitives).size > 4
 
 

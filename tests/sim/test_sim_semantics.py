@@ -48,10 +48,17 @@ def tick(w: ForagingWorld, tree: Node, executor: str, *, advance: bool = False) 
 
 
 @pytest.mark.parametrize("executor", EXECUTORS)
-@pytest.mark.parametrize(("dx", "dy", "seen"), [
-    (49.9, 0.0, True), (50.1, 0.0, False), (35.2, 35.2, True), (35.5, 35.5, False),
-    (0.0, -49.99, True), (30.0, 40.01, False),
-])
+@pytest.mark.parametrize(
+    ("dx", "dy", "seen"),
+    [
+        (49.9, 0.0, True),
+        (50.1, 0.0, False),
+        (35.2, 35.2, True),
+        (35.5, 35.5, False),
+        (0.0, -49.99, True),
+        (30.0, 40.01, False),
+    ],
+)
 def test_detection_is_a_true_radius(executor: str, dx: float, dy: float, seen: bool) -> None:
     w = world()
     w.teleport(0, 250.0, 250.0)
@@ -61,17 +68,21 @@ def test_detection_is_a_true_radius(executor: str, dx: float, dy: float, seen: b
 
 
 @pytest.mark.parametrize("executor", EXECUTORS)
-@pytest.mark.parametrize(("leaves", "taken"), [
-    (("is_good_part_detected", "pick_up_part"), GOOD),
-    (("pick_up_part",), SCRAP),  # no detection this tick: the nearest part
-    (("is_good_part_detected", "is_scrap_part_detected", "pick_up_part"), SCRAP),
-    (("is_scrap_part_detected", "is_good_part_detected", "pick_up_part"), GOOD),
-])
-def test_pick_up_takes_the_detected_type(executor: str, leaves: tuple[str, ...],
-                                         taken: int) -> None:
+@pytest.mark.parametrize(
+    ("leaves", "taken"),
+    [
+        (("is_good_part_detected", "pick_up_part"), GOOD),
+        (("pick_up_part",), SCRAP),  # no detection this tick: the nearest part
+        (("is_good_part_detected", "is_scrap_part_detected", "pick_up_part"), SCRAP),
+        (("is_scrap_part_detected", "is_good_part_detected", "pick_up_part"), GOOD),
+    ],
+)
+def test_pick_up_takes_the_detected_type(
+    executor: str, leaves: tuple[str, ...], taken: int
+) -> None:
     w = world()
     w.teleport(0, 250.0, 250.0)
-    w.move_part(GOOD, 280.0, 250.0)   # 30 px
+    w.move_part(GOOD, 280.0, 250.0)  # 30 px
     w.move_part(SCRAP, 255.0, 250.0)  # 5 px, nearer
     assert tick(w, seq(*leaves), executor) == [True]
     assert w.held[0] == taken
@@ -124,12 +135,18 @@ def test_drop_on_the_floor_stays_put_and_can_be_picked_again(executor: str) -> N
 
 
 @pytest.mark.parametrize("executor", EXECUTORS)
-@pytest.mark.parametrize(("where", "key"), [
-    ((225.0, 325.0), "parts_dropped_in_storage"), ((275.0, 325.0), "parts_dropped_in_construction"),
-    ((425.0, 250.0), "parts_dropped_in_waste"), ((75.0, 250.0), "parts_dropped_in_source"),
-])
-def test_drop_in_an_area_places_the_part(executor: str, where: tuple[float, float],
-                                         key: str) -> None:
+@pytest.mark.parametrize(
+    ("where", "key"),
+    [
+        ((225.0, 325.0), "parts_dropped_in_storage"),
+        ((275.0, 325.0), "parts_dropped_in_construction"),
+        ((425.0, 250.0), "parts_dropped_in_waste"),
+        ((75.0, 250.0), "parts_dropped_in_source"),
+    ],
+)
+def test_drop_in_an_area_places_the_part(
+    executor: str, where: tuple[float, float], key: str
+) -> None:
     w = world()
     w.teleport(0, *where)
     w.move_part(SCRAP, where[0] + 3.0, where[1])
@@ -180,8 +197,10 @@ def test_motion_modes_are_sticky(executor: str) -> None:
 
 
 def test_frozen_and_condition_only_swarms_do_not_move() -> None:
-    for xml in (FREEZE, "<BehaviorTree><Condition>is_agent_in_base_area</Condition>"
-                        "</BehaviorTree>"):
+    for xml in (
+        FREEZE,
+        "<BehaviorTree><Condition>is_agent_in_base_area</Condition></BehaviorTree>",
+    ):
         env = make("Foraging-v0", steps=200, seed=4)
         env.reset(seed=4)
         start = env.frame().robots

@@ -11,9 +11,14 @@ from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN
 SEEDS = range(6)
 
 
-@pytest.mark.parametrize(("task", "xml", "steps"), [
-    ("find", FIND, 500), ("clean", CLEAN, 1000), ("maintain", MAINTAIN, 1000),
-])
+@pytest.mark.parametrize(
+    ("task", "xml", "steps"),
+    [
+        ("find", FIND, 500),
+        ("clean", CLEAN, 1000),
+        ("maintain", MAINTAIN, 1000),
+    ],
+)
 def test_hand_written_trees_reach_their_metrics(task: str, xml: str, steps: int) -> None:
     runs = [simulate(xml, seed=seed, steps=steps) for seed in SEEDS]
     wins = sum(m["task_success"][task] for m in runs)
@@ -44,9 +49,15 @@ def test_success_and_score_shapes() -> None:
     assert task_success(m) == m["task_success"] and task_score(m) == m["task_score"]
     empty = {"n_parts": 20}
     assert task_score(empty) == {"find": 0.0, "clean": 0.0, "maintain": 0.0}
-    full = {"n_parts": 20, "good_parts_picked_up": 10, "scrap_parts_picked_up": 10,
-            "good_parts_in_storage": 10, "scrap_parts_in_waste": 10,
-            "good_progress_to_storage": 1.0, "scrap_progress_to_waste": 1.0}
+    full = {
+        "n_parts": 20,
+        "good_parts_picked_up": 10,
+        "scrap_parts_picked_up": 10,
+        "good_parts_in_storage": 10,
+        "scrap_parts_in_waste": 10,
+        "good_progress_to_storage": 1.0,
+        "scrap_progress_to_waste": 1.0,
+    }
     assert task_score(full) == {"find": 1.0, "clean": 1.0, "maintain": 1.0}
     assert all(task_success(full).values())
 
@@ -59,9 +70,18 @@ def test_score_rewards_carrying_toward_the_target() -> None:
 
 def test_reward_has_trl_shape_and_never_raises() -> None:
     chat = [{"role": "assistant", "content": f"Here it is:\n{MAINTAIN}\nDone."}]
-    got = reward([MAINTAIN, "not xml at all", "<BehaviorTree><Condition>kill</Condition>"
-                  "</BehaviorTree>", chat, None, 42, "<BehaviorTree><Sel"],
-                 task=["maintain"] * 7)
+    got = reward(
+        [
+            MAINTAIN,
+            "not xml at all",
+            "<BehaviorTree><Condition>kill</Condition></BehaviorTree>",
+            chat,
+            None,
+            42,
+            "<BehaviorTree><Sel",
+        ],
+        task=["maintain"] * 7,
+    )
     assert len(got) == 7
     assert got[0] > 0.5 and got[3] == got[0]
     assert got[1:3] == [0.0, 0.0] and got[4:] == [0.0, 0.0, 0.0]

@@ -92,8 +92,9 @@ def test_batch_equals_alone() -> None:
 def test_user_composites_run_vectorised() -> None:
     """A user's node kind runs its scalar rule per robot, or a registered mask rule."""
     name = "InverterSimTest"
-    nodes.register_composite(name, lambda children, tick: not tick(children[0]),
-                             min_children=1, max_children=1)
+    nodes.register_composite(
+        name, lambda children, tick: not tick(children[0]), min_children=1, max_children=1
+    )
     try:
         tree = parse_xml(f"""<BehaviorTree><Selector>
             <Sequence><{name}><Condition>is_agent_in_base_area</Condition></{name}>
@@ -122,8 +123,15 @@ def test_user_composites_run_vectorised() -> None:
 def test_missing_vector_primitive_falls_back() -> None:
     tree = parse_xml(TREES["find"])
     with pytest.raises(NotVectorizable, match="pick_up_part"):
-        compile_tree(tree, PSET, {k: v for k, v in ForagingWorld(
-            [np.random.default_rng(0)]).vector_primitives().items() if k != "pick_up_part"})
+        compile_tree(
+            tree,
+            PSET,
+            {
+                k: v
+                for k, v in ForagingWorld([np.random.default_rng(0)]).vector_primitives().items()
+                if k != "pick_up_part"
+            },
+        )
 
 
 def test_large_swarm_and_edge_sizes_agree() -> None:
