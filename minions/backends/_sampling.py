@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ..errors import BackendError
 from .base import SamplingParams
+
+if TYPE_CHECKING:
+    from ._guidance import WrapUp
 
 FloatArray = np.ndarray[Any, np.dtype[np.float32]]
 BoolArray = np.ndarray[Any, np.dtype[np.bool_]]
@@ -67,3 +72,88 @@ def pick_token(
         probs /= probs.sum()
     choice = int(index[int(rng.choice(probs.shape[0], p=probs))])
     return int(candidates[choice]) if candidates is not None else choice
+
+
+class SequenceDecoder:
+    """One sequence's decoding under an optional grammar: the step every backend's loop shares.
+
+    :meth:`step` takes the logits after the tokens evaluated so far and returns the tokens to
+    evaluate next: the sampled one and, under a grammar, the tokens it forces after it (closing
+    tags, the rest of a primitive's name), which are appended without sampling. An empty list
+    means the sequence has finished; :attr:`finish` says why ("stop" or "length"). The backend
+    owns the forward passes (one sequence, a batch of rows, or llama.cpp's sequences).
+    """
+
+    def __init__(
+        self,
+        params: SamplingParams,
+        *,
+        n_vocab: int,
+        is_end: Callable[[int], bool],
+        matcher: Any = None,
+        wrap: WrapUp | None = None,
+        max_tokens: int | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.params = params
+        self.n_vocab = n_vocab
+        self.is_end = is_end
+        self.matcher = matcher
+        self.wrap = wrap
+        self.max_tokens = params.max_tokens if max_tokens is None else max_tokens
+        self.rng = np.random.default_rng(params.seed if seed is None else seed)
+        self.out: list[int] = []
+        self.seen: set[int] = set()
+        self.forced = 0
+        self.finish: Literal["stop", "length"] | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.finish is not None
+
+    def _end(self, reason: Literal["stop", "length"]) -> list[int]:
+        self.finish = reason
+        return []
+
+    def step(self, logits: FloatArray) -> list[int]:
+        """The tokens to evaluate next; ``[]`` once the sequence has finished."""
+        if self.finish is not None:
+            return []
+        if len(self.out) >= self.max_tokens:
+            return self._end("length")
+        logits = logits[: self.n_vocab]
+        matcher = self.matcher
+        if matcher is None:
+            token = pick_token(logits, self.params, self.rng, seen=self.seen)
+            self.seen.add(token)
+            if self.is_end(token):
+                return self._end("stop")
+            new = [token]
+        else:
+            allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
+            if self.wrap is not None and self.wrap.active(len(self.out)):
+                allowed = self.wrap.filter(allowed)
+            token = pick_token(logits, self.params, self.rng, allowed, self.seen)
+            self.seen.add(token)
+            if not matcher.consume_token(token):
+                raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+            if matcher.is_stopped():
+                if not self.is_end(token):
+                    self.out.append(token)
+                return self._end("stop")
+            new = [token]
+            forced = matcher.compute_ff_tokens()[: self.max_tokens - len(self.out) - 1]
+            if forced:
+                if not matcher.consume_tokens(forced):
+                    raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
+                new.extend(forced)
+                self.forced += len(forced)
+                if matcher.is_stopped():
+                    self.out.extend(new)
+                    return self._end("stop")
+        self.out.extend(new)
+        if len(self.out) >= self.max_tokens:
+            return self._end("length")
+        if self.wrap is not None:
+            self.wrap.feed(new)
+        return new

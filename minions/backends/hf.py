@@ -18,14 +18,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Literal
-
-import numpy as np
+from typing import Any
 
 from ..errors import BackendError, ConfigError, MissingDependency
 from ..models import ModelRef, cache_dir, resolve_model
 from ._guidance import GuidanceCache, WrapUp
-from ._sampling import allowed_from_bitmask, pick_token
+from ._sampling import SequenceDecoder
 from .base import (
     DEFAULT_PARAMS,
     Completion,
@@ -362,29 +360,18 @@ class TransformersBackend:
         logits, past, attn = self._prefill(prompts)
         last = logits[:, -1, :].float().cpu().numpy()
         lengths = [len(p) for p in prompts]
-        rngs = [np.random.default_rng(p.seed) for p in params]
-        outs: list[list[int]] = [[] for _ in range(b)]
-        seen: list[set[int]] = [set() for _ in range(b)]
-        forced = [0] * b
-        finish: list[Literal["stop", "length"] | None] = [None] * b
+        rows = [
+            SequenceDecoder(
+                params[i],
+                n_vocab=self.n_vocab,
+                is_end=self._eos.__contains__,
+                matcher=matchers[i] if matchers else None,
+                wrap=wraps[i] if wraps else None,
+            )
+            for i in range(b)
+        ]
         while True:
-            new: list[list[int]] = []
-            for i in range(b):
-                step: list[int] = []
-                if finish[i] is None:
-                    step = self._step(
-                        i,
-                        last[i],
-                        matchers,
-                        wraps,
-                        params[i],
-                        rngs[i],
-                        outs[i],
-                        seen[i],
-                        forced,
-                        finish,
-                    )
-                new.append(step)
+            new = [row.step(last[i]) for i, row in enumerate(rows)]
             k = max(len(s) for s in new)
             if k == 0:
                 break
@@ -408,78 +395,18 @@ class TransformersBackend:
             last = logits[torch.arange(b, device=logits.device), index].float().cpu().numpy()
         seconds = time.perf_counter() - started
         results = []
-        for i in range(b):
-            text = self.tokenizer.decode(outs[i], skip_special_tokens=False) if outs[i] else ""
+        for i, row in enumerate(rows):
+            out = row.out
+            text = self.tokenizer.decode(out, skip_special_tokens=False) if out else ""
             results.append(
                 Completion(
                     text=text,
-                    tokens_generated=len(outs[i]),
-                    tokens_forced=forced[i],
+                    tokens_generated=len(out),
+                    tokens_forced=row.forced,
                     seconds=seconds,
-                    finish_reason=finish[i] or "length",
+                    finish_reason=row.finish or "length",
                     constrained=bool(matchers),
                     prompt_tokens=len(prompts[i]),
                 )
             )
         return results
-
-    def _step(
-        self,
-        i: int,
-        logits: Any,
-        matchers: list[Any],
-        wraps: list[WrapUp | None],
-        params: SamplingParams,
-        rng: np.random.Generator,
-        out: list[int],
-        seen: set[int],
-        forced: list[int],
-        finish: list[Literal["stop", "length"] | None],
-    ) -> list[int]:
-        """Tokens row ``i`` appends this step (empty when it has finished)."""
-        budget = params.max_tokens
-        if len(out) >= budget:
-            finish[i] = "length"
-            return []
-        if not matchers:
-            token = pick_token(logits[: self.n_vocab], params, rng, seen=seen)
-            seen.add(token)
-            if token in self._eos:
-                finish[i] = "stop"
-                return []
-            out.append(token)
-            if len(out) >= budget:
-                finish[i] = "length"
-            return [token]
-        matcher = matchers[i]
-        allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
-        wrap = wraps[i]
-        if wrap is not None and wrap.active(len(out)):
-            allowed = wrap.filter(allowed)
-        token = pick_token(logits[: self.n_vocab], params, rng, allowed, seen)
-        seen.add(token)
-        if not matcher.consume_token(token):
-            raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-        if matcher.is_stopped():
-            finish[i] = "stop"
-            if token in self._eos:
-                return []
-            out.append(token)
-            return []
-        step = [token]
-        ff = matcher.compute_ff_tokens()[: budget - len(out) - 1]
-        if ff:
-            if not matcher.consume_tokens(ff):
-                raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-            step.extend(ff)
-            forced[i] += len(ff)
-        out.extend(step)
-        if matcher.is_stopped():
-            finish[i] = "stop"
-            return []
-        if len(out) >= budget:
-            finish[i] = "length"
-            return []
-        if wrap is not None:
-            wrap.feed(step)
-        return step

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import BackendError, ConfigError, MissingDependency
 from ._guidance import GuidanceCache, WrapUp, check_gbnf
-from ._sampling import allowed_from_bitmask, pick_token
+from ._sampling import SequenceDecoder
 from .base import (
     DEFAULT_PARAMS,
     Completion,
@@ -245,59 +245,25 @@ class LlamaCppBackend:
         wrap: WrapUp | None = None,
     ) -> Completion:
         started = time.perf_counter()
-        rng = np.random.default_rng(params.seed)
+        decoder = SequenceDecoder(
+            params,
+            n_vocab=self.n_vocab,
+            is_end=self._is_end,
+            matcher=matcher,
+            wrap=wrap,
+            max_tokens=max_tokens,
+        )
         self._feed_prompt(tokens)
-        out: list[int] = []
-        seen: set[int] = set()
-        forced = 0
-        finish: Literal["stop", "length"] = "length"
-        while len(out) < max_tokens:
-            logits = self._logits()
-            if matcher is None:
-                token = pick_token(logits, params, rng, seen=seen)
-                seen.add(token)
-                if self._is_end(token):
-                    finish = "stop"
-                    break
-                out.append(token)
-                batch = [token]
-            else:
-                allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
-                if wrap is not None and wrap.active(len(out)):
-                    allowed = wrap.filter(allowed)
-                token = pick_token(logits, params, rng, allowed, seen)
-                seen.add(token)
-                if not matcher.consume_token(token):
-                    raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-                if matcher.is_stopped():
-                    if not self._is_end(token):
-                        out.append(token)
-                    finish = "stop"
-                    break
-                out.append(token)
-                batch = [token]
-                ff = matcher.compute_ff_tokens()[: max_tokens - len(out)]
-                if ff:
-                    if not matcher.consume_tokens(ff):
-                        raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-                    out.extend(ff)
-                    forced += len(ff)
-                    batch.extend(ff)
-                    if matcher.is_stopped():
-                        finish = "stop"
-                        break
-            if len(out) >= max_tokens:
-                break
-            if wrap is not None:
-                wrap.feed(batch)
-            self.llm.eval(batch)
+        while new := decoder.step(self._logits()):
+            self.llm.eval(new)
+        out = decoder.out
         text = bytes(self.llm.detokenize(out)).decode("utf-8", "replace") if out else ""
         return Completion(
             text=text,
             tokens_generated=len(out),
-            tokens_forced=forced,
+            tokens_forced=decoder.forced,
             seconds=time.perf_counter() - started,
-            finish_reason=finish,
+            finish_reason=decoder.finish or "length",
             constrained=matcher is not None,
             prompt_tokens=len(tokens),
         )

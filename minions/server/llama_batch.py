@@ -42,13 +42,13 @@ import contextlib
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from ..backends._guidance import WrapUp
-from ..backends._sampling import allowed_from_bitmask, pick_token
+from ..backends._sampling import SequenceDecoder
 from ..backends.base import DEFAULT_PARAMS, Completion, Constraint, Prompt, SamplingParams
 from ..errors import BackendError, ConfigError
 
@@ -57,22 +57,13 @@ FloatArray = np.ndarray[Any, np.dtype[np.float32]]
 
 @dataclass
 class _Seq:
-    """One prompt's state during a batched decode."""
+    """One prompt's place in a batched decode; ``decoder`` holds its tokens and grammar state."""
 
     index: int
     tokens: list[int]
-    matcher: Any
-    rng: np.random.Generator
-    max_tokens: int
-    params: SamplingParams
-    wrap: Any = None
-    out: list[int] = field(default_factory=list)
-    seen: set[int] = field(default_factory=set)
-    forced: int = 0
+    decoder: SequenceDecoder
     pos: int = 0
     logits: FloatArray | None = None
-    finish: Literal["stop", "length"] = "length"
-    done: bool = False
     seconds: float = 0.0
 
 
@@ -253,9 +244,15 @@ class BatchedLlama:
                 if grammar is not None and getattr(grammar, "nesting_tags", None)
                 else None
             )
-            s = _Seq(
-                i, tokens, matcher, np.random.default_rng(seeds[i]), params.max_tokens, params, wrap
+            decoder = SequenceDecoder(
+                params,
+                n_vocab=self.n_vocab,
+                is_end=backend._is_end,
+                matcher=matcher,
+                wrap=wrap,
+                seed=seeds[i],
             )
+            s = _Seq(i, tokens, decoder)
             seqs.append(s)
             tail = tokens[prefix:]
             entries.extend((i, prefix + j, t, j == len(tail) - 1) for j, t in enumerate(tail))
@@ -266,7 +263,7 @@ class BatchedLlama:
             while True:
                 entries = []
                 for s in seqs:
-                    if not s.done:
+                    if not s.decoder.done:
                         entries.extend(self._step(s, started))
                 if not entries:
                     break
@@ -277,67 +274,29 @@ class BatchedLlama:
                 lc.llama_memory_seq_rm(self._mem, s.index, prefix, -1)
         out = []
         for s in seqs:
-            text = bytes(backend.llm.detokenize(s.out)).decode("utf-8", "replace") if s.out else ""
+            d = s.decoder
+            text = bytes(backend.llm.detokenize(d.out)).decode("utf-8", "replace") if d.out else ""
             out.append(
                 Completion(
                     text=text,
-                    tokens_generated=len(s.out),
-                    tokens_forced=s.forced,
+                    tokens_generated=len(d.out),
+                    tokens_forced=d.forced,
                     seconds=s.seconds,
-                    finish_reason=s.finish,
-                    constrained=s.matcher is not None,
+                    finish_reason=d.finish or "length",
+                    constrained=d.matcher is not None,
                     prompt_tokens=len(s.tokens),
                 )
             )
         return out
 
-    def _step(self, s: _Seq, started: float) -> list[tuple[int, int, int, bool]]:
+    @staticmethod
+    def _step(s: _Seq, started: float) -> list[tuple[int, int, int, bool]]:
         """Pick ``s``'s next token (and the forced ones after it); the entries to evaluate."""
-        backend, matcher = self.backend, s.matcher
         assert s.logits is not None
-        params = s.params
-        new: list[int] = []
-        if matcher is None:
-            token = pick_token(s.logits, params, s.rng, seen=s.seen)
-            s.seen.add(token)
-            if backend._is_end(token):
-                return self._finish(s, "stop", started)
-            new.append(token)
-        else:
-            allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
-            if s.wrap is not None and s.wrap.active(len(s.out)):
-                allowed = s.wrap.filter(allowed)
-            token = pick_token(s.logits, params, s.rng, allowed, s.seen)
-            s.seen.add(token)
-            if not matcher.consume_token(token):
-                raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-            if matcher.is_stopped():
-                if not backend._is_end(token):
-                    s.out.append(token)
-                return self._finish(s, "stop", started)
-            new.append(token)
-            ff = matcher.compute_ff_tokens()[: s.max_tokens - len(s.out) - 1]
-            if ff:
-                if not matcher.consume_tokens(ff):
-                    raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
-                new.extend(ff)
-                s.forced += len(ff)
-                if matcher.is_stopped():
-                    s.out.extend(new)
-                    return self._finish(s, "stop", started)
-        s.out.extend(new)
-        if len(s.out) >= s.max_tokens:
-            return self._finish(s, "length", started)
-        if s.wrap is not None:
-            s.wrap.feed(new)
+        new = s.decoder.step(s.logits)
+        if not new:
+            s.seconds = time.perf_counter() - started
+            return []
         entries = [(s.index, s.pos + j, t, j == len(new) - 1) for j, t in enumerate(new)]
         s.pos += len(new)
         return entries
-
-    @staticmethod
-    def _finish(
-        s: _Seq, reason: Literal["stop", "length"], started: float
-    ) -> list[tuple[int, int, int, bool]]:
-        s.done, s.finish = True, reason
-        s.seconds = time.perf_counter() - started
-        return []
