@@ -251,3 +251,13 @@ def test_prompt_longer_than_the_context_is_an_error() -> None:
 
     with pytest.raises(BackendError, match="context holds"):
         llama_backend().generate("word " * 5000, params=SamplingParams(max_tokens=2))
+
+
+def test_backends_say_whether_they_batch() -> None:
+    from minions.backends.hf import TransformersBackend
+    from minions.backends.llamacpp import LlamaCppBackend
+    from minions.backends.openai_compat import OpenAICompatBackend
+
+    assert TransformersBackend.batched is True
+    assert LlamaCppBackend.batched is False
+    assert OpenAICompatBackend.batched is False

@@ -155,6 +155,9 @@ class Backend(Protocol):
     model: str
     """What was loaded: a file path, a directory, a served model name."""
 
+    batched: bool
+    """True when ``generate_batch`` decodes its prompts together (not one after another)."""
+
     def generate(
         self,
         prompt: Prompt,

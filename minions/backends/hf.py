@@ -54,6 +54,7 @@ class TransformersBackend:
     """A causal LM on transformers, CPU or GPU."""
 
     name = "hf"
+    batched = True
 
     def __init__(
         self,

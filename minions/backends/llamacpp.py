@@ -53,6 +53,7 @@ class LlamaCppBackend:
     """A GGUF model on llama.cpp. ``generate`` takes chat messages or a raw prompt."""
 
     name = "llama"
+    batched = False
 
     def __init__(
         self,

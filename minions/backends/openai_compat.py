@@ -43,6 +43,7 @@ class OpenAICompatBackend:
     """A model behind an OpenAI-compatible server."""
 
     name = "openai"
+    batched = False
 
     def __init__(
         self,

@@ -72,12 +72,10 @@ class Job:
 def backend_batches(generator: TreeGenerator) -> bool:
     """True when the generator's backend decodes several prompts at once.
 
-    A backend says so with a ``batched`` attribute; without one, only the transformers
-    backend (``name == "hf"``) is taken to batch.
+    Backends say so with their ``batched`` attribute (part of the protocol); a third-party
+    backend without one is taken not to batch.
     """
-    backend = generator.backend
-    flag = getattr(backend, "batched", None)
-    return bool(flag) if flag is not None else getattr(backend, "name", "") == "hf"
+    return bool(getattr(generator.backend, "batched", False))
 
 
 @dataclass
