@@ -51,7 +51,7 @@ from lxml import etree
 from . import nodes
 from .errors import ConfigError, TreeParseError
 from .primitives import PrimitiveSet, primitives_of
-from .tree import DEFAULT_LIMITS, Node, ParseLimits, _parser
+from .tree import DEFAULT_LIMITS, Node, ParseLimits, safe_root
 
 BTCPP_FORMAT = "4"
 MAIN_TREE = "MainTree"
@@ -115,7 +115,6 @@ BUILTINS = frozenset(
 )
 """Node names built into BehaviorTree.CPP 4, which need no ``<TreeNodesModel>`` entry."""
 
-_DTD = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
 _HEAD = re.compile(
     rb"\A(?:\xef\xbb\xbf)?\s*(?:<\?xml.*?\?>\s*)?(?:<!--.*?-->\s*)*<root[\s/>]", re.DOTALL
 )
@@ -252,22 +251,7 @@ def from_btcpp(
 
 
 def _safe_root(text: str | bytes, limits: ParseLimits) -> etree._Element:
-    data = text.encode("utf-8") if isinstance(text, str) else text
-    if len(data) > limits.max_bytes:
-        raise TreeParseError(f"document is {len(data):,} bytes; the limit is {limits.max_bytes:,}")
-    match = _DTD.search(data)
-    if match:
-        line = data.count(b"\n", 0, match.start()) + 1
-        raise TreeParseError("documents with a DTD or entity declarations are refused", line=line)
-    if not data.strip():
-        raise TreeParseError("empty document: expected <root>...</root>")
-    try:
-        root = etree.fromstring(data.strip(), _parser())
-    except etree.XMLSyntaxError as exc:
-        message = str(exc.msg if getattr(exc, "msg", None) else exc)
-        raise TreeParseError(f"malformed XML: {message}", line=exc.lineno) from None
-    if root is None:
-        raise TreeParseError("no root element")
+    root, _ = safe_root(text, limits=limits, root="root")
     if root.tag != "root":
         raise TreeParseError(
             f"a BehaviorTree.CPP document's root element is <root>, found <{root.tag}>",

@@ -144,8 +144,15 @@ def _parser() -> etree.XMLParser:
     )
 
 
-def parse_xml(text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS) -> Node:
-    """Parse one behavior-tree document; raise :class:`TreeParseError` with a line if unsafe."""
+def safe_root(
+    text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS, root: str = "BehaviorTree"
+) -> tuple[etree._Element, int]:
+    """The root element of an untrusted XML document, and the blank lines stripped before it.
+
+    Refuses documents over ``limits.max_bytes``, any DTD or entity declaration, and malformed
+    XML, each as a :class:`TreeParseError` with a line; ``root`` only names the expected root
+    in the message for an empty document. Depth and node count are the caller's to bound.
+    """
     data = text.encode("utf-8") if isinstance(text, str) else text
     if len(data) > limits.max_bytes:
         raise TreeParseError(f"document is {len(data):,} bytes; the limit is {limits.max_bytes:,}")
@@ -155,17 +162,21 @@ def parse_xml(text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS) -> Nod
         raise TreeParseError("documents with a DTD or entity declarations are refused", line=line)
     stripped = data.strip()
     if not stripped:
-        raise TreeParseError("empty document: expected <BehaviorTree>...</BehaviorTree>")
+        raise TreeParseError(f"empty document: expected <{root}>...</{root}>")
     try:
-        root = etree.fromstring(stripped, _parser())
+        element = etree.fromstring(stripped, _parser())
     except etree.XMLSyntaxError as exc:
-        message = str(exc.msg if hasattr(exc, "msg") and exc.msg else exc)
+        message = str(exc.msg if getattr(exc, "msg", None) else exc)
         raise TreeParseError(f"malformed XML: {message}", line=exc.lineno) from None
-    if root is None:
+    if element is None:
         raise TreeParseError("no root element")
-    lead = data[: len(data) - len(data.lstrip())].count(b"\n")
-    count = [0]
-    return _convert(root, 1, limits, count, lead)
+    return element, data[: len(data) - len(data.lstrip())].count(b"\n")
+
+
+def parse_xml(text: str | bytes, *, limits: ParseLimits = DEFAULT_LIMITS) -> Node:
+    """Parse one behavior-tree document; raise :class:`TreeParseError` with a line if unsafe."""
+    root, lead = safe_root(text, limits=limits)
+    return _convert(root, 1, limits, [0], lead)
 
 
 def _convert(
