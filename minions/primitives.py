@@ -137,10 +137,13 @@ class _Decorator:
         technical: str | None = None,
         spoonfed: str | None = None,
     ) -> F | Callable[[F], F]:
-        def mark(func: F) -> F:
-            setattr(func, _MARK, _Spec(self.node_type, name, description, technical, spoonfed))
-            return func
-
+        mark: Callable[[F], F] = primitive(
+            self.node_type,
+            name=name,
+            description=description,
+            technical=technical,
+            spoonfed=spoonfed,
+        )
         return mark(fn) if fn is not None else mark
 
     def __repr__(self) -> str:
