@@ -14,7 +14,17 @@ from collections.abc import Sequence
 
 from .errors import MinionsError
 
-COMMANDS = ("validate", "grammar", "tree", "simulate", "generate", "run", "serve", "bench")
+COMMANDS = (
+    "validate",
+    "grammar",
+    "tree",
+    "simulate",
+    "generate",
+    "run",
+    "experiment",
+    "serve",
+    "bench",
+)
 """Subcommand modules under :mod:`minions.commands`, in the order ``--help`` lists them."""
 
 

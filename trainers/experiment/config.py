@@ -1,0 +1,285 @@
+"""What an experiment runs: the prompt file, the models and conditions, the grid settings.
+
+Everything here is checked before any model is loaded or any tree generated, so a bad prompt
+file, an unknown model or condition, or an impossible setting fails at once with a message that
+says what was found and what is allowed.
+
+A model entry is ``NAME`` or ``NAME@CONDITION``: ``NAME`` is any name ``--model`` takes
+(``smollm2-135m``, ``default``, ``gemma3-270m``, a ``.gguf`` file, a transformers directory,
+``hf:owner/name``) or an OpenAI-compatible server ``http://host:port/v1`` with an optional
+served model name after ``#`` (``http://127.0.0.1:8080/v1#gemma-3-12b``). An entry without
+``@CONDITION`` runs under every condition of ``conditions``; one with it runs only there.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from minions import ConfigError
+from minions.backends import SamplingParams
+from minions.prompts import MAX_SHOTS, STYLES
+
+CONDITIONS: dict[str, dict[str, Any]] = {
+    "constrained": {"constrain": True},
+    "unconstrained": {"constrain": False},
+}
+"""Condition name → :class:`minions.TreeGenerator` options. ``constrained``: the grammar compiled
+from the agent's primitives is enforced while decoding (ours). ``unconstrained``: the paper's
+baseline, free generation, the first ``<BehaviorTree>`` extracted and validated afterwards."""
+
+DEFAULT_TEMPERATURE = 0.7
+"""Sampling temperature when ``trials > 1`` and none is given (one greedy trial otherwise)."""
+
+
+@dataclass(frozen=True)
+class TaskPrompts:
+    """One task of a prompt file: its success metrics (the paper's rule) and a prompt per style."""
+
+    name: str
+    success: tuple[str, ...]
+    prompts: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class PromptFile:
+    """A prompt file: ``{"tasks": {NAME: {"success": [metric...], "prompts": {style: text}}}}``."""
+
+    path: str
+    tasks: Mapping[str, TaskPrompts]
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> PromptFile:
+        """Read and check a prompt file (default: the paper's nine prompts)."""
+        if path is None:
+            ref = resources.files("minions") / "data" / "paper_prompts.json"
+            text, where = ref.read_text(encoding="utf-8"), "paper_prompts.json (shipped)"
+        else:
+            where = str(path)
+            try:
+                text = Path(path).read_text(encoding="utf-8")
+            except OSError as exc:
+                raise ConfigError(f"cannot read prompt file {where!r}: {exc}") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(
+                f"prompt file {where!r} is not JSON: line {exc.lineno}, column {exc.colno}: "
+                f"{exc.msg}"
+            ) from None
+        return cls(where, _parse_tasks(data, where))
+
+
+def _parse_tasks(data: Any, where: str) -> dict[str, TaskPrompts]:
+    shape = (
+        '{"tasks": {"find": {"success": ["good_parts_picked_up"], '
+        '"prompts": {"layman": "...", "technical": "...", "spoonfed": "..."}}}}'
+    )
+    if not isinstance(data, dict) or not isinstance(data.get("tasks"), dict) or not data["tasks"]:
+        raise ConfigError(f"prompt file {where!r} needs a non-empty 'tasks' object, like {shape}")
+    tasks: dict[str, TaskPrompts] = {}
+    for name, entry in data["tasks"].items():
+        at = f"prompt file {where!r}, task {name!r}"
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{at}: expected an object with 'success' and 'prompts'")
+        unknown = set(entry) - {"success", "prompts", "description"}
+        if unknown:
+            raise ConfigError(
+                f"{at}: unknown keys {sorted(unknown)}; allowed: success, prompts, description"
+            )
+        success = entry.get("success")
+        if (
+            not isinstance(success, list)
+            or not success
+            or not all(isinstance(m, str) and m for m in success)
+        ):
+            raise ConfigError(f"{at}: 'success' must be a non-empty list of metric names")
+        prompts = entry.get("prompts")
+        if not isinstance(prompts, dict) or not prompts:
+            raise ConfigError(f"{at}: 'prompts' must map styles ({', '.join(STYLES)}) to text")
+        for style, text in prompts.items():
+            if style not in STYLES:
+                raise ConfigError(f"{at}: unknown style {style!r}; styles: {', '.join(STYLES)}")
+            if not isinstance(text, str) or not text.strip():
+                raise ConfigError(f"{at}: the {style} prompt must be non-empty text")
+        tasks[str(name)] = TaskPrompts(str(name), tuple(success), dict(prompts))
+    return tasks
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One model of the grid: the name as given, how to load it, the conditions it runs under."""
+
+    name: str
+    backend: str
+    model: str
+    base_url: str | None = None
+    conditions: tuple[str, ...] = ()
+
+    @classmethod
+    def parse(cls, entry: str, conditions: Sequence[str], backend: str | None = None) -> ModelSpec:
+        entry = entry.strip()
+        if not entry:
+            raise ConfigError("an empty model name in --models")
+        conds = tuple(conditions)
+        head, sep, tail = entry.rpartition("@")
+        if sep and tail in CONDITIONS:
+            entry, conds = head, (tail,)
+        elif sep and not entry.startswith(("http://", "https://")):
+            raise ConfigError(
+                f"unknown condition {tail!r} in model entry {entry!r}; "
+                f"conditions: {', '.join(CONDITIONS)}"
+            )
+        if entry.startswith(("http://", "https://")):
+            url, _, served = entry.partition("#")
+            return cls(entry, "openai", served or "default", url, conds)
+        from minions.backends import backend_name
+        from minions.models import resolve_model
+
+        ref = resolve_model(entry)  # ConfigError for a name it does not know
+        name = backend_name(backend) if backend else ("llama" if ref.kind == "gguf" else "hf")
+        return cls(entry, name, entry, None, conds)
+
+    def check_installed(self) -> None:
+        """Fail now, not after an hour of other models, when this backend cannot load."""
+        import importlib.util
+
+        from minions import MissingDependency
+
+        needed = {"llama": ("llama_cpp", "llama"), "hf": ("transformers", "hf")}
+        need = needed.get(self.backend)
+        if need and importlib.util.find_spec(need[0]) is None:
+            raise MissingDependency(need[0].replace("_", "-"), need[1])
+        if self.backend == "openai" and importlib.util.find_spec("httpx") is None:
+            raise MissingDependency("httpx", "server")
+
+    def fingerprint(self) -> str:
+        """What identifies this model's weights: a changed file is a new model, not a done cell."""
+        if self.backend == "openai":
+            return f"{self.base_url}#{self.model}"
+        from minions.models import resolve_model
+
+        ref = resolve_model(self.model)
+        path = Path(ref.path)
+        if path.is_file():
+            st = path.stat()
+            return f"{path.name}:{st.st_size}:{int(st.st_mtime)}"
+        if path.is_dir():
+            parts = sorted(
+                f"{p.name}:{p.stat().st_size}:{int(p.stat().st_mtime)}"
+                for p in path.iterdir()
+                if p.is_file()
+            )
+            import hashlib
+
+            return f"{path.name}:" + hashlib.sha1("|".join(parts).encode()).hexdigest()[:12]
+        return ref.path
+
+
+def _split(values: str | Sequence[str]) -> list[str]:
+    items = values.split(",") if isinstance(values, str) else list(values)
+    return [v.strip() for v in items if v.strip()]
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The whole grid: shots × styles × tasks × models × conditions, trials and seeds per cell."""
+
+    out: Path
+    models: tuple[str, ...] = ("smollm2-135m",)
+    conditions: tuple[str, ...] = ("constrained", "unconstrained")
+    prompts: str | None = None
+    tasks: tuple[str, ...] | None = None
+    shots: tuple[int, ...] = (0, 1, 2)
+    styles: tuple[str, ...] = STYLES
+    trials: int = 1
+    seeds: int = 3
+    steps: int = 1000
+    env: str = "Foraging-v0"
+    agent: str = "sim.robot:RobotAgent"
+    grammar: str | None = None
+    backend: str | None = None
+    temperature: float | None = None
+    top_p: float = 1.0
+    top_k: int = 0
+    max_tokens: int = 384
+    repetition_penalty: float = 1.3
+    prompt_format: str = "chat"
+    sample_seed: int = 0
+    workers: int | None = None
+    progress: bool = True
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        for name in ("models", "conditions", "styles"):
+            object.__setattr__(self, name, tuple(_split(getattr(self, name))))
+        if self.tasks is not None:
+            object.__setattr__(self, "tasks", tuple(_split(self.tasks)))
+        if not self.models:
+            raise ConfigError("no models given")
+        if not self.conditions:
+            raise ConfigError("no conditions given")
+        bad = [c for c in self.conditions if c not in CONDITIONS]
+        if bad:
+            raise ConfigError(f"unknown conditions {bad}; conditions: {', '.join(CONDITIONS)}")
+        bad = [s for s in self.styles if s not in STYLES]
+        if bad or not self.styles:
+            raise ConfigError(f"unknown styles {bad or '(none)'}; styles: {', '.join(STYLES)}")
+        shots = tuple(int(s) for s in self.shots)
+        if not shots or any(not 0 <= s <= MAX_SHOTS for s in shots):
+            raise ConfigError(f"shots must be between 0 and {MAX_SHOTS}, got {list(shots)}")
+        object.__setattr__(self, "shots", tuple(dict.fromkeys(shots)))
+        for name, low in (("trials", 1), ("seeds", 1), ("steps", 1), ("max_tokens", 1)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        if self.temperature is not None and not (
+            self.temperature >= 0 and math.isfinite(self.temperature)
+        ):
+            raise ConfigError(f"temperature must be >= 0, got {self.temperature}")
+        if self.prompt_format not in ("chat", "modular"):
+            raise ConfigError(f"prompt format must be chat or modular, got {self.prompt_format!r}")
+        self.params(0)  # SamplingParams checks the rest
+
+    @property
+    def seed_list(self) -> tuple[int, ...]:
+        """The simulation seeds of every trial (the same for all: common random numbers)."""
+        return tuple(range(self.seeds))
+
+    def params(self, trial: int) -> SamplingParams:
+        """The decoding policy of one trial: greedy for one trial, sampled and seeded for more."""
+        temperature = self.temperature
+        if temperature is None:
+            temperature = 0.0 if self.trials == 1 else DEFAULT_TEMPERATURE
+        return SamplingParams(
+            temperature=temperature,
+            top_p=self.top_p,
+            top_k=self.top_k,
+            seed=self.sample_seed + trial,
+            max_tokens=self.max_tokens,
+            repetition_penalty=self.repetition_penalty,
+        )
+
+    def settings(self) -> dict[str, Any]:
+        """The settings every row of one run directory shares (checked on resume)."""
+        p = self.params(0)
+        return {
+            "seeds": list(self.seed_list),
+            "steps": self.steps,
+            "env": self.env,
+            "agent": self.agent,
+            "grammar": self.grammar,
+            "prompt_format": self.prompt_format,
+            "temperature": p.temperature,
+            "top_p": p.top_p,
+            "top_k": p.top_k,
+            "max_tokens": p.max_tokens,
+            "repetition_penalty": p.repetition_penalty,
+            "sample_seed": self.sample_seed,
+        }

@@ -1,0 +1,97 @@
+"""``minions experiment tables DIR``: the tables, plots and one-page summary from the trials."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from minions import MissingDependency
+
+from .store import load_trials, read_run
+from .tables import Table, build_tables, write_tables
+
+
+def _seconds(runs: Sequence[Mapping[str, Any]]) -> float:
+    return sum(float(r.get("seconds") or 0) for r in runs)
+
+
+def _pct(record: Mapping[str, Any], name: str) -> str:
+    value = record.get(name)
+    if value is None:
+        return "NA"
+    lo, hi = record[f"{name}_lo"], record[f"{name}_hi"]
+    return f"{100 * value:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def summary(
+    rows: Sequence[Mapping[str, Any]], tables: Sequence[Table], run: Mapping[str, Any]
+) -> str:
+    """A one-page Markdown summary of a run directory."""
+    settings = run.get("settings", {})
+    runs = run.get("runs", [])
+    perf = {(r["model"], r["condition"]): r for r in tables[-1].records if r["source"] == "ours"}
+    valid = {(r["model"], r["condition"]): r for r in tables[0].records if r["source"] == "ours"}
+    gen = sum(float(r.get("gen_seconds") or 0) for r in rows)
+    sims = sum(float(r.get("sim_seconds") or 0) for r in rows)
+    lines = [
+        "# Experiment summary",
+        "",
+        f"{len(rows)} trials: {len({r['model'] for r in rows})} models × "
+        f"{len({r['condition'] for r in rows})} conditions × "
+        f"{len({r['task'] for r in rows})} tasks × {len({r['style'] for r in rows})} styles × "
+        f"shots {sorted({r['shots'] for r in rows})}; "
+        f"{len(settings.get('seeds', []))} simulation seeds per trial "
+        f"({settings.get('steps')} steps, {settings.get('env')}); decoding temperature "
+        f"{settings.get('temperature')} (0 = greedy), max {settings.get('max_tokens')} tokens, "
+        f"repetition penalty {settings.get('repetition_penalty')}, prompts "
+        f"`{run.get('prompts', '?')}`.",
+        "",
+        f"Wall time of the runs: {_seconds(runs) / 60:.1f} min over {len(runs)} invocation(s) "
+        f"(generation {gen / 60:.1f} min, simulation {sims / 60:.1f} min, summed over trials).",
+        "",
+        "| model | condition | trials | syntactic validity % | validity % | performance % | "
+        "success % | score |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key, p in perf.items():
+        v = valid.get(key, {})
+
+        score = "NA" if p.get("score") is None else f"{p['score']:.3f}"
+        lines.append(
+            f"| {key[0]} | {key[1]} | {p['trials']} | {_pct(v, 'syntactic_validity')} | "
+            f"{_pct(v, 'validity')} | {_pct(p, 'performance')} | {_pct(p, 'success')} | {score} |"
+        )
+    lines += [
+        "",
+        "Brackets: 95% bootstrap intervals over trials (2000 resamples, seed 0). Performance is "
+        "the paper's rule (share of trials with each task metric above zero, averaged over the "
+        "task-metric cells); the paper's own figures sit beside ours in `tables.md`.",
+        "",
+        "Files: `trials.jsonl` (one row per trial), `tables.md`, "
+        + ", ".join(f"`{t.name}.csv`" for t in tables)
+        + ", `performance.png`, `validity.png`, `metrics.png`, `run.json` (settings, runs).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def make_report(
+    directory: str | Path, *, plots: bool = True, log: Callable[[str], None] | None = None
+) -> list[Path]:
+    """(Re)write the tables, plots and summary of ``directory`` from its ``trials.jsonl``."""
+    out = Path(directory)
+    rows = load_trials(out)
+    tables = build_tables(rows)
+    written = write_tables(tables, out)
+    if plots:
+        try:
+            from .plots import write_plots
+
+            written += write_plots(tables, out)
+        except MissingDependency as exc:
+            if log is not None:
+                log(f"plots skipped: {exc}")
+    path = out / "summary.md"
+    path.write_text(summary(rows, tables, read_run(out)), encoding="utf-8")
+    written.append(path)
+    return written

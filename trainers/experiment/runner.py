@@ -1,0 +1,413 @@
+"""Running the grid: plan the cells, skip the finished ones, generate, simulate, append.
+
+Work goes model by model (one backend load each), condition by condition, and block by block
+(one shot count and style: every task and trial of it): the block's trees are generated, the
+valid ones simulated over every seed in one parallel :func:`sim.evaluate` call, and the block's
+rows appended to ``DIR/trials.jsonl``. An interrupted run loses at most the block in flight;
+the next run skips every cell that has a row.
+"""
+
+from __future__ import annotations
+
+import gc
+import importlib
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+from minions import ConfigError, Generation, TreeGenerator, Validator, load_grammar, to_xml
+
+from .config import CONDITIONS, ExperimentConfig, ModelSpec, PromptFile, TaskPrompts
+from .store import TrialLog, read_run, trial_key, write_run
+
+HALLUCINATION = "unknown-primitive"
+"""The validator's issue code for a leaf naming a primitive the agent does not have."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One trial of the grid."""
+
+    model: ModelSpec
+    condition: str
+    task: TaskPrompts
+    style: str
+    shots: int
+    trial: int
+
+    @property
+    def prompt(self) -> str:
+        return self.task.prompts[self.style]
+
+    def key(self) -> tuple[Any, ...]:
+        return trial_key(
+            {
+                "model": self.model.name,
+                "condition": self.condition,
+                "task": self.task.name,
+                "style": self.style,
+                "shots": self.shots,
+                "trial": self.trial,
+                "prompt": self.prompt,
+            }
+        )
+
+
+@dataclass
+class Plan:
+    """The checked inputs of a run and the cells still to do."""
+
+    config: ExperimentConfig
+    prompt_file: PromptFile
+    tasks: tuple[TaskPrompts, ...]
+    models: tuple[ModelSpec, ...]
+    cells: list[Cell]
+    pending: list[Cell]
+    fingerprints: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class RunSummary:
+    """What one call of :func:`run_experiment` did."""
+
+    directory: str
+    cells: int
+    skipped: int
+    ran: int
+    seconds: float
+    trials: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _metric_names(config: ExperimentConfig) -> set[str]:
+    """The metric keys the environment reports, from a two-step simulation of a sampled tree."""
+    import sim
+    from minions import load_agent, primitives_of, sample_trees
+
+    grammar = load_grammar(config.grammar)
+    primitives = primitives_of(load_agent(config.agent))
+    tree = sample_trees(1, seed=0, grammar=grammar, primitives=primitives)[0].tree
+    try:
+        metrics = sim.simulate(tree, env=config.env, seed=0, steps=2)
+    except Exception as exc:
+        raise ConfigError(
+            f"environment {config.env!r} cannot run a tree of agent {config.agent!r}: {exc}"
+        ) from None
+    return {k for k, v in metrics.items() if isinstance(v, int | float) and not isinstance(v, bool)}
+
+
+def plan(config: ExperimentConfig) -> Plan:
+    """Check everything and list the cells; raises :class:`ConfigError` before any work."""
+    import sim
+
+    if config.env not in sim.registry:
+        raise ConfigError(
+            f"unknown environment {config.env!r}; registered: {', '.join(sim.list_envs())}"
+        )
+    prompt_file = PromptFile.load(config.prompts)
+    names = config.tasks or tuple(prompt_file.tasks)
+    unknown = [t for t in names if t not in prompt_file.tasks]
+    if unknown:
+        raise ConfigError(
+            f"tasks {unknown} are not in prompt file {prompt_file.path!r}; "
+            f"it has: {', '.join(prompt_file.tasks)}"
+        )
+    tasks = tuple(prompt_file.tasks[t] for t in names)
+    for task in tasks:
+        missing = [s for s in config.styles if s not in task.prompts]
+        if missing:
+            raise ConfigError(
+                f"prompt file {prompt_file.path!r}: task {task.name!r} has no prompt for "
+                f"styles {missing} (it has {', '.join(task.prompts)}); pass --styles"
+            )
+    known = _metric_names(config)
+    for task in tasks:
+        bad = [m for m in task.success if m not in known]
+        if bad:
+            raise ConfigError(
+                f"prompt file {prompt_file.path!r}: task {task.name!r} names metrics {bad} that "
+                f"{config.env} does not report; it reports: {', '.join(sorted(known))}"
+            )
+    models = tuple(ModelSpec.parse(m, config.conditions, config.backend) for m in config.models)
+    seen: set[tuple[str, str]] = set()
+    for spec in models:
+        spec.check_installed()
+        for condition in spec.conditions:
+            if (spec.name, condition) in seen:
+                raise ConfigError(f"model {spec.name!r} under {condition!r} is listed twice")
+            seen.add((spec.name, condition))
+    cells = [
+        Cell(spec, condition, task, style, shots, trial)
+        for spec in models
+        for condition in spec.conditions
+        for shots in config.shots
+        for style in config.styles
+        for task in tasks
+        for trial in range(config.trials)
+    ]
+    fingerprints = {spec.name: spec.fingerprint() for spec in models}
+    done = TrialLog.peek(config.out)
+    pending = [c for c in cells if not _done(done.get(c.key()), fingerprints[c.model.name])]
+    return Plan(config, prompt_file, tasks, models, cells, pending, fingerprints)
+
+
+def _check_settings(config: ExperimentConfig, previous: Mapping[str, Any]) -> None:
+    old = previous.get("settings")
+    if not old:
+        return
+    new = config.settings()
+    diff = {k: (old[k], v) for k, v in new.items() if k in old and old[k] != v}
+    if diff:
+        said = "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
+        raise ConfigError(
+            f"{config.out} holds a run with other settings ({said}); rows with different "
+            "settings cannot share one table: use the same settings or a new -o DIR"
+        )
+
+
+def _scorer(task: str) -> Callable[[Mapping[str, Any]], float | None]:
+    """The task's continuous score in [0, 1] from one seed's metrics (None when unknown)."""
+    get_task: Any = getattr(importlib.import_module("sim.tasks"), "get_task", None)
+    spec = None
+    if get_task is not None:
+        try:
+            spec = get_task(task)
+        except Exception:
+            spec = None
+
+    def score(metrics: Mapping[str, Any]) -> float | None:
+        if spec is not None:
+            return float(spec.score(metrics))
+        value = metrics.get("task_score", {})
+        if isinstance(value, Mapping) and task in value:
+            return float(value[task])
+        return None
+
+    return score
+
+
+def _load_backend(spec: ModelSpec) -> Any:
+    from minions import load_backend
+
+    if spec.backend == "openai":
+        return load_backend("openai", spec.model, base_url=spec.base_url)
+    return load_backend(spec.backend, spec.model)
+
+
+def _generator(backend: Any, condition: str, config: ExperimentConfig) -> TreeGenerator:
+    return TreeGenerator(
+        backend,
+        agent=config.agent,
+        grammar=config.grammar,
+        prompt_format=config.prompt_format,
+        **CONDITIONS[condition],
+    )
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("minions")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _row(
+    cell: Cell,
+    gen: Generation,
+    syntax: Validator,
+    config: ExperimentConfig,
+    fingerprint: str,
+    backend: str,
+) -> dict[str, Any]:
+    p = config.params(cell.trial)
+    tree = gen.tree
+    valid = gen.valid and tree is not None
+    row: dict[str, Any] = {
+        "model": cell.model.name,
+        "model_id": fingerprint,
+        "backend": backend,
+        "condition": cell.condition,
+        "task": cell.task.name,
+        "task_metrics": list(cell.task.success),
+        "style": cell.style,
+        "shots": cell.shots,
+        "trial": cell.trial,
+        "prompt": cell.prompt,
+        "tree": to_xml(tree, pretty=False) if valid and tree is not None else gen.xml,
+        "parsed": tree is not None,
+        "valid": valid,
+        "syntax_valid": tree is not None and syntax.validate(tree).valid,
+        "hallucinated": any(i.code == HALLUCINATION for i in gen.report.issues),
+        "issues": [str(i) for i in gen.report.issues][:20],
+        "reason": gen.reason,
+        "constrained": gen.constrained,
+        "decoding": {
+            "temperature": p.temperature,
+            "top_p": p.top_p,
+            "top_k": p.top_k,
+            "seed": p.seed,
+            "max_tokens": p.max_tokens,
+            "repetition_penalty": p.repetition_penalty,
+            "prompt_format": config.prompt_format,
+            "grammar": CONDITIONS[cell.condition]["constrain"],
+        },
+        "finish_reason": gen.finish_reason,
+        "tokens_generated": gen.tokens_generated,
+        "tokens_forced": gen.tokens_forced,
+        "prompt_tokens": gen.prompt_tokens,
+        "gen_seconds": round(gen.seconds, 3),
+        "env": config.env,
+        "steps": config.steps,
+        "seeds": list(config.seed_list),
+        "metrics": [],
+        "scores": [],
+        "sim_errors": [],
+        "minions_version": _version(),
+    }
+    if not valid:
+        row["text"] = gen.text[:4000]
+    return row
+
+
+def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:
+    """Fill ``metrics`` (one dict per seed) and ``scores`` of the valid rows, in parallel."""
+    import sim
+
+    recipes = [
+        sim.Recipe(row["tree"], env=config.env, seed=seed, params={"steps": config.steps})
+        for row in rows
+        if row["valid"]
+        for seed in config.seed_list
+    ]
+    if not recipes:
+        return
+    started = time.perf_counter()
+    results = iter(sim.evaluate(recipes, workers=config.workers, progress=False))
+    per = (time.perf_counter() - started) / len(recipes)
+    for row in rows:
+        if not row["valid"]:
+            continue
+        score = _scorer(row["task"])
+        for seed in config.seed_list:
+            result = next(results)
+            if result.metrics is None:
+                row["metrics"].append(None)
+                row["scores"].append(None)
+                row["sim_errors"].append(f"seed {seed}: {result.error}")
+            else:
+                row["metrics"].append(result.metrics)
+                row["scores"].append(score(result.metrics))
+        row["sim_seconds"] = round(per * len(config.seed_list), 3)
+
+
+def _done(row: Mapping[str, Any] | None, fingerprint: str) -> bool:
+    """A row counts when its model is the same file and its simulations ran."""
+    if row is None or row.get("model_id") != fingerprint:
+        return False
+    metrics = row.get("metrics") or []
+    return not row.get("valid") or any(m is not None for m in metrics)
+
+
+def run_experiment(
+    config: ExperimentConfig, *, log: Callable[[str], None] | None = None
+) -> RunSummary:
+    """Run every cell of the grid that ``config.out`` does not hold yet; return what was done."""
+    say = log or (lambda _text: None)
+    started = time.perf_counter()
+    the_plan = plan(config)
+    previous = read_run(config.out)
+    _check_settings(config, previous)
+    config.out.mkdir(parents=True, exist_ok=True)
+    trials = TrialLog(config.out)
+    pending = the_plan.pending
+    skipped = len(the_plan.cells) - len(pending)
+    say(
+        f"{len(the_plan.cells)} trials in the grid, {skipped} already in {trials.path}, "
+        f"{len(pending)} to run"
+    )
+    runs = list(previous.get("runs", []))
+    record: dict[str, Any] = {
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "models": [m.name for m in the_plan.models],
+        "conditions": list(config.conditions),
+        "trials_run": 0,
+    }
+    meta = {
+        "settings": config.settings(),
+        "prompts": the_plan.prompt_file.path,
+        "runs": [*runs, record],
+    }
+    write_run(config.out, meta)
+    new_rows: list[dict[str, Any]] = []
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not config.progress)
+    try:
+        for spec in the_plan.models:
+            mine = [c for c in pending if c.model is spec]
+            if not mine:
+                continue
+            bar.set_postfix_str(f"loading {spec.name}")
+            backend = _load_backend(spec)
+            fingerprint = the_plan.fingerprints[spec.name]
+            try:
+                for condition in spec.conditions:
+                    todo = [c for c in mine if c.condition == condition]
+                    if not todo:
+                        continue
+                    generator = _generator(backend, condition, config)
+                    syntax = Validator(generator.grammar)
+                    blocks: dict[tuple[int, str], list[Cell]] = {}
+                    for cell in todo:
+                        blocks.setdefault((cell.shots, cell.style), []).append(cell)
+                    for (shots, style), block in blocks.items():
+                        bar.set_postfix_str(f"{spec.name} {condition} {shots}-shot {style}")
+                        rows = []
+                        for cell in block:
+                            gen = generator.generate(
+                                cell.prompt,
+                                style=style,
+                                shots=shots,
+                                params=config.params(cell.trial),
+                            )
+                            rows.append(
+                                _row(
+                                    cell,
+                                    gen,
+                                    syntax,
+                                    config,
+                                    fingerprint,
+                                    getattr(backend, "name", spec.backend),
+                                )
+                            )
+                            bar.update(1)
+                        _simulate(rows, config)
+                        stamp = datetime.now(UTC).isoformat(timespec="seconds")
+                        for row in rows:
+                            row["time"] = stamp
+                        trials.append(rows)
+                        new_rows.extend(rows)
+                        record["trials_run"] = len(new_rows)
+                        write_run(config.out, meta)
+            finally:
+                close = getattr(backend, "close", None)
+                if callable(close):
+                    close()
+                del backend
+                gc.collect()
+    finally:
+        bar.close()
+        record["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
+        record["seconds"] = round(time.perf_counter() - started, 1)
+        write_run(config.out, meta)
+    return RunSummary(
+        str(config.out),
+        len(the_plan.cells),
+        skipped,
+        len(new_rows),
+        time.perf_counter() - started,
+        new_rows,
+    )
