@@ -3,7 +3,8 @@
 ``sim.simulate(xml, seed=0)`` runs a tree in ``Foraging-v0`` and returns its metrics;
 ``sim.make("Foraging-v0", agents=10)`` builds an environment (``reset``, ``run``, ``step``);
 ``sim.evaluate(recipes)`` runs many (tree, seed) pairs in parallel; :mod:`sim.render` draws
-PNGs and GIFs; :mod:`sim.tasks` holds the paper's tasks, scores and a trl-shaped reward.
+PNGs and GIFs; :mod:`sim.tasks` holds tasks as data (goals per part type), their scores,
+``score_trees`` and a trl-shaped reward.
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ from .env import list_envs as list_envs
 from .env import make as make
 from .env import register as register
 from .env import registry as registry
+from .foraging_tasks import task_score as task_score
+from .foraging_tasks import task_success as task_success
 from .robot import RobotAgent as RobotAgent
 from .tasks import reward as reward
-from .tasks import task_score as task_score
-from .tasks import task_success as task_success
 
 __all__ = [
     "Env",

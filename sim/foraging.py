@@ -17,6 +17,7 @@ import numpy as np
 
 from minions.errors import ConfigError, ExecutionError
 
+from . import foraging_tasks as foraging_tasks  # registers the environment's tasks
 from .env import Env, TreeLike, as_tree
 from .masks import range_mask
 from .robot import RobotAgent
@@ -120,7 +121,7 @@ class ForagingEnv(Env):
         return self.t >= self.steps
 
     def metrics(self) -> dict[str, Any]:
-        from .tasks import annotate
+        from .foraging_tasks import annotate
 
         out = self._world().metrics(0)
         out["env"] = self.spec.id if self.spec else "Foraging-v0"
@@ -240,7 +241,7 @@ def _run_world(
         world.end_tick()
         world.advance()
     out: dict[int, dict[str, Any] | BaseException] = {}
-    from .tasks import annotate
+    from .foraging_tasks import annotate
 
     spec_id = proto.spec.id if proto.spec else "Foraging-v0"
     for s, (k, node, seed) in enumerate(batch):

@@ -1,5 +1,12 @@
 """The foraging world's metrics: unique parts picked up and placed per area, events beside them,
-and how far parts were carried toward their target area (for the task scores)."""
+and how far parts were carried toward each area (for the task scores).
+
+For every part type ``P`` (good, scrap) and area ``A`` (base, storage, construction, source,
+waste) the flat keys that :mod:`sim.tasks` reads: ``P_parts_picked_up``, ``P_parts_in_A`` (placed
+there; the base is storage ∪ construction), ``P_progress_to_A`` (mean over the type's parts: 1
+when placed in ``A``, the share of the way carried toward ``A``'s centre when picked up, else 0)
+and ``n_P_parts``.
+"""
 
 from __future__ import annotations
 
@@ -51,17 +58,19 @@ def world_metrics(w: ForagingWorld, s: int = 0) -> dict[str, Any]:
     frozen = int((w.mode[rs] == Mode.FREEZE).sum())
     out["agents_frozen"] = frozen
     out["any_agent_frozen"] = frozen > 0
-    for kind, target_name in ((GOOD, "storage"), (SCRAP, "waste")):
-        target = AREAS[target_name]
-        code = PLACE_AREAS.index(target_name) + 1
+    codes: dict[str, tuple[int, ...]] = {n: (c,) for c, n in enumerate(PLACE_AREAS, start=1)}
+    codes["base"] = (codes["storage"][0], codes["construction"][0])
+    for kind, kind_name in enumerate(PART_TYPES):
         sel = types == kind
-        out[f"{PART_TYPES[kind]}_progress_to_{target_name}"] = _progress(
-            w.part_spawn[ps][sel],
-            w.part_pos[ps][sel],
-            picked[sel],
-            placed[sel] & (area[sel] == code),
-            target,
-        )
+        for target_name in AREAS:
+            here = placed[sel] & np.isin(area[sel], codes[target_name])
+            key = f"{kind_name}_parts_in_{target_name}"
+            if key not in out:
+                out[key] = int(here.sum())
+            out[f"{kind_name}_progress_to_{target_name}"] = _progress(
+                w.part_spawn[ps][sel], w.part_pos[ps][sel], picked[sel], here, AREAS[target_name]
+            )
+        out[f"n_{kind_name}_parts"] = int(sel.sum())
     out["n_parts"] = w.P
     out["n_agents"] = w.agents
     out["steps"] = w.t

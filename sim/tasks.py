@@ -1,174 +1,627 @@
-"""The paper's tasks (Find, Clean, Maintain): success as the paper counts it, and a score.
+"""Tasks as data, and a reward the trainer can trust.
 
-Success is the paper's: every metric of the task above zero.
+A :class:`Task` is a composition of :class:`Goal` values, one per part type: the part is only to
+be *picked up* (``Goal("good")``) or to be *delivered*, dropped in an area
+(``Goal("scrap", "waste")``). Its name is its canonical composition string (``"good:storage,
+scrap:waste"``: goals sorted by part, ``part`` or ``part:area``), except for the paper's three,
+which keep their names: ``find`` = ``good``, ``clean`` = ``scrap:waste``, ``maintain`` =
+``good:storage,scrap:waste``.
 
-* **find** — good parts picked up;
-* **clean** — scrap parts picked up, scrap parts dropped in the waste;
-* **maintain** — good parts picked up, good parts dropped in the storage, scrap parts picked up,
-  scrap parts dropped in the waste.
+Environments register what their tasks may name (:func:`register_goals`: part types, areas) and
+the tasks they offer (:func:`register_task`), e.g. ``Foraging-v0`` in :mod:`sim.foraging_tasks`.
+An environment's metrics carry, for every part type ``P`` and area ``A`` its goals allow, the
+flat keys ``P_parts_picked_up``, ``P_parts_in_A``, ``P_progress_to_A`` (in [0, 1]) and
+``n_P_parts``.
 
-The score in [0, 1] rewards progress, for training: the share of parts picked up, how far the
-picked-up parts were carried toward their target area, and the share delivered.
+* **Success** is the paper's rule: each of the task's metrics above zero (``P_parts_picked_up``
+  for every goal, ``P_parts_in_A`` too for a delivery).
+* **Score** in [0, 1]: the mean over goals. A pick-up goal scores the share of its parts picked
+  up. A delivery scores ``0.8 * delivered + 0.1 * picked up + 0.1 * progress`` (shares of the
+  type's parts), so delivery dominates: carrying toward the area and dropping elsewhere, or
+  holding parts forever, earns at most 0.2, a fifth of a full delivery.
 
-:func:`reward` has trl's reward shape, ``reward(completions, **kwargs) -> list[float]``.
+:func:`score_trees` scores many trees (thousands, across cores through :func:`sim.evaluate`) for
+tasks and seeds; a text that is not exactly one valid tree for the agent and grammar scores 0
+and is never simulated; one crashing simulation scores 0 with its error, the rest go on.
+:func:`make_reward` wraps it in trl's reward shape, ``reward(completions, **kwargs) ->
+list[float]``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-TASKS = ("find", "clean", "maintain")
+from minions.errors import ConfigError
+from minions.grammar import Grammar, default_grammar, load_grammar
+from minions.primitives import load_agent
+from minions.validate import Validator
+
+DEFAULT_ENV = "Foraging-v0"
+DELIVERED_WEIGHT = 0.8
+"""A delivery goal's weight on the share delivered; picked up and progress get 0.1 each."""
+PICKED_WEIGHT = 0.1
+PROGRESS_WEIGHT = 0.1
+SERIAL_BELOW = 20_000
+"""With ``workers=None``, a batch under this many simulation steps (trees x seeds x steps)
+runs in this process: starting worker processes costs more than it saves."""
+_WORD = re.compile(r"[a-z][a-z0-9_]*")
+
+
+@dataclass(frozen=True, order=True)
+class Goal:
+    """What should happen to one part type: picked up (``area=None``) or delivered to ``area``."""
+
+    part: str
+    area: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.part, str) or not _WORD.fullmatch(self.part):
+            raise ConfigError(f"a goal's part must be a lower-case name, got {self.part!r}")
+        if self.area is not None and (
+            not isinstance(self.area, str) or not _WORD.fullmatch(self.area)
+        ):
+            raise ConfigError(f"a goal's area must be a lower-case name or None, got {self.area!r}")
+
+    def __str__(self) -> str:
+        return self.part if self.area is None else f"{self.part}:{self.area}"
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The metrics that must be above zero for this goal (the paper's rule)."""
+        picked = f"{self.part}_parts_picked_up"
+        return (picked,) if self.area is None else (picked, f"{self.part}_parts_in_{self.area}")
+
+    def score(self, metrics: Mapping[str, Any]) -> float:
+        """This goal's score in [0, 1] (see the module docstring)."""
+        picked = _share(metrics, f"{self.part}_parts_picked_up", self.part)
+        if self.area is None:
+            return picked
+        delivered = _share(metrics, f"{self.part}_parts_in_{self.area}", self.part)
+        progress = _clip(_number(metrics.get(f"{self.part}_progress_to_{self.area}", 0.0)))
+        return DELIVERED_WEIGHT * delivered + PICKED_WEIGHT * picked + PROGRESS_WEIGHT * progress
+
+    def describe(self) -> str:
+        if self.area is None:
+            return f"pick up {self.part} parts"
+        return f"bring {self.part} parts to the {self.area}"
+
+
+def composition(goals: Sequence[Goal]) -> str:
+    """The canonical composition string of ``goals`` (sorted by part)."""
+    return ",".join(str(g) for g in sorted(goals))
 
 
 @dataclass(frozen=True)
 class Task:
-    """A task: the metrics that must be above zero for success."""
+    """A task: one goal per part type, its success rule and its score."""
 
     name: str
-    metrics: tuple[str, ...]
-    description: str
+    goals: tuple[Goal, ...]
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        goals = tuple(self.goals)
+        if not goals or not all(isinstance(g, Goal) for g in goals):
+            raise ConfigError(f"task {self.name!r} needs at least one Goal")
+        parts = [g.part for g in goals]
+        twice = sorted({p for p in parts if parts.count(p) > 1})
+        if twice:
+            raise ConfigError(
+                f"task {self.name!r} has more than one goal for {', '.join(twice)}; "
+                "a task has one goal per part type"
+            )
+        object.__setattr__(self, "goals", tuple(sorted(goals)))
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ConfigError("a task needs a name")
+        if not self.description:
+            object.__setattr__(self, "description", _describe(self.goals))
+
+    @property
+    def composition(self) -> str:
+        """The canonical composition string (``"good:storage,scrap:waste"``)."""
+        return composition(self.goals)
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The metrics that must all be above zero for success (the paper's rule)."""
+        return tuple(key for goal in self.goals for key in goal.metrics)
+
+    def success(self, metrics: Mapping[str, Any]) -> bool:
+        """The paper's rule: each of :attr:`metrics` above zero."""
+        return all(_number(metrics.get(key, 0)) > 0 for key in self.metrics)
+
+    def score(self, metrics: Mapping[str, Any]) -> float:
+        """The score in [0, 1]: the mean of the goals' scores."""
+        total = sum(goal.score(metrics) for goal in self.goals) / len(self.goals)
+        return round(_clip(total), 6)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "composition": self.composition,
+            "goals": [{"part": g.part, "area": g.area} for g in self.goals],
+            "metrics": list(self.metrics),
+            "description": self.description,
+        }
 
 
-TASK_SPECS: dict[str, Task] = {
-    "find": Task("find", ("good_parts_picked_up",), "Find a good part and pick it up."),
-    "clean": Task(
-        "clean",
-        ("scrap_parts_picked_up", "scrap_parts_in_waste"),
-        "Find as many scrap parts as you can and bring them to the waste.",
-    ),
-    "maintain": Task(
-        "maintain",
-        (
-            "good_parts_picked_up",
-            "good_parts_in_storage",
-            "scrap_parts_picked_up",
-            "scrap_parts_in_waste",
-        ),
-        "Find as many parts as you can, bring good parts to the storage, while "
-        "taking any scrap parts you find to the waste.",
-    ),
-}
+def _describe(goals: Sequence[Goal]) -> str:
+    text = " and ".join(g.describe() for g in goals)
+    return text[0].upper() + text[1:] + "."
 
 
-def _share(metrics: Mapping[str, Any], key: str, kind: str) -> float:
-    n = int(metrics.get("n_parts", 0)) // 2
-    return min(1.0, float(metrics.get(key, 0)) / n) if n else 0.0
+def _number(value: Any) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return number if number == number else 0.0  # NaN counts as nothing
 
 
-def _deliver(
-    metrics: Mapping[str, Any], kind: str, picked: str, target: str, delivered: str
-) -> float:
-    return (
-        0.25 * _share(metrics, picked, kind)
-        + 0.25 * float(metrics.get(f"{kind}_progress_to_{target}", 0.0))
-        + 0.5 * _share(metrics, delivered, kind)
-    )
+def _clip(value: float) -> float:
+    return min(1.0, max(0.0, value))
 
 
-def task_success(metrics: Mapping[str, Any]) -> dict[str, bool]:
-    """Per task: every one of its metrics is above zero."""
-    return {
-        name: all(float(metrics.get(key, 0)) > 0 for key in task.metrics)
-        for name, task in TASK_SPECS.items()
-    }
+def _share(metrics: Mapping[str, Any], key: str, part: str) -> float:
+    n = _number(metrics.get(f"n_{part}_parts", 0))
+    return _clip(_number(metrics.get(key, 0)) / n) if n > 0 else 0.0
 
 
-def task_score(metrics: Mapping[str, Any]) -> dict[str, float]:
-    """Per task, a progress score in [0, 1]."""
-    find = _share(metrics, "good_parts_picked_up", "good")
-    good = _deliver(metrics, "good", "good_parts_picked_up", "storage", "good_parts_in_storage")
-    scrap = _deliver(metrics, "scrap", "scrap_parts_picked_up", "waste", "scrap_parts_in_waste")
-    scores = {"find": find, "clean": scrap, "maintain": (good + scrap) / 2}
-    return {k: round(min(1.0, max(0.0, v)), 6) for k, v in scores.items()}
+# -- the registry -------------------------------------------------------------------------------
 
 
-def annotate(metrics: dict[str, Any]) -> dict[str, Any]:
-    """Add ``task_success`` and ``task_score`` to a metrics dict (in place) and return it."""
-    metrics["task_success"] = task_success(metrics)
-    metrics["task_score"] = task_score(metrics)
-    return metrics
+@dataclass
+class _EnvTasks:
+    parts: tuple[str, ...]
+    areas: tuple[str, ...]
+    tasks: dict[str, Task] = field(default_factory=dict)
+    """Registered tasks by name, in registration order."""
 
 
-def _text(completion: Any) -> str:
+_ENVS: dict[str, _EnvTasks] = {}
+
+
+def register_goals(env: str, *, parts: Sequence[str], areas: Sequence[str]) -> None:
+    """Declare the part types and areas the tasks of ``env`` may name (its metrics carry the
+    keys of the module docstring for each). Registering again extends the lists."""
+    for word in (*parts, *areas):
+        if not isinstance(word, str) or not _WORD.fullmatch(word):
+            raise ConfigError(f"part types and areas are lower-case names, got {word!r}")
+    if not parts:
+        raise ConfigError(f"{env}: register at least one part type")
+    known = _ENVS.get(env)
+    if known is None:
+        _ENVS[env] = _EnvTasks(tuple(dict.fromkeys(parts)), tuple(dict.fromkeys(areas)))
+    else:
+        known.parts = tuple(dict.fromkeys((*known.parts, *parts)))
+        known.areas = tuple(dict.fromkeys((*known.areas, *areas)))
+
+
+def _env(env: str) -> _EnvTasks:
+    if env not in _ENVS:
+        from .env import registry
+
+        registry[env].env_class()  # importing the environment registers its tasks
+    if env not in _ENVS:
+        raise ConfigError(
+            f"environment {env!r} registers no tasks; it calls "
+            "sim.tasks.register_goals(...) and register_task(...)"
+        )
+    return _ENVS[env]
+
+
+def _check_goals(goals: Sequence[Goal], env: str, spaces: _EnvTasks) -> None:
+    for goal in goals:
+        if goal.part not in spaces.parts:
+            raise ConfigError(
+                f"unknown part type {goal.part!r} for {env}; part types: {', '.join(spaces.parts)}"
+            )
+        if goal.area is not None and goal.area not in spaces.areas:
+            raise ConfigError(
+                f"unknown area {goal.area!r} for {env}; areas: {', '.join(spaces.areas)}"
+            )
+
+
+def register_task(task: Task, *, env: str = DEFAULT_ENV, replace: bool = False) -> Task:
+    """Offer ``task`` in ``env`` (after :func:`register_goals`); names and compositions are
+    unique per environment."""
+    if env not in _ENVS:
+        raise ConfigError(f"{env}: call register_goals(...) before register_task(...)")
+    spaces = _ENVS[env]
+    _check_goals(task.goals, env, spaces)
+    if any(c in task.name for c in ",:") and task.name != task.composition:
+        raise ConfigError(
+            f"task name {task.name!r} reads as a composition but the task is "
+            f"{task.composition!r}; name it {task.composition!r} or give it a plain name"
+        )
+    for other in spaces.tasks.values():
+        if replace and other.name == task.name:
+            continue
+        if other.name == task.name or other.goals == task.goals:
+            raise ConfigError(
+                f"{env} already has task {other.name!r} ({other.composition}); "
+                "pass replace=True to replace it"
+            )
+    spaces.tasks[task.name] = task
+    return task
+
+
+def unregister_task(name: str, *, env: str = DEFAULT_ENV) -> None:
+    """Remove a registered task (no error when it is absent)."""
+    if env in _ENVS:
+        _ENVS[env].tasks.pop(name, None)
+
+
+def parse_goals(text: str, *, env: str = DEFAULT_ENV) -> tuple[Goal, ...]:
+    """The goals of a composition string (``"good:construction,scrap:waste"``; ``"good"`` = good
+    parts picked up), checked against the part types and areas of ``env``."""
+    if not isinstance(text, str):
+        raise ConfigError(f"a task is a name or a composition string, got {type(text).__name__}")
+    spaces = _env(env)
+    goals: list[Goal] = []
+    for item in text.split(","):
+        part, sep, area = (s.strip() for s in item.partition(":"))
+        if not part:
+            raise ConfigError(
+                f"bad task {text!r}: each goal is 'part' or 'part:area' "
+                f"(part types: {', '.join(spaces.parts)}; areas: {', '.join(spaces.areas)})"
+            )
+        if part not in spaces.parts:
+            raise ConfigError(
+                f"bad task {text!r}: unknown part type {part!r}; part types: "
+                f"{', '.join(spaces.parts)}"
+            )
+        if sep and area not in spaces.areas:
+            raise ConfigError(
+                f"bad task {text!r}: unknown area {area!r}; areas: {', '.join(spaces.areas)}"
+            )
+        goals.append(Goal(part, area if sep else None))
+    parts = [g.part for g in goals]
+    twice = sorted({p for p in parts if parts.count(p) > 1})
+    if twice:
+        raise ConfigError(f"bad task {text!r}: more than one goal for {', '.join(twice)}")
+    return tuple(sorted(goals))
+
+
+def get_task(task: str | Task, *, env: str = DEFAULT_ENV) -> Task:
+    """A task by registered name (``"maintain"``) or composition string (any composition
+    parses; a registered one comes back as registered, with its name and description)."""
+    if isinstance(task, Task):
+        _check_goals(task.goals, env, _env(env))
+        return task
+    spaces = _env(env)
+    if isinstance(task, str) and task.strip() in spaces.tasks:
+        return spaces.tasks[task.strip()]
+    try:
+        goals = parse_goals(task, env=env)
+    except ConfigError as exc:
+        names = [t.name for t in spaces.tasks.values() if t.name != t.composition]
+        if not names:
+            raise
+        raise ConfigError(f"{exc}; or a task name: {', '.join(names)}") from None
+    for known in spaces.tasks.values():
+        if known.goals == goals:
+            return known
+    return Task(composition(goals), goals)
+
+
+def list_tasks(env: str = DEFAULT_ENV) -> list[Task]:
+    """The tasks ``env`` registered, in registration order."""
+    return list(_env(env).tasks.values())
+
+
+def env_goals(env: str = DEFAULT_ENV) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The part types and areas the tasks of ``env`` may name."""
+    spaces = _env(env)
+    return spaces.parts, spaces.areas
+
+
+# -- scoring trees ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TreeScore:
+    """A tree's outcome for one task over the seeds."""
+
+    valid: bool
+    """The text is exactly one tree that the grammar and the agent's primitives accept."""
+    issues: tuple[str, ...] = ()
+    """Why the text is not a valid tree (empty when valid)."""
+    score: float = 0.0
+    """The mean over seeds of the task's score (0 when invalid; a failed seed counts 0)."""
+    success_rate: float = 0.0
+    """The share of seeds where the task succeeded."""
+    scores: tuple[float, ...] = ()
+    """Per seed."""
+    metrics: tuple[dict[str, Any], ...] = ()
+    """Per seed, the environment's metrics (JSON-able; ``{"error": ...}`` for a failed seed;
+    empty when the tree is invalid)."""
+    task: str = ""
+    seeds: tuple[int, ...] = ()
+    errors: tuple[str, ...] = ()
+    """One line per failed simulation (``"seed 3: ExecutionError: ..."``)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "valid": self.valid,
+            "issues": list(self.issues),
+            "score": self.score,
+            "success_rate": self.success_rate,
+            "scores": list(self.scores),
+            "metrics": [dict(m) for m in self.metrics],
+            "task": self.task,
+            "seeds": list(self.seeds),
+            "errors": list(self.errors),
+        }
+
+
+def completion_text(completion: Any) -> str | None:
+    """The text of a completion: a string, a chat message (``{"content": ...}``) or a list of
+    messages (the last one's); None for anything else."""
     if isinstance(completion, str):
         return completion
     if isinstance(completion, Mapping):
-        return str(completion.get("content", ""))
-    if isinstance(completion, Sequence) and completion:
-        return _text(completion[-1])
-    return ""
+        content = completion.get("content")
+        return content if isinstance(content, str) else None
+    if isinstance(completion, Sequence) and not isinstance(completion, bytes) and completion:
+        return completion_text(completion[-1])
+    return None
 
 
-def extract_xml(text: str) -> str | None:
-    """The ``<BehaviorTree>...</BehaviorTree>`` part of a completion, or None."""
-    start = text.find("<BehaviorTree")
-    end = text.rfind("</BehaviorTree>")
-    if start < 0 or end < start:
-        return None
-    return text[start : end + len("</BehaviorTree>")]
+class TreeChecker:
+    """Says whether a text is exactly one valid tree for a grammar and an agent's primitives."""
+
+    def __init__(self, grammar: Grammar | None, agent: type) -> None:
+        self.validator = Validator(grammar or default_grammar(), agent)
+
+    def __call__(self, text: str | None) -> tuple[str, ...]:
+        """The issues (empty: valid). Whitespace around the tree is allowed, nothing else:
+        no text, comment, declaration or second root before or after it."""
+        if text is None:
+            return ("not text: a completion is a string or chat messages",)
+        body = text.strip()
+        if not body.startswith("<"):
+            return ("text before the tree: a completion must be the tree alone",)
+        if "<!" in body or "<?" in body:
+            return ("comments, CDATA and declarations are not part of a tree",)
+        report = self.validator.validate(body)
+        return tuple(str(issue) for issue in report.issues)
+
+
+def _resolve_agent(env: str, agent: type | str | None) -> type:
+    if isinstance(agent, str):
+        return load_agent(agent)
+    if agent is not None:
+        return agent
+    from .env import registry
+
+    cls: type = registry[env].env_class().agent_class
+    return cls
+
+
+def _resolve_grammar(grammar: Grammar | str | None) -> Grammar | None:
+    if grammar is None or isinstance(grammar, Grammar):
+        return grammar
+    return load_grammar(grammar)
+
+
+def _seeds(seeds: Sequence[int] | int) -> tuple[int, ...]:
+    out = (seeds,) if isinstance(seeds, int) else tuple(seeds)
+    if not out or not all(isinstance(s, int) and not isinstance(s, bool) for s in out):
+        raise ConfigError(f"seeds must be a non-empty sequence of ints, got {seeds!r}")
+    return out
+
+
+def _tasks(task: str | Task | Sequence[str | Task], n: int, env: str) -> list[Task]:
+    if isinstance(task, str | Task):
+        one = get_task(task, env=env)
+        return [one] * n
+    items = list(task)
+    if len(items) != n:
+        raise ConfigError(f"{len(items)} tasks for {n} trees: give one task or one per tree")
+    cache: dict[str | Task, Task] = {}
+    out = []
+    for item in items:
+        if item not in cache:
+            cache[item] = get_task(item, env=env)
+        out.append(cache[item])
+    return out
+
+
+def score_trees(
+    trees: Sequence[str | None],
+    task: str | Task | Sequence[str | Task],
+    *,
+    env: str = DEFAULT_ENV,
+    seeds: Sequence[int] | int = (0,),
+    steps: int = 500,
+    workers: int | None = None,
+    agent: type | str | None = None,
+    grammar: Grammar | str | None = None,
+    progress: bool = False,
+    executor: str = "process",
+    params: Mapping[str, Any] | None = None,
+) -> list[TreeScore]:
+    """Score each tree (XML text) for its task over ``seeds``: one :class:`TreeScore` per tree.
+
+    ``task`` is one task for every tree or one per tree (names, composition strings or
+    :class:`Task`). A text that is not exactly one valid tree for ``agent`` (default: the
+    environment's) and ``grammar`` (default: the paper's) scores 0 and is not simulated. The
+    simulations run through :func:`sim.evaluate` (``workers`` processes, default: the CPU
+    count; a small batch runs in this process); a simulation that fails scores 0 with its error.
+    ``params`` are extra environment params (``agents``, ``parts``, ...).
+    """
+    from .batch import evaluate
+
+    trees = [text if isinstance(text, str) else None for text in trees]
+    tasks = _tasks(task, len(trees), env)
+    seed_list = _seeds(seeds)
+    if int(steps) < 0:
+        raise ConfigError(f"steps must be >= 0, got {steps}")
+    agent_cls = _resolve_agent(env, agent)
+    checker = TreeChecker(_resolve_grammar(grammar), agent_cls)
+    env_params: dict[str, Any] = {**(params or {}), "steps": int(steps)}
+    if agent is not None:
+        env_params["agent"] = agent
+    checked: dict[str | None, tuple[str, ...]] = {}
+    recipes = []
+    owners: list[int] = []
+    for i, text in enumerate(trees):
+        if text not in checked:
+            checked[text] = checker(text)
+        if checked[text]:
+            continue
+        assert isinstance(text, str)
+        for seed in seed_list:
+            recipes.append({"xml": text.strip(), "env": env, "seed": seed, "params": env_params})
+            owners.append(i)
+    n_workers = workers or _cpu_count()
+    small = workers is None and len(recipes) * max(1, int(steps)) < SERIAL_BELOW
+    if n_workers == 1 or executor == "serial" or small:
+        results = evaluate(
+            recipes, executor="serial", progress=progress, chunk_size=min(64, max(1, len(recipes)))
+        )
+    else:
+        results = evaluate(
+            recipes,
+            workers=n_workers,
+            executor=executor,  # type: ignore[arg-type]
+            progress=progress,
+        )
+    per_tree: dict[int, list[Any]] = {}
+    for i, result in zip(owners, results, strict=True):
+        per_tree.setdefault(i, []).append(result)
+    out: list[TreeScore] = []
+    for i, text in enumerate(trees):
+        t = tasks[i]
+        issues = checked[text]
+        if issues:
+            zeros = tuple(0.0 for _ in seed_list)
+            out.append(TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list))
+            continue
+        scores: list[float] = []
+        metrics: list[dict[str, Any]] = []
+        wins = 0
+        errors: list[str] = []
+        for seed, result in zip(seed_list, per_tree[i], strict=True):
+            if result.metrics is None:
+                errors.append(f"seed {seed}: {result.error}")
+                metrics.append({"error": result.error})
+                scores.append(0.0)
+                continue
+            metrics.append(result.metrics)
+            scores.append(t.score(result.metrics))
+            wins += t.success(result.metrics)
+        n = len(seed_list)
+        out.append(
+            TreeScore(
+                True,
+                (),
+                round(sum(scores) / n, 6),
+                wins / n,
+                tuple(scores),
+                tuple(metrics),
+                t.name,
+                seed_list,
+                tuple(errors),
+            )
+        )
+    return out
+
+
+def _cpu_count() -> int:
+    import os
+
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+
+
+class Reward:
+    """A trl-shaped reward (see :func:`make_reward`); ``last`` holds the last call's
+    :class:`TreeScore` values (metrics for logs and datasets)."""
+
+    def __init__(
+        self,
+        task: str | Task | None,
+        *,
+        seeds: Sequence[int] | int,
+        steps: int,
+        env: str,
+        agent: type | str | None,
+        grammar: Grammar | str | None,
+        workers: int | None,
+        default_task: str,
+    ) -> None:
+        self.task = None if task is None else get_task(task, env=env)
+        self.seeds = _seeds(seeds)
+        self.steps = int(steps)
+        self.env = env
+        self.agent = agent
+        self.grammar = _resolve_grammar(grammar)
+        self.workers = workers
+        self.default_task = default_task
+        self.last: list[TreeScore] = []
+        self.__name__ = f"sim_reward_{self.task.name if self.task else 'task'}"
+
+    def __call__(self, completions: Sequence[Any], **kwargs: Any) -> list[float]:
+        tasks = self._row_tasks(len(completions), kwargs.get("task"))
+        texts = [completion_text(c) for c in completions]
+        self.last = score_trees(
+            texts,
+            tasks,
+            env=self.env,
+            seeds=self.seeds,
+            steps=self.steps,
+            workers=self.workers,
+            agent=self.agent,
+            grammar=self.grammar,
+        )
+        return [s.score for s in self.last]
+
+    def _row_tasks(self, n: int, column: Any) -> list[str | Task]:
+        if self.task is not None:
+            return [self.task] * n
+        if column is None:
+            return [self.default_task] * n
+        if isinstance(column, str | Task):
+            return [column] * n
+        rows = list(column)
+        if len(rows) != n:
+            raise ConfigError(f"the task column has {len(rows)} rows for {n} completions")
+        return rows
 
 
 def make_reward(
-    task: str | None = None,
+    task: str | Task | None = None,
     *,
-    env: str = "Foraging-v0",
-    seeds: Sequence[int] = (0,),
+    seeds: Sequence[int] | int = (0,),
     steps: int = 500,
-    **params: Any,
-) -> Callable[..., list[float]]:
-    """A trl-shaped reward: the mean task score over ``seeds`` (invalid trees score 0.0).
+    env: str = DEFAULT_ENV,
+    agent: type | str | None = None,
+    grammar: Grammar | str | None = None,
+    workers: int | None = None,
+    default_task: str = "maintain",
+) -> Reward:
+    """A trl-shaped reward, ``reward(completions, **kwargs) -> list[float]``: each completion's
+    mean task score over ``seeds`` (0.0 when it is not exactly one valid tree).
 
-    The task comes from ``task`` or, per completion, from a ``task`` column in ``kwargs``
-    (what trl passes from the dataset); by default ``maintain``.
+    The task is ``task`` or, per completion, the ``task`` column trl passes from the dataset
+    (``kwargs["task"]``), else ``default_task``. The returned object's ``last`` attribute holds
+    the last call's :class:`TreeScore` values (metrics beside the scores).
     """
-    if task is not None and task not in TASK_SPECS:
-        raise ValueError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
-
-    def reward(completions: Sequence[Any], **kwargs: Any) -> list[float]:
-        from .env import registry
-
-        tasks = kwargs.get("task")
-        names: list[str | None] = []
-        jobs: list[tuple[str, int]] = []
-        owner: list[int] = []
-        for i, completion in enumerate(completions):
-            name = task
-            if name is None:
-                picked: Any = tasks
-                if isinstance(tasks, Sequence) and not isinstance(tasks, str):
-                    picked = tasks[i] if i < len(tasks) else None
-                name = picked if isinstance(picked, str) else "maintain"
-            names.append(name)
-            try:
-                xml = extract_xml(_text(completion))
-            except Exception:
-                xml = None
-            if xml is None or name not in TASK_SPECS:
-                continue
-            for seed in seeds:
-                jobs.append((xml, seed))
-                owner.append(i)
-        totals = [0.0] * len(completions)
-        if jobs:
-            try:  # all completions and seeds as one batch (Foraging: one vectorised world)
-                spec = registry[env]
-                outcomes = spec.env_class().run_many(
-                    jobs, {**spec.kwargs, **params, "steps": steps}
-                )
-            except Exception:
-                outcomes = [RuntimeError("batch failed")] * len(jobs)
-            for i, outcome in zip(owner, outcomes, strict=True):
-                if isinstance(outcome, dict):
-                    name = names[i]
-                    assert name is not None
-                    totals[i] += float(outcome.get("task_score", {}).get(name, 0.0))
-        return [total / len(seeds) for total in totals]
-
-    reward.__name__ = f"sim_reward_{task or 'task'}"
-    return reward
+    return Reward(
+        task,
+        seeds=seeds,
+        steps=steps,
+        env=env,
+        agent=agent,
+        grammar=grammar,
+        workers=workers,
+        default_task=default_task,
+    )
 
 
 reward = make_reward()
-"""The default reward: maintain (or each row's ``task``), seed 0, 500 steps."""
+"""The default reward: each row's ``task`` (else maintain), seed 0, 500 steps, Foraging-v0."""

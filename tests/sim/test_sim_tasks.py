@@ -1,12 +1,27 @@
-"""Hand-written trees reach their tasks' metrics; a frozen swarm scores nothing; the reward."""
+"""Tasks as data: goals, compositions, the registry, success and score; the paper's three."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
 import pytest
 
-from sim import simulate, task_score, task_success
-from sim.tasks import TASKS, extract_xml, make_reward, reward
-from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN
+from minions.errors import ConfigError
+from minions.primitives import actuator_action, condition
+from sim import Env, register, registry, simulate, task_score, task_success
+from sim.foraging_tasks import AREAS, PARTS
+from sim.tasks import (
+    Goal,
+    Task,
+    get_task,
+    list_tasks,
+    parse_goals,
+    register_goals,
+    register_task,
+    score_trees,
+)
+from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN, task_tree
 
 SEEDS = range(6)
 
@@ -40,54 +55,216 @@ def test_frozen_swarm_scores_nothing() -> None:
         assert all(v == 0.0 for v in m["task_score"].values())
         assert m["good_parts_picked_up"] == m["scrap_parts_picked_up"] == 0
         assert m["total_parts_placed"] == 0 and m["agents_frozen"] == 10
+        assert all(t.score(m) == 0.0 and not t.success(m) for t in list_tasks())
 
 
-def test_success_and_score_shapes() -> None:
+def test_simulate_keeps_the_paper_tasks_keys() -> None:
     m = simulate(FIND, seed=0, steps=300)
-    assert set(m["task_success"]) == set(TASKS) == set(m["task_score"])
+    assert set(m["task_success"]) == {"find", "clean", "maintain"} == set(m["task_score"])
     assert all(0.0 <= v <= 1.0 for v in m["task_score"].values())
     assert task_success(m) == m["task_success"] and task_score(m) == m["task_score"]
-    empty = {"n_parts": 20}
-    assert task_score(empty) == {"find": 0.0, "clean": 0.0, "maintain": 0.0}
+    assert m["task_score"]["maintain"] == get_task("good:storage,scrap:waste").score(m)
+
+
+def test_the_paper_tasks_are_compositions() -> None:
+    assert get_task("find").goals == (Goal("good"),)
+    assert get_task("clean").goals == (Goal("scrap", "waste"),)
+    assert get_task("maintain").goals == (Goal("good", "storage"), Goal("scrap", "waste"))
+    assert get_task("scrap:waste, good:storage").name == "maintain"
+    assert get_task("good").name == "find" and get_task("scrap:waste").name == "clean"
+    assert get_task("maintain").metrics == (
+        "good_parts_picked_up",
+        "good_parts_in_storage",
+        "scrap_parts_picked_up",
+        "scrap_parts_in_waste",
+    )
+    assert get_task("clean").metrics == ("scrap_parts_picked_up", "scrap_parts_in_waste")
+    assert get_task("find").metrics == ("good_parts_picked_up",)
+
+
+def test_foraging_registers_the_paper_three_and_ten_more() -> None:
+    tasks = list_tasks("Foraging-v0")
+    names = [t.name for t in tasks]
+    assert names[:3] == ["find", "clean", "maintain"]
+    assert len(tasks) >= 13 and len(set(names)) == len(names)
+    assert len({t.goals for t in tasks}) == len(tasks)
+    for t in tasks[3:]:
+        assert t.name == t.composition and t.description
+        assert get_task(t.name) is t and get_task(t.composition) is t
+
+
+def test_any_composition_parses_canonically() -> None:
+    t = get_task("scrap:source , good:construction")
+    assert t.name == "good:construction,scrap:source" == t.composition
+    assert t.goals == (Goal("good", "construction"), Goal("scrap", "source"))
+    assert t.description == (
+        "Bring good parts to the construction and bring scrap parts to the source."
+    )
+    assert parse_goals("scrap,good") == (Goal("good"), Goal("scrap"))
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("gold", "unknown part type 'gold'; part types: good, scrap"),
+        ("good:moon", "unknown area 'moon'; areas: base, storage, construction, source, waste"),
+        ("good:", "unknown area ''"),
+        ("", "each goal is 'part' or 'part:area'"),
+        ("good,,scrap", "each goal is 'part' or 'part:area'"),
+        ("good:storage,good:waste", "more than one goal for good"),
+        ("fly", "or a task name: find, clean, maintain"),
+    ],
+)
+def test_bad_compositions_say_what_is_allowed(text: str, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        get_task(text)
+
+
+def test_goal_and_task_values_are_checked() -> None:
+    with pytest.raises(ConfigError, match="lower-case name"):
+        Goal("Good")
+    with pytest.raises(ConfigError, match="one goal per part type"):
+        Task("x", (Goal("good"), Goal("good", "storage")))
+    with pytest.raises(ConfigError, match="at least one Goal"):
+        Task("x", ())
+    with pytest.raises(ConfigError, match="unknown part type 'ore'"):
+        register_task(Task("ore-run", (Goal("ore"),)), env="Foraging-v0")
+    with pytest.raises(ConfigError, match="already has task 'maintain'"):
+        register_task(Task("keep", (Goal("scrap", "waste"), Goal("good", "storage"))))
+    with pytest.raises(ConfigError, match="reads as a composition"):
+        register_task(Task("good:waste", (Goal("scrap", "waste"),)))
+    with pytest.raises(ConfigError, match="unknown environment 'Nowhere-v0'"):
+        get_task("find", env="Nowhere-v0")
+
+
+def test_every_allowed_area_has_its_metrics() -> None:
+    m = simulate(MAINTAIN, seed=0, steps=200)
+    for part in PARTS:
+        assert m[f"n_{part}_parts"] == 10
+        for area in AREAS:
+            assert isinstance(m[f"{part}_parts_in_{area}"], int)
+            assert 0.0 <= m[f"{part}_progress_to_{area}"] <= 1.0
+    for area in AREAS:
+        good, scrap = m[f"parts_dropped_in_{area}"]
+        assert (m[f"good_parts_in_{area}"], m[f"scrap_parts_in_{area}"]) == (good, scrap)
+    assert m["good_parts_in_base"] == m["good_parts_in_storage"] + m["good_parts_in_construction"]
+
+
+def test_score_and_success_from_metrics() -> None:
+    t = get_task("good:construction,scrap:waste")
+    assert t.score({}) == 0.0 and not t.success({})
     full = {
-        "n_parts": 20,
+        "n_good_parts": 10,
+        "n_scrap_parts": 10,
         "good_parts_picked_up": 10,
+        "good_parts_in_construction": 10,
+        "good_progress_to_construction": 1.0,
         "scrap_parts_picked_up": 10,
-        "good_parts_in_storage": 10,
         "scrap_parts_in_waste": 10,
-        "good_progress_to_storage": 1.0,
         "scrap_progress_to_waste": 1.0,
     }
-    assert task_score(full) == {"find": 1.0, "clean": 1.0, "maintain": 1.0}
-    assert all(task_success(full).values())
+    assert t.score(full) == 1.0 and t.success(full)
+    carried = {**full, "good_parts_in_construction": 0, "scrap_parts_in_waste": 0}
+    assert t.score(carried) == pytest.approx(0.2) and not t.success(carried)
+    assert t.score({**full, "scrap_parts_in_waste": 1}) < 1.0
+    assert t.success({**full, "scrap_parts_in_waste": 1})  # the paper's rule: above zero
+    weird = {**full, "good_parts_in_construction": "many", "scrap_progress_to_waste": float("nan")}
+    assert 0.0 <= t.score(weird) <= 1.0
+    assert get_task("find").score({"n_good_parts": 10, "good_parts_picked_up": 4}) == 0.4
 
 
-def test_score_rewards_carrying_toward_the_target() -> None:
-    base = {"n_parts": 20, "scrap_parts_picked_up": 2}
-    nearer = task_score({**base, "scrap_progress_to_waste": 0.5})["clean"]
-    assert nearer > task_score(base)["clean"] > 0
+def test_carrying_toward_the_target_scores_a_little() -> None:
+    base = {"n_scrap_parts": 10, "scrap_parts_picked_up": 2}
+    clean = get_task("clean")
+    nearer = clean.score({**base, "scrap_progress_to_waste": 0.5})
+    assert nearer > clean.score(base) > 0
+    assert nearer < clean.score({**base, "scrap_parts_in_waste": 1})
 
 
-def test_reward_has_trl_shape_and_never_raises() -> None:
-    chat = [{"role": "assistant", "content": f"Here it is:\n{MAINTAIN}\nDone."}]
-    got = reward(
-        [
-            MAINTAIN,
-            "not xml at all",
-            "<BehaviorTree><Condition>kill</Condition></BehaviorTree>",
-            chat,
-            None,
-            42,
-            "<BehaviorTree><Sel",
-        ],
-        task=["maintain"] * 7,
-    )
-    assert len(got) == 7
-    assert got[0] > 0.5 and got[3] == got[0]
-    assert got[1:3] == [0.0, 0.0] and got[4:] == [0.0, 0.0, 0.0]
-    find = make_reward("find", steps=300, seeds=(0, 1))
-    assert find([FIND, FREEZE])[0] > 0.0 == find([FREEZE])[0]
-    tree = "<BehaviorTree>x</BehaviorTree>"
-    assert extract_xml(f"junk {tree} tail") == tree
-    with pytest.raises(ValueError, match="unknown task"):
-        make_reward("fly")
+@pytest.mark.parametrize("name", ["good:base", "scrap:construction", "good:waste,scrap:waste"])
+def test_task_trees_do_their_task(name: str) -> None:
+    scores = score_trees([task_tree(name)], name, seeds=(0, 1), steps=500)
+    assert scores[0].success_rate == 1.0 and scores[0].score > 0.5, scores[0]
+
+
+# -- an environment of the tests' own registers its tasks ---------------------------------------
+
+
+class Hauler:
+    """One robot that mines ore and unloads it at the depot, as counters."""
+
+    def __init__(self, env: DepotEnv) -> None:
+        self.env = env
+
+    @condition(description="Ore is left to mine.")
+    def is_ore_left(self) -> bool:
+        return self.env.mined < self.env.ore
+
+    @actuator_action(description="Mine one ore.")
+    def mine(self) -> bool:
+        if self.env.holding or self.env.mined >= self.env.ore:
+            return False
+        self.env.mined += 1
+        self.env.holding = True
+        return True
+
+    @actuator_action(description="Unload the ore at the depot.")
+    def unload(self) -> bool:
+        if not self.env.holding:
+            return False
+        self.env.holding = False
+        self.env.unloaded += 1
+        return True
+
+
+class DepotEnv(Env):
+    agent_class: ClassVar[type] = Hauler
+
+    def __init__(self, *, ore: int = 5, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.ore = ore
+
+    def setup(self) -> None:
+        self.mined = self.unloaded = 0
+        self.holding = False
+
+    def agent_views(self) -> Sequence[object]:
+        return [self.agent(self)]
+
+    def advance(self) -> None:
+        return None
+
+    def metrics(self) -> dict[str, Any]:
+        return {
+            "n_ore_parts": self.ore,
+            "ore_parts_picked_up": self.mined,
+            "ore_parts_in_depot": self.unloaded,
+            "ore_progress_to_depot": self.unloaded / self.ore,
+        }
+
+
+def test_an_environment_registers_its_own_tasks() -> None:
+    if "Depot-v0" not in registry:
+        register("Depot-v0", DepotEnv)
+        register_goals("Depot-v0", parts=("ore",), areas=("depot",))
+        register_task(Task("haul", (Goal("ore", "depot"),), "Haul the ore."), env="Depot-v0")
+    assert [t.name for t in list_tasks("Depot-v0")] == ["haul"]
+    assert get_task("ore:depot", env="Depot-v0").name == "haul"
+    assert get_task("ore", env="Depot-v0").name == "ore"
+    with pytest.raises(ConfigError, match="unknown part type 'good'; part types: ore"):
+        get_task("good:depot", env="Depot-v0")
+    unload = "<Sequence><ActuatorAction>unload</ActuatorAction></Sequence>"
+    mine = "<Sequence><ActuatorAction>mine</ActuatorAction></Sequence>"
+    hauls = f"<BehaviorTree><Selector>{unload}{mine}</Selector></BehaviorTree>"
+    mines = f"<BehaviorTree>{mine}</BehaviorTree>"
+    foraging = MAINTAIN  # the robot's primitives are not the hauler's
+    got = score_trees([hauls, mines, foraging], "haul", env="Depot-v0", seeds=(0, 1), steps=20)
+    assert got[0].valid and got[0].score == 1.0 and got[0].success_rate == 1.0
+    assert got[1].valid and got[1].score == pytest.approx(0.1 * 1 / 5)  # one ore held, none in
+    assert got[1].success_rate == 0
+    assert not got[2].valid and "unknown-primitive" in got[2].issues[0]
+    assert "task_success" not in got[0].metrics[0]  # foraging's annotation stays in foraging
+    with pytest.raises(ConfigError, match="registers no tasks"):
+        if "Bare-v0" not in registry:
+            register("Bare-v0", DepotEnv)
+        get_task("ore", env="Bare-v0")
