@@ -29,15 +29,20 @@ list[float]``.
 
 from __future__ import annotations
 
+import copy
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from minions.errors import ConfigError
 from minions.grammar import Grammar, default_grammar, load_grammar
 from minions.primitives import load_agent
+from minions.tree import to_xml
 from minions.validate import Validator
+
+if TYPE_CHECKING:
+    from .batch import Recipe, Result
 
 DEFAULT_ENV = "Foraging-v0"
 DELIVERED_WEIGHT = 0.8
@@ -380,15 +385,21 @@ class TreeChecker:
     def __call__(self, text: str | None) -> tuple[str, ...]:
         """The issues (empty: valid). Whitespace around the tree is allowed, nothing else:
         no text, comment, declaration or second root before or after it."""
+        return self.check(text)[0]
+
+    def check(self, text: str | None) -> tuple[tuple[str, ...], str | None]:
+        """The issues and, for a valid tree, its compact canonical XML (else None)."""
         if text is None:
-            return ("not text: a completion is a string or chat messages",)
+            return ("not text: a completion is a string or chat messages",), None
         body = text.strip()
         if not body.startswith("<"):
-            return ("text before the tree: a completion must be the tree alone",)
+            return ("text before the tree: a completion must be the tree alone",), None
         if "<!" in body or "<?" in body:
-            return ("comments, CDATA and declarations are not part of a tree",)
+            return ("comments, CDATA and declarations are not part of a tree",), None
         report = self.validator.validate(body)
-        return tuple(str(issue) for issue in report.issues)
+        if report.issues or report.tree is None:
+            return tuple(str(issue) for issue in report.issues), None
+        return (), to_xml(report.tree, pretty=False)
 
 
 def _resolve_agent(env: str, agent: type | str | None) -> type:
@@ -454,7 +465,7 @@ def score_trees(
     count; a small batch runs in this process); a simulation that fails scores 0 with its error.
     ``params`` are extra environment params (``agents``, ``parts``, ...).
     """
-    from .batch import evaluate
+    from .batch import Recipe
 
     trees = [text if isinstance(text, str) else None for text in trees]
     tasks = _tasks(task, len(trees), env)
@@ -466,39 +477,30 @@ def score_trees(
     env_params: dict[str, Any] = {**(params or {}), "steps": int(steps)}
     if agent is not None:
         env_params["agent"] = agent
-    checked: dict[str | None, tuple[str, ...]] = {}
-    recipes = []
-    owners: list[int] = []
-    for i, text in enumerate(trees):
+    checked: dict[str | None, tuple[tuple[str, ...], str | None]] = {}
+    jobs: dict[tuple[str, int], int] = {}  # (canonical XML, seed) -> recipe: each runs once
+    recipes: list[Recipe] = []
+    for text in trees:
         if text not in checked:
-            checked[text] = checker(text)
-        if checked[text]:
+            checked[text] = checker.check(text)
+        xml = checked[text][1]
+        if xml is None:
             continue
-        assert isinstance(text, str)
         for seed in seed_list:
-            recipes.append({"xml": text.strip(), "env": env, "seed": seed, "params": env_params})
-            owners.append(i)
+            if (xml, seed) not in jobs:
+                jobs[(xml, seed)] = len(recipes)
+                recipes.append(Recipe(xml, env, seed, env_params))
     n_workers = workers or _cpu_count()
     small = workers is None and len(recipes) * max(1, int(steps)) < SERIAL_BELOW
-    if n_workers == 1 or executor == "serial" or small:
-        results = evaluate(
-            recipes, executor="serial", progress=progress, chunk_size=min(64, max(1, len(recipes)))
-        )
-    else:
-        results = evaluate(
-            recipes,
-            workers=n_workers,
-            executor=executor,  # type: ignore[arg-type]
-            progress=progress,
-        )
-    per_tree: dict[int, list[Any]] = {}
-    for i, result in zip(owners, results, strict=True):
-        per_tree.setdefault(i, []).append(result)
+    serial = n_workers == 1 or executor == "serial" or small
+    results = _simulate(
+        recipes, serial=serial, workers=n_workers, executor=executor, progress=progress
+    )
+    used: set[int] = set()
     out: list[TreeScore] = []
-    for i, text in enumerate(trees):
-        t = tasks[i]
-        issues = checked[text]
-        if issues:
+    for text, t in zip(trees, tasks, strict=True):
+        issues, xml = checked[text]
+        if xml is None:
             zeros = tuple(0.0 for _ in seed_list)
             out.append(TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list))
             continue
@@ -506,15 +508,19 @@ def score_trees(
         metrics: list[dict[str, Any]] = []
         wins = 0
         errors: list[str] = []
-        for seed, result in zip(seed_list, per_tree[i], strict=True):
+        for seed in seed_list:
+            k = jobs[(xml, seed)]
+            result = results[k]
             if result.metrics is None:
                 errors.append(f"seed {seed}: {result.error}")
                 metrics.append({"error": result.error})
                 scores.append(0.0)
                 continue
-            metrics.append(result.metrics)
-            scores.append(t.score(result.metrics))
-            wins += t.success(result.metrics)
+            m = copy.deepcopy(result.metrics) if k in used else result.metrics
+            used.add(k)
+            metrics.append(m)
+            scores.append(t.score(m))
+            wins += t.success(m)
         n = len(seed_list)
         out.append(
             TreeScore(
@@ -530,6 +536,44 @@ def score_trees(
             )
         )
     return out
+
+
+def _simulate(
+    recipes: list[Recipe], *, serial: bool, workers: int, executor: str, progress: bool
+) -> list[Result]:
+    from .batch import evaluate
+
+    if serial:
+        size = min(64, max(1, len(recipes)))
+        return evaluate(recipes, executor="serial", progress=progress, chunk_size=size)
+    results = evaluate(
+        recipes,
+        workers=workers,
+        executor=executor,  # type: ignore[arg-type]
+        progress=progress,
+    )
+    if executor != "process":
+        return results
+    # A worker that died (a hard crash) broke the pool, which failed every chunk still pending:
+    # rerun those in pools of their own, 64 then one at a time, so that only the killer fails.
+    broken = [k for k, r in enumerate(results) if _broken(r)]
+    for size in (64, 1):
+        still: list[int] = []
+        for lo in range(0, len(broken), size):
+            part = broken[lo : lo + size]
+            redo = evaluate(
+                [recipes[k] for k in part], workers=2, chunk_size=len(part), progress=False
+            )
+            for k, r in zip(part, redo, strict=True):
+                results[k] = r
+                if _broken(r):
+                    still.append(k)
+        broken = still
+    return results
+
+
+def _broken(result: Result) -> bool:
+    return bool(result.error) and str(result.error).startswith("BrokenProcessPool")
 
 
 def _cpu_count() -> int:

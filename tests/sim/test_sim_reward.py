@@ -3,6 +3,8 @@ contained, and the trl shape."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from minions.errors import ConfigError, ExecutionError
@@ -11,7 +13,15 @@ from minions.primitives import condition
 from minions.tree import parse_xml, to_xml
 from sim.audit import CHEATS, AuditAgent, audit, cheat_trees, format_table, honest_tree
 from sim.robot import RobotAgent
-from sim.tasks import TreeScore, completion_text, get_task, make_reward, reward, score_trees
+from sim.tasks import (
+    TreeScore,
+    completion_text,
+    get_task,
+    list_tasks,
+    make_reward,
+    reward,
+    score_trees,
+)
 from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN
 
 COMPACT = to_xml(parse_xml(MAINTAIN), pretty=False)
@@ -153,8 +163,54 @@ def test_one_crashing_simulation_loses_nothing_else(workers: int) -> None:
             assert not s.errors and s.scores == ok[0 if k % 3 == 0 else 1].scores
 
 
-def test_cheating_scores_at_most_a_third_of_the_honest_tree() -> None:
-    tasks = ["maintain", "clean", "good:construction,scrap:waste", "scrap:base", "good:base"]
+PARENT = os.getpid()
+
+
+class KillerAgent(RobotAgent):
+    """A robot with a condition that kills the worker process it runs in (a hard crash)."""
+
+    @condition(description="Kills the process.")
+    def is_killing(self) -> bool:
+        if os.getpid() == PARENT:  # never the test process itself
+            raise ExecutionError("would kill the test process")
+        os._exit(3)
+
+
+def test_a_dead_worker_loses_only_its_own_simulations() -> None:
+    killing = MAINTAIN.replace("is_agent_in_waste_area", "is_killing")
+    trees = [MAINTAIN, killing, CLEAN] * 3
+    got = score_trees(trees, "maintain", seeds=(0, 1), steps=100, agent=KillerAgent, workers=2)
+    ok = score_trees([MAINTAIN, CLEAN], "maintain", seeds=(0, 1), steps=100)
+    for k, s in enumerate(got):
+        if k % 3 == 1:
+            assert s.score == 0.0 and len(s.errors) == 2 and "BrokenProcessPool" in s.errors[0]
+        else:
+            assert not s.errors and s.scores == ok[0 if k % 3 == 0 else 1].scores
+
+
+def test_duplicates_run_once_and_keep_their_own_metrics() -> None:
+    got = score_trees([MAINTAIN, f"  {COMPACT}\n", MAINTAIN], "maintain", steps=200)
+    assert got[0].metrics == got[1].metrics == got[2].metrics
+    assert got[0].metrics[0] is not got[2].metrics[0]
+    got[0].metrics[0]["parts_dropped_in_base"].append(99)
+    assert 99 not in got[2].metrics[0]["parts_dropped_in_base"]
+
+
+FAST_AUDIT = ["maintain", "clean", "good:construction,scrap:waste", "scrap:base", "good:base"]
+
+
+@pytest.mark.parametrize(
+    "tasks",
+    [
+        pytest.param(FAST_AUDIT, id="five"),
+        pytest.param(
+            [t.name for t in list_tasks() if t.name not in FAST_AUDIT and ":" in t.composition],
+            id="the-rest",
+            marks=pytest.mark.slow,
+        ),
+    ],
+)
+def test_cheating_scores_at_most_a_third_of_the_honest_tree(tasks: list[str]) -> None:
     rows = audit(tasks, seeds=(0, 1), steps=500)
     print(format_table(rows))
     assert [r.task for r in rows] == tasks
