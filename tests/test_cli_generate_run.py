@@ -154,15 +154,19 @@ def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "decode", "--quick", "--json", "--backends", "llama,openai"]) == 0
     figures = json.loads(capsys.readouterr().out)
     llama = figures["backends"]["llama"]
+    assert set(llama["modes"]) == {"constrained", "unconstrained", "gbnf", "native"}
     for key in (
-        "constrained_tokens_per_s",
-        "unconstrained_tokens_per_s",
-        "forced_share",
-        "constrained_valid_trees_per_s",
-        "gbnf_tokens_per_s",
-        "speed_ratio",
+        "constrained_ms_per_sampled_token",
+        "unconstrained_ms_per_sampled_token",
+        "mask_ms_per_sampled_token",
     ):
-        assert key in llama
-    assert llama["constrained_validity"] == 1.0
+        assert llama[key] > 0, key
+    # every mode ran the same policy, and the mask is a part of the constrained step
+    assert llama["policy"]["repetition_last_n"] == 64
+    assert llama["mask_ms_per_sampled_token"] < llama["constrained_ms_per_sampled_token"]
+    constrained = llama["modes"]["constrained"]
+    assert constrained["valid"] == constrained["trees"] == 1
+    assert constrained["sampled_tokens"] + constrained["forced_tokens"] >= constrained["tokens"]
+    assert llama["modes"]["gbnf"]["forced_tokens"] == 0
     assert 0 < llama["forced_share"] < 1
     assert "openai" in figures["skipped"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -82,6 +84,9 @@ class SequenceDecoder:
     tags, the rest of a primitive's name), which are appended without sampling. An empty list
     means the sequence has finished; :attr:`finish` says why ("stop" or "length"). The backend
     owns the forward passes (one sequence, a batch of rows, or llama.cpp's sequences).
+
+    It counts its sampling steps (:attr:`sampled`) and the seconds spent on the grammar's masks
+    (:attr:`mask_seconds`), for the per-sampled-token figures of ``minions bench decode``.
     """
 
     def __init__(
@@ -104,7 +109,11 @@ class SequenceDecoder:
         self.rng = np.random.default_rng(params.seed if seed is None else seed)
         self.out: list[int] = []
         self.seen: set[int] = set()
+        last_n = params.repetition_last_n
+        self._recent: deque[int] | None = deque(maxlen=last_n) if last_n > 0 else None
         self.forced = 0
+        self.sampled = 0
+        self.mask_seconds = 0.0
         self.finish: Literal["stop", "length"] | None = None
 
     @property
@@ -123,17 +132,21 @@ class SequenceDecoder:
             return self._end("length")
         logits = logits[: self.n_vocab]
         matcher = self.matcher
+        seen = self.seen if self._recent is None else set(self._recent)
+        self.sampled += 1
         if matcher is None:
-            token = pick_token(logits, self.params, self.rng, seen=self.seen)
+            token = pick_token(logits, self.params, self.rng, seen=seen)
             self.seen.add(token)
             if self.is_end(token):
                 return self._end("stop")
             new = [token]
         else:
+            started = time.perf_counter()
             allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
             if self.wrap is not None and self.wrap.active(len(self.out)):
                 allowed = self.wrap.filter(allowed)
-            token = pick_token(logits, self.params, self.rng, allowed, self.seen)
+            self.mask_seconds += time.perf_counter() - started
+            token = pick_token(logits, self.params, self.rng, allowed, seen)
             self.seen.add(token)
             if not matcher.consume_token(token):
                 raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
@@ -142,7 +155,9 @@ class SequenceDecoder:
                     self.out.append(token)
                 return self._end("stop")
             new = [token]
+            started = time.perf_counter()
             forced = matcher.compute_ff_tokens()[: self.max_tokens - len(self.out) - 1]
+            self.mask_seconds += time.perf_counter() - started
             if forced:
                 if not matcher.consume_tokens(forced):
                     raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
@@ -152,6 +167,8 @@ class SequenceDecoder:
                     self.out.extend(new)
                     return self._end("stop")
         self.out.extend(new)
+        if self._recent is not None:
+            self._recent.extend(new)
         if len(self.out) >= self.max_tokens:
             return self._end("length")
         if self.wrap is not None:

@@ -33,7 +33,10 @@ class SamplingParams:
 
     ``repetition_penalty`` (CTRL's, 1 = off) divides the logits of tokens already *sampled* in
     this completion; tokens the grammar forced are not counted, so it acts on the choices
-    (which primitive, which node next) and not on the tags.
+    (which primitive, which node next) and not on the tags. ``repetition_last_n > 0`` switches to
+    llama.cpp's rule (``repeat_last_n``): the penalty counts the last N tokens of the completion,
+    forced ones included, so that an engine without forced tokens (llama.cpp's GBNF sampler, its
+    server, transformers' ``generate``) runs the very same policy; the benchmarks use it.
     """
 
     temperature: float = 0.0
@@ -42,6 +45,7 @@ class SamplingParams:
     seed: int | None = 0
     max_tokens: int = 512
     repetition_penalty: float = 1.0
+    repetition_last_n: int = 0
 
     def __post_init__(self) -> None:
         if not (self.temperature >= 0 and math.isfinite(self.temperature)):
@@ -54,6 +58,8 @@ class SamplingParams:
             raise ConfigError(f"max_tokens must be >= 1, got {self.max_tokens}")
         if not (self.repetition_penalty >= 1.0 and math.isfinite(self.repetition_penalty)):
             raise ConfigError(f"repetition_penalty must be >= 1, got {self.repetition_penalty}")
+        if self.repetition_last_n < 0:
+            raise ConfigError(f"repetition_last_n must be >= 0, got {self.repetition_last_n}")
         if self.seed is not None and self.seed < 0:
             raise ConfigError(f"seed must be >= 0 or None, got {self.seed}")
 
@@ -122,6 +128,11 @@ class Completion:
     ``tokens_generated`` counts every token appended to the text, ``tokens_forced`` those of them
     that the grammar forced (appended without sampling). ``constrained`` is True only when the
     grammar was enforced during decoding, i.e. when validity is guaranteed by construction.
+
+    Where the backend runs its own loop it also says where the time went: ``tokens_sampled`` is
+    the number of sampling steps (one forward pass, one mask, one pick each; the end token
+    included), ``prefill_seconds`` the prompt's evaluation and ``mask_seconds`` the grammar's
+    masks, all within ``seconds``.
     """
 
     text: str
@@ -131,6 +142,9 @@ class Completion:
     finish_reason: FinishReason
     constrained: bool
     prompt_tokens: int = 0
+    tokens_sampled: int = 0
+    prefill_seconds: float = 0.0
+    mask_seconds: float = 0.0
 
     def __post_init__(self) -> None:
         if self.tokens_generated < 0 or not 0 <= self.tokens_forced <= self.tokens_generated:

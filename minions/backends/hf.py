@@ -360,6 +360,7 @@ class TransformersBackend:
         b = len(prompts)
         logits, past, attn = self._prefill(prompts)
         last = logits[:, -1, :].float().cpu().numpy()
+        prefill = time.perf_counter() - started
         lengths = [len(p) for p in prompts]
         rows = [
             SequenceDecoder(
@@ -408,6 +409,9 @@ class TransformersBackend:
                     finish_reason=row.finish or "length",
                     constrained=bool(matchers),
                     prompt_tokens=len(prompts[i]),
+                    tokens_sampled=row.sampled,
+                    prefill_seconds=prefill,
+                    mask_seconds=row.mask_seconds,
                 )
             )
         return results

@@ -255,6 +255,7 @@ class LlamaCppBackend:
             max_tokens=max_tokens,
         )
         self._feed_prompt(tokens)
+        prefill = time.perf_counter() - started
         while new := decoder.step(self._logits()):
             self.llm.eval(new)
         out = decoder.out
@@ -267,6 +268,9 @@ class LlamaCppBackend:
             finish_reason=decoder.finish or "length",
             constrained=matcher is not None,
             prompt_tokens=len(tokens),
+            tokens_sampled=decoder.sampled,
+            prefill_seconds=prefill,
+            mask_seconds=decoder.mask_seconds,
         )
 
     def _generate_gbnf(
@@ -277,9 +281,27 @@ class LlamaCppBackend:
         check_gbnf(grammar.gbnf)  # a bad grammar can crash llama.cpp: check it first
         from llama_cpp.llama_grammar import LlamaGrammar
 
+        compiled = LlamaGrammar.from_string(grammar.gbnf, verbose=False)
+        return self.native_completion(tokens, params, max_tokens, compiled)
+
+    def native_completion(
+        self,
+        tokens: list[int],
+        params: SamplingParams,
+        max_tokens: int,
+        grammar: Any = None,
+    ) -> Completion:
+        """Decode with llama.cpp's own sampler (``create_completion``), under a ``LlamaGrammar``
+        or free: the baseline the benchmarks compare our loop with.
+
+        The prompt is evaluated first by :meth:`_feed_prompt` (so ``prefill_seconds`` is the
+        same as in our loop); llama.cpp's penalty counts its last ``repeat_last_n`` = 64
+        tokens, which ``params.repetition_last_n`` must match for an equal policy.
+        """
         with self._lock:
             started = time.perf_counter()
-            compiled = LlamaGrammar.from_string(grammar.gbnf, verbose=False)
+            self._feed_prompt(tokens)
+            prefill = time.perf_counter() - started
             result: Any = self.llm.create_completion(
                 prompt=tokens,
                 max_tokens=max_tokens,
@@ -289,7 +311,7 @@ class LlamaCppBackend:
                 min_p=0.0,
                 repeat_penalty=params.repetition_penalty,
                 seed=params.seed if params.seed is not None else -1,
-                grammar=compiled,
+                grammar=grammar,
             )
             seconds = time.perf_counter() - started
         choice = result["choices"][0]
@@ -303,8 +325,10 @@ class LlamaCppBackend:
             tokens_forced=0,
             seconds=seconds,
             finish_reason=finish,
-            constrained=True,
+            constrained=grammar is not None,
             prompt_tokens=len(tokens),
+            tokens_sampled=n + (finish == "stop"),  # the end token was sampled, not returned
+            prefill_seconds=prefill,
         )
 
 

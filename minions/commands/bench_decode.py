@@ -1,21 +1,25 @@
-"""``minions bench decode``: constrained vs unconstrained decoding, measured in the same run.
+"""``minions bench decode``: the cost of the grammar per sampled token, measured in the same run.
 
 For each backend available, the same prompts (task texts through the same prompt builder) and
-the same model are decoded, interleaved round by round so that machine noise hits every mode
-alike, greedy, with the same token budget:
+the same model are decoded in every mode, interleaved round by round so that machine noise hits
+every mode alike, under ONE decoding policy: greedy, repetition penalty P over the last 64 tokens
+of the completion (llama.cpp's ``repeat_last_n`` rule, forced tokens included), the same token
+budget, stop at the grammar's end or the end token. Modes:
 
-* ``constrained`` — our loop under the grammar (llguidance masks, forced tokens appended
-  without sampling, several per forward pass);
+* ``constrained`` — our loop under the grammar (llguidance masks; the tokens the grammar forces
+  are appended without sampling, evaluated in the forward pass of the token sampled before them);
 * ``unconstrained`` — the same loop without a grammar (free text, then extraction and
   validation: the paper's baseline);
-* ``gbnf`` — llama.cpp's own GBNF grammar sampler (llama backend only): the baseline that
-  costs 45% of the speed;
-* ``native`` — llama.cpp's own sampler without a grammar (llama backend only): shows that our
-  loop is not slower than llama-cpp-python's.
+* ``gbnf`` — llama.cpp's own sampler under its GBNF grammar (llama backend);
+* ``native`` — llama.cpp's own sampler without a grammar (llama backend);
+* ``outlines`` — outlines' CFG type fed our compiled Lark grammar, on the transformers
+  backend's own model object (hf backend, when outlines is installed).
 
-Figures: tokens/s (every token appended, forced ones included, over the whole call), the share
-of forced tokens, valid trees/s, and the ratios the targets are stated in
-(constrained/unconstrained >= 0.95, constrained valid trees/s >= 2x GBNF's).
+Headline: milliseconds per SAMPLED token (forward pass + mask + pick; the prompt's evaluation
+excluded) and the grammar's part of it (mask, plus the forced-token lookup), constrained vs
+unconstrained. Forced tokens get their own line (their share of the output, and the sampling
+steps they saved) instead of being folded into tokens/s. Valid trees/s (the whole call) and how
+many trees hit the token limit are kept per mode.
 """
 
 from __future__ import annotations
@@ -31,12 +35,15 @@ DEFAULT_TASKS: tuple[str, ...] = (
     "Bring every good part you find to the storage area.",
     "stay in the base and do nothing",
 )
+LAST_N = 64
+"""The penalty window of the policy: llama.cpp's default ``repeat_last_n``."""
+MODES = ("constrained", "unconstrained", "gbnf", "native", "outlines")
 
 
 def register(sub: Any) -> None:
     parser = sub.add_parser(
         "decode",
-        help="constrained vs unconstrained tokens/s, valid trees/s",
+        help="ms per sampled token and mask ms, constrained vs unconstrained; valid trees/s",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -60,13 +67,16 @@ def register(sub: Any) -> None:
         "--repetition-penalty",
         type=float,
         default=1.3,
-        help="for every mode (1.3, the generation default)",
+        help=f"for every mode, over the last {LAST_N} tokens (1.3, the generation default)",
+    )
+    parser.add_argument(
+        "--no-outlines", action="store_true", help="skip the outlines baseline (hf backend)"
     )
     parser.add_argument("--quick", action="store_true", help="one round, one task, 128 tokens")
     parser.set_defaults(func=run)
 
 
-def _modes(backend_name: str, model: str) -> tuple[dict[str, Any], float]:
+def _modes(backend_name: str, model: str, outlines: bool) -> tuple[dict[str, Any], float]:
     """Backends per mode; the load time of the first one."""
     from ..backends import load_backend
 
@@ -75,23 +85,103 @@ def _modes(backend_name: str, model: str) -> tuple[dict[str, Any], float]:
     load = time.perf_counter() - started
     modes: dict[str, Any] = {"constrained": main, "unconstrained": main}
     if backend_name == "llama":
+        # a second context: llama.cpp's sampler keeps its own prompt cache
         modes["gbnf"] = load_backend("llama", model, engine="gbnf")
         modes["native"] = modes["gbnf"]
+    if backend_name == "hf" and outlines:
+        from .bench_outlines import outlines_available
+
+        if outlines_available():
+            modes["outlines"] = main
     return modes, load
 
 
-def _native(backend: Any, prompt: Any, max_tokens: int, penalty: float) -> tuple[int, float]:
-    started = time.perf_counter()
-    result: Any = backend.llm.create_completion(
-        prompt=backend.tokenize(prompt),
-        max_tokens=max_tokens,
-        temperature=0.0,
-        repeat_penalty=penalty,
-        top_k=0,
-        min_p=0.0,
-        top_p=1.0,
-    )
-    return int(result["usage"]["completion_tokens"]), time.perf_counter() - started
+def _valid(validator: Any, text: str, constrained: bool) -> bool:
+    from ..generate import extract_tree
+
+    found = text.strip() if constrained else extract_tree(text)
+    return bool(found) and bool(validator.validate(found).valid)
+
+
+class _Runner:
+    """One mode's generation call and its totals."""
+
+    def __init__(self, mode: str, backend: Any, gen: Any, params: Any) -> None:
+        self.mode = mode
+        self.backend = backend
+        self.gen = gen
+        self.params = params
+        self.totals: dict[str, float] = dict.fromkeys(
+            (
+                "trees",
+                "valid",
+                "length",
+                "tokens",
+                "forced",
+                "sampled",
+                "seconds",
+                "prefill",
+                "mask",
+            ),
+            0,
+        )
+        self._outlines: Any = None
+        if mode == "outlines":
+            from .bench_outlines import OutlinesBaseline
+
+            self._outlines = OutlinesBaseline(backend, gen.constraint.lark)
+        self._grammar: Any = None
+        if mode == "gbnf":
+            from llama_cpp.llama_grammar import LlamaGrammar
+
+            self._grammar = LlamaGrammar.from_string(gen.constraint.gbnf, verbose=False)
+
+    def call(self, task: str) -> Any:
+        prompt = self.gen.prompt(task)
+        if self.mode == "outlines":
+            return self._outlines.generate(prompt, self.params)
+        if self.mode in ("gbnf", "native"):
+            tokens = self.backend.tokenize(prompt)
+            budget = min(self.params.max_tokens, self.backend.n_ctx - len(tokens))
+            grammar = self._grammar if self.mode == "gbnf" else None
+            return self.backend.native_completion(tokens, self.params, budget, grammar)
+        grammar = self.gen.constraint if self.mode == "constrained" else None
+        return self.backend.generate(prompt, grammar=grammar, params=self.params)
+
+    def run(self, task: str) -> None:
+        c = self.call(task)
+        t = self.totals
+        t["trees"] += 1
+        free = self.mode in ("unconstrained", "native")
+        t["valid"] += _valid(self.gen.validator, c.text, constrained=not free)
+        t["length"] += c.finish_reason == "length"
+        t["tokens"] += c.tokens_generated
+        t["forced"] += c.tokens_forced
+        t["sampled"] += c.tokens_sampled
+        t["seconds"] += c.seconds
+        t["prefill"] += c.prefill_seconds
+        t["mask"] += c.mask_seconds
+
+    def figures(self) -> dict[str, Any]:
+        t = self.totals
+        sampled = max(1.0, t["sampled"])
+        decode = t["seconds"] - t["prefill"]
+        has_mask = self.mode in ("constrained", "outlines")
+        return {
+            "trees": int(t["trees"]),
+            "valid": int(t["valid"]),
+            "hit_token_limit": int(t["length"]),
+            "tokens": int(t["tokens"]),
+            "sampled_tokens": int(t["sampled"]),
+            "forced_tokens": int(t["forced"]),
+            "ms_per_sampled_token": round(decode / sampled * 1e3, 3),
+            "mask_ms_per_sampled_token": round(t["mask"] / sampled * 1e3, 4) if has_mask else None,
+            "prefill_seconds_per_tree": round(t["prefill"] / max(1.0, t["trees"]), 3),
+            "seconds_per_tree": round(t["seconds"] / max(1.0, t["trees"]), 3),
+            "valid_trees_per_s": round(t["valid"] / t["seconds"], 4) if t["seconds"] else 0.0,
+            "tokens_per_s": round(t["tokens"] / t["seconds"], 2) if t["seconds"] else 0.0,
+            "tokens_per_tree": round(t["tokens"] / max(1.0, t["trees"]), 1),
+        }
 
 
 def measure_backend(
@@ -103,70 +193,66 @@ def measure_backend(
     shots: int = 1,
     max_tokens: int = 384,
     penalty: float = 1.3,
+    outlines: bool = True,
 ) -> dict[str, Any]:
     from ..backends import SamplingParams
     from ..generate import TreeGenerator
 
-    modes, load = _modes(name, model)
-    params = SamplingParams(temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty)
-    gens = {
-        mode: TreeGenerator(b, shots=shots, constrain=mode != "unconstrained", params=params)
-        for mode, b in modes.items()
-        if mode != "native"
-    }
+    modes, load = _modes(name, model, outlines)
+    params = SamplingParams(
+        temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty, repetition_last_n=LAST_N
+    )
+    runners = []
+    for mode, backend in modes.items():
+        gen = TreeGenerator(backend, shots=shots, params=params)
+        runners.append(_Runner(mode, backend, gen, params))
     first = time.perf_counter()
-    gens["constrained"].generate(tasks[0])  # warm-up: caches the prompt prefix and the grammar
+    runners[0].call(tasks[0])  # warm-up: the prompt prefix and the grammar
     first_tree = load + time.perf_counter() - first
-    for mode in ("unconstrained", "gbnf"):
-        if mode in gens:
-            gens[mode].generate(tasks[0])
-    totals = {m: {"tokens": 0, "forced": 0, "seconds": 0.0, "valid": 0, "trees": 0} for m in modes}
+    for r in runners[1:]:
+        r.call(tasks[0])  # each mode's own warm-up (outlines builds its tokenizer here)
     for _ in range(rounds):
         for task in tasks:
-            for mode in modes:
-                t = totals[mode]
-                if mode == "native":
-                    n, secs = _native(modes[mode], gens["gbnf"].prompt(task), max_tokens, penalty)
-                    t["tokens"] += n
-                    t["seconds"] += secs
-                    continue
-                started = time.perf_counter()
-                gen = gens[mode].generate(task)
-                t["seconds"] += time.perf_counter() - started  # parse + validate included
-                t["tokens"] += gen.tokens_generated
-                t["forced"] += gen.tokens_forced
-                t["valid"] += int(gen.valid)
-                t["trees"] += 1
+            for r in runners:
+                r.run(task)
+    per = {r.mode: r.figures() for r in runners}
+    c, u = per["constrained"], per["unconstrained"]
     out: dict[str, Any] = {
         "backend": name,
         "model": model,
         "prompts": len(tasks),
         "rounds": rounds,
         "shots": shots,
-        "max_tokens": max_tokens,
+        "policy": {
+            "temperature": 0.0,
+            "repetition_penalty": penalty,
+            "repetition_last_n": LAST_N,
+            "max_tokens": max_tokens,
+            "stop": "end of grammar or end token",
+        },
         "load_seconds": round(load, 3),
         "load_and_first_tree_seconds": round(first_tree, 3),
+        "modes": per,
+        "constrained_ms_per_sampled_token": c["ms_per_sampled_token"],
+        "unconstrained_ms_per_sampled_token": u["ms_per_sampled_token"],
+        "mask_ms_per_sampled_token": c["mask_ms_per_sampled_token"],
+        "ms_per_sampled_token_ratio": round(
+            c["ms_per_sampled_token"] / max(1e-9, u["ms_per_sampled_token"]), 3
+        ),
+        "forced_share": round(c["forced_tokens"] / max(1, c["tokens"]), 4),
+        # a forced token is one sampling step not taken; each would have cost about one
+        # constrained step (their evaluation inside the sampled steps' passes is counted there)
+        "forced_seconds_saved_per_tree": round(
+            c["forced_tokens"] * c["ms_per_sampled_token"] / 1e3 / max(1, c["trees"]), 3
+        ),
     }
-    for mode, t in totals.items():
-        secs = float(t["seconds"]) or 1e-9
-        out[f"{mode}_tokens_per_s"] = round(t["tokens"] / secs, 2)
-        if mode != "native":
-            out[f"{mode}_valid_trees_per_s"] = round(t["valid"] / secs, 4)
-            out[f"{mode}_validity"] = round(t["valid"] / max(1, t["trees"]), 4)
-            out[f"{mode}_tokens_per_tree"] = round(t["tokens"] / max(1, t["trees"]), 1)
-    c = totals["constrained"]
-    out["forced_share"] = round(c["forced"] / max(1, c["tokens"]), 4)
-    out["speed_ratio"] = round(
-        out["constrained_tokens_per_s"] / max(1e-9, out["unconstrained_tokens_per_s"]), 3
-    )
-    if "gbnf" in totals:
-        out["gbnf_speed_ratio"] = round(
-            out["gbnf_tokens_per_s"] / max(1e-9, out["unconstrained_tokens_per_s"]), 3
-        )
-        gbnf_trees = out["gbnf_valid_trees_per_s"]
-        out["valid_trees_vs_gbnf"] = (
-            round(out["constrained_valid_trees_per_s"] / gbnf_trees, 3) if gbnf_trees else None
-        )
+    for base in ("gbnf", "outlines"):
+        if base in per and per[base]["valid_trees_per_s"]:
+            out[f"valid_trees_vs_{base}"] = round(
+                c["valid_trees_per_s"] / per[base]["valid_trees_per_s"], 3
+            )
+        elif base in per:
+            out[f"valid_trees_vs_{base}"] = None
     return out
 
 
@@ -177,44 +263,60 @@ def available(name: str) -> bool:
     return all(importlib.util.find_spec(m) is not None for m in need.get(name, ()))
 
 
+def _cell(value: Any, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
 def report(figures: dict[str, Any]) -> str:
     lines = []
     for name, f in figures["backends"].items():
+        pol = f["policy"]
         lines.append(
-            f"backend {name} · model {f['model']} · {f['prompts']} prompts × "
-            f"{f['rounds']} rounds · {f['shots']}-shot · max {f['max_tokens']} tokens · "
-            f"load {f['load_seconds']:.2f} s, load + first tree "
-            f"{f['load_and_first_tree_seconds']:.2f} s"
+            f"backend {name} · model {f['model']} · {f['prompts']} prompts × {f['rounds']} rounds"
+            f" · {f['shots']}-shot · policy: greedy, repetition penalty "
+            f"{pol['repetition_penalty']} over the last {pol['repetition_last_n']} tokens, max "
+            f"{pol['max_tokens']} tokens, every mode · load {f['load_seconds']:.2f} s, "
+            f"load + first tree {f['load_and_first_tree_seconds']:.2f} s"
         )
         lines.append(
-            f"  {'mode':16s} {'tokens/s':>9s} {'valid trees/s':>14s} {'validity':>9s} "
-            f"{'tokens/tree':>12s}"
+            f"  {'mode':14s} {'ms/sampled':>10s} {'mask ms':>8s} {'valid':>7s} {'limit':>6s} "
+            f"{'valid trees/s':>13s} {'tokens/tree':>11s} {'prefill s':>9s}"
         )
-        for mode in ("constrained", "unconstrained", "gbnf", "native"):
-            if f"{mode}_tokens_per_s" not in f:
+        for mode in MODES:
+            m = f["modes"].get(mode)
+            if m is None:
                 continue
-            trees = f.get(f"{mode}_valid_trees_per_s")
-            validity = f.get(f"{mode}_validity")
-            per_tree = f.get(f"{mode}_tokens_per_tree")
             lines.append(
-                f"  {mode:16s} {f[f'{mode}_tokens_per_s']:9.1f} "
-                + (
-                    f"{trees:14.3f} {validity:9.0%} {per_tree:12.1f}"
-                    if trees is not None
-                    else f"{'-':>14s} {'-':>9s} {'-':>12s}"
-                )
+                f"  {mode:14s} {m['ms_per_sampled_token']:10.1f} "
+                f"{_cell(m['mask_ms_per_sampled_token'], '8.2f'):>8s} "
+                f"{m['valid']:>3d}/{m['trees']:<3d} {m['hit_token_limit']:>6d} "
+                f"{m['valid_trees_per_s']:13.3f} {m['tokens_per_tree']:11.1f} "
+                f"{m['prefill_seconds_per_tree']:9.2f}"
             )
-        lines.append(f"  forced tokens: {f['forced_share']:.0%} of the constrained output")
         lines.append(
-            f"  constrained / unconstrained tokens/s: {f['speed_ratio']:.2f}x (target >= 0.95)"
+            f"  per sampled token, constrained / unconstrained: "
+            f"{f['ms_per_sampled_token_ratio']:.2f}x "
+            f"({f['constrained_ms_per_sampled_token']:.1f} vs "
+            f"{f['unconstrained_ms_per_sampled_token']:.1f} ms; mask "
+            f"{f['mask_ms_per_sampled_token']:.2f} ms)"
         )
-        if "gbnf_speed_ratio" in f:
-            lines.append(f"  llama.cpp GBNF / unconstrained tokens/s: {f['gbnf_speed_ratio']:.2f}x")
-            ratio = f["valid_trees_vs_gbnf"]
+        lines.append(
+            f"  forced tokens: {f['forced_share']:.0%} of the constrained output, appended "
+            f"without sampling: about {f['forced_seconds_saved_per_tree']:.2f} s of sampling "
+            "steps saved per tree"
+        )
+        for base in ("gbnf", "outlines"):
+            key = f"valid_trees_vs_{base}"
+            if key in f:
+                ratio = f[key]
+                lines.append(
+                    f"  valid trees/s, constrained vs {base}: "
+                    + (f"{ratio:.2f}x" if ratio is not None else f"{base} finished no valid tree")
+                )
+        if "first_tree_cold_seconds" in f:
             lines.append(
-                "  valid trees/s, constrained vs GBNF: "
-                + (f"{ratio:.2f}x" if ratio is not None else "GBNF finished no tree")
-                + " (target >= 2)"
+                f"  load + first tree: cold cache {f['first_tree_cold_seconds']:.2f} s, warm "
+                f"cache {f['first_tree_warm_seconds']:.2f} s (prompt prefix on disk)"
             )
     for name, why in figures.get("skipped", {}).items():
         lines.append(f"backend {name}: skipped ({why})")
@@ -231,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
     for raw in args.backends.split(","):
         name = backend_name(raw.strip())
         if name == "openai":
-            figures["skipped"][name] = "measure a server with its own tools"
+            figures["skipped"][name] = "measure a server with scripts/bench_server.py"
             continue
         if not available(name):
             figures["skipped"][name] = "not installed"
@@ -244,6 +346,7 @@ def run(args: argparse.Namespace) -> int:
             shots=args.shots,
             max_tokens=max_tokens,
             penalty=args.repetition_penalty,
+            outlines=not args.no_outlines,
         )
     print(json.dumps(figures, indent=2) if args.json else report(figures))
     return 0

@@ -1,0 +1,75 @@
+"""The benchmark's one decoding policy: our loop and each baseline pick the same tokens.
+
+``minions bench decode`` compares engines under one policy (greedy, repetition penalty over the
+last 64 tokens, the same budget and stop). These tests check that the policy really is the same
+by decoding with the real embedded model and comparing the texts token for token.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import pytest
+
+from minions.backends import SamplingParams
+from minions.errors import ConfigError
+from minions.generate import TreeGenerator
+
+from .llm_support import llama_backend, llama_gbnf_backend
+
+POLICY = SamplingParams(
+    temperature=0.0, max_tokens=40, repetition_penalty=1.3, repetition_last_n=64
+)
+TASK = "Collect the scrap and bring it to the waste area"
+
+
+def test_repetition_last_n_is_checked() -> None:
+    with pytest.raises(ConfigError, match="repetition_last_n must be >= 0"):
+        SamplingParams(repetition_last_n=-1)
+
+
+def test_our_free_loop_matches_llama_cpps_sampler() -> None:
+    ours = llama_backend()
+    theirs = llama_gbnf_backend()
+    gen = TreeGenerator(ours, shots=1)
+    prompt = gen.prompt(TASK)
+    mine = ours.generate(prompt, params=POLICY)
+    native = theirs.native_completion(theirs.tokenize(prompt), POLICY, POLICY.max_tokens)
+    assert mine.text == native.text
+    assert mine.tokens_sampled == native.tokens_sampled
+    assert mine.finish_reason == native.finish_reason
+    assert native.prefill_seconds < native.seconds
+
+
+def test_a_constrained_completion_says_where_its_time_went() -> None:
+    backend = llama_backend()
+    gen = TreeGenerator(backend, shots=1)
+    c = backend.generate(gen.prompt(TASK), grammar=gen.constraint, params=POLICY)
+    assert c.tokens_forced > 0
+    # every appended token was either sampled or forced (the end token is sampled, not kept)
+    assert c.tokens_sampled + c.tokens_forced in (c.tokens_generated, c.tokens_generated + 1)
+    assert 0 < c.mask_seconds < c.seconds - c.prefill_seconds
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    importlib.util.find_spec("outlines") is None, reason="outlines (the outlines extra)"
+)
+def test_outlines_baseline_matches_our_constrained_loop() -> None:
+    from minions.backends import load_backend
+    from minions.commands.bench_outlines import OutlinesBaseline
+
+    backend = load_backend("hf", "default")
+    gen = TreeGenerator(backend, shots=0)
+    prompt = gen.prompt("Find good parts and pick them up.")
+    assert isinstance(prompt, list)
+    assert gen.constraint.lark is not None
+    outlines = OutlinesBaseline(backend, gen.constraint.lark)
+    policy = SamplingParams(
+        temperature=0.0, max_tokens=128, repetition_penalty=1.3, repetition_last_n=64
+    )
+    theirs = outlines.generate(prompt, policy)
+    mine = backend.generate(prompt, grammar=gen.constraint, params=policy)
+    assert theirs.finish_reason == mine.finish_reason == "stop"
+    assert theirs.text.strip() == mine.text.strip()
+    assert theirs.tokens_forced == 0 and mine.tokens_forced > 0
