@@ -333,3 +333,17 @@ def test_resume_skips_finished_cells(small_run: tuple[ExperimentConfig, Any]) ->
     bigger = plan(replace(config, styles=("layman", "technical")))
     assert (len(bigger.cells), len(bigger.pending)) == (4, 2)
     assert {c.style for c in bigger.pending} == {"technical"}
+
+
+@pytest.mark.slow
+def test_a_changed_model_file_reruns_its_cells(
+    small_run: tuple[ExperimentConfig, Any], tmp_path: Path
+) -> None:
+    config, _ = small_run
+    rows = load_trials(config.out)
+    rows[0]["model_id"] = "SmolLM2-135M-Instruct.Q4_1.gguf:other-weights"
+    (tmp_path / "trials.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    from dataclasses import replace
+
+    pending = plan(replace(config, out=tmp_path)).pending
+    assert [(c.condition, c.task.name) for c in pending] == [(rows[0]["condition"], "find")]

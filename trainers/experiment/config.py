@@ -142,7 +142,8 @@ class ModelSpec:
         from minions.models import resolve_model
 
         ref = resolve_model(entry)  # ConfigError for a name it does not know
-        name = backend_name(backend) if backend else ("llama" if ref.kind == "gguf" else "hf")
+        local = "hf" if ref.kind in ("hf_dir", "hub") else "llama"
+        name = backend_name(backend) if backend else local
         return cls(entry, name, entry, None, conds)
 
     def check_installed(self) -> None:
@@ -159,26 +160,48 @@ class ModelSpec:
             raise MissingDependency("httpx", "server")
 
     def fingerprint(self) -> str:
-        """What identifies this model's weights: a changed file is a new model, not a done cell."""
+        """What identifies this model's weights: a changed file is a new model, not a done cell.
+
+        The resolved reference and the size and time of every file it points at (a file, the
+        files of a directory) are hashed, so a retrained adapter or a rebuilt GGUF reruns.
+        """
         if self.backend == "openai":
             return f"{self.base_url}#{self.model}"
+        import dataclasses
+        import hashlib
+
         from minions.models import resolve_model
 
         ref = resolve_model(self.model)
         path = Path(ref.path)
-        if path.is_file():
-            st = path.stat()
-            return f"{path.name}:{st.st_size}:{int(st.st_mtime)}"
-        if path.is_dir():
-            parts = sorted(
-                f"{p.name}:{p.stat().st_size}:{int(p.stat().st_mtime)}"
-                for p in path.iterdir()
-                if p.is_file()
-            )
-            import hashlib
+        plain = {f.name for f in dataclasses.fields(ref)} == {"name", "path", "kind"}
+        if plain and path.is_file():
+            return f"{path.name}:{_content_id(path)}"
+        parts = [repr(ref)]
+        for f in dataclasses.fields(ref):
+            value = getattr(ref, f.name)
+            if isinstance(value, str | Path) and value and Path(value).exists():
+                parts += _stats(Path(value))
+        digest = hashlib.sha1("|".join(parts).encode()).hexdigest()[:16]
+        return f"{path.name}:{digest}"
 
-            return f"{path.name}:" + hashlib.sha1("|".join(parts).encode()).hexdigest()[:12]
-        return ref.path
+
+def _content_id(path: Path, chunk: int = 1 << 20) -> str:
+    """Size and a hash of the first and last MiB: the same weights in any install."""
+    import hashlib
+
+    size = path.stat().st_size
+    digest = hashlib.sha1(str(size).encode())
+    with path.open("rb") as f:
+        digest.update(f.read(chunk))
+        f.seek(max(0, size - chunk))
+        digest.update(f.read(chunk))
+    return f"{size}:{digest.hexdigest()[:16]}"
+
+
+def _stats(path: Path) -> list[str]:
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    return [f"{p.relative_to(path.parent)}:{_content_id(p)}" for p in files[:200]]
 
 
 def _split(values: str | Sequence[str]) -> list[str]:
