@@ -3,9 +3,11 @@
 The compiled grammar accepts exactly the trees the validator accepts, serialised canonically
 (pretty or compact): every node of the grammar becomes a rule, every leaf's text is one of the
 agent's primitive names of the leaf's node type (so a hallucinated primitive cannot be decoded),
-whitespace between tags is bounded, and the root closes the text: nothing may follow
-``</BehaviorTree>``. Grammar alternatives that need a leaf kind for which the agent has no
-primitive are dropped, since the validator could never accept them.
+whitespace between tags is bounded (:func:`whitespace_bound`), and the root closes the text:
+nothing may follow ``</BehaviorTree>``. Only the options that the agent can complete are
+written (:func:`minions.analysis.analyze`, the analysis the sampler and the generator use too):
+an option that needs a leaf kind the agent has no primitive for could never be accepted by
+the validator.
 
 * GBNF, for llama.cpp: rule names ``[a-zA-Z][a-zA-Z0-9-]*``, XML tags as quoted literals.
 * Lark, for llguidance (and outlines): lowercase rules, one lexeme per tag and primitive.
@@ -19,9 +21,11 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
+from .analysis import GrammarAnalysis, analyze
 from .errors import GrammarError
 from .grammar import Elem, Grammar, Item, Ref, default_grammar
 from .primitives import PrimitiveSet, primitives_of
+from .tree import DEFAULT_LIMITS, ParseLimits
 
 Format = Literal["gbnf", "lark"]
 FORMATS: tuple[Format, ...] = ("gbnf", "lark")
@@ -42,9 +46,27 @@ class CompiledGrammar:
         return self.text
 
 
-def whitespace_bound(grammar: Grammar) -> int:
-    """Longest run of whitespace between two tags that a pretty tree of this grammar needs."""
-    return 2 + INDENT * min(grammar.max_depth(cap=24), 24)
+def whitespace_bound(
+    grammar: Grammar,
+    primitives: PrimitiveSet | None = None,
+    *,
+    limits: ParseLimits = DEFAULT_LIMITS,
+) -> int:
+    """The longest run of whitespace allowed between two tags.
+
+    A pretty tree puts a newline and ``INDENT`` spaces per level before a tag, so a tree of
+    depth ``d`` needs up to ``1 + INDENT * (d - 1)`` characters in one gap; the bound is
+    ``2 + INDENT * d`` (room for ``\\r\\n``). ``d`` is the depth of the deepest tree the
+    grammar derives for this agent (:meth:`~minions.analysis.GrammarAnalysis.max_depth`).
+    A recursive grammar derives trees of every depth, and a bound taken from any finite
+    depth of the grammar would make the decoder refuse deeper trees that the sampler and the
+    validator accept; there the depth is ``limits.max_depth``, the deepest document the
+    parser (hence the validator) accepts at all. So every tree the validator accepts from
+    text parsed under ``limits`` fits, and the bound still stops a decoder that emits
+    nothing but whitespace.
+    """
+    depth = analyze(grammar, primitives).max_depth()
+    return 2 + INDENT * (limits.max_depth if depth is None else depth)
 
 
 class _Namer:
@@ -69,7 +91,9 @@ class _Namer:
 
 
 class _Compiler:
-    def __init__(self, grammar: Grammar, prims: PrimitiveSet, fmt: Format) -> None:
+    def __init__(
+        self, grammar: Grammar, prims: PrimitiveSet, fmt: Format, limits: ParseLimits
+    ) -> None:
         self.g = grammar
         self.prims = prims
         self.fmt = fmt
@@ -80,44 +104,15 @@ class _Compiler:
         self.rules: list[tuple[str, str]] = []
         self.emitted: set[str] = set()
         self.ws = "ws" if self.gbnf else "WS"
-        self.bound = whitespace_bound(grammar)
-        self.productive = self._productive()
-
-    # which rules can produce a tree the agent can run
-    def _productive(self) -> set[str]:
-        ok: set[str] = set()
-        changed = True
-        while changed:
-            changed = False
-            for key, alts in self.g.rules.items():
-                if key not in ok and any(self._seq_ok(alt, ok) for alt in alts):
-                    ok.add(key)
-                    changed = True
-        return ok
-
-    def _seq_ok(self, seq: tuple[Item, ...], ok: set[str]) -> bool:
-        for item in seq:
-            if isinstance(item, Ref):
-                if item.symbol not in ok:
-                    return False
-            elif item.children is None:
-                if not self.prims.names(item.kind):
-                    return False
-            elif not self._seq_ok(item.children, ok):
-                return False
-        return True
+        self.analysis: GrammarAnalysis = analyze(grammar, prims)
+        self.bound = whitespace_bound(grammar, prims, limits=limits)
 
     def lit(self, text: str) -> str:
         return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
     def compile(self) -> str:
         start = self.g.start_item
-        if not self._seq_ok((start,), self.productive):
-            raise GrammarError(
-                f"{self.g.name}: no tree of this grammar can be written with the primitives of "
-                f"{self.prims.owner} (it has none of the leaf kinds some node needs: "
-                f"{', '.join(k for k in self.g.leaf_kinds() if not self.prims.names(k))})"
-            )
+        self.analysis.check()
         top = self.item(start, leading_ws=False)
         head = "root" if self.gbnf else "start"
         self.rules.insert(0, (head, top))
@@ -142,7 +137,7 @@ class _Compiler:
         parts = [
             self.item(item)
             for item in seq
-            if not isinstance(item, Ref) or item.symbol in self.productive
+            if not isinstance(item, Ref) or item.symbol in self.analysis.productive
         ]
         return " ".join(p for p in parts if p) if parts else '""'
 
@@ -158,9 +153,7 @@ class _Compiler:
             self.emitted.add(name)
             index = len(self.rules)
             self.rules.append((name, ""))
-            alts = [
-                self.seq(alt) for alt in self.g.rules[symbol] if self._seq_ok(alt, self.productive)
-            ]
+            alts = [self.seq(alt) for alt in self.analysis.alternatives(symbol)]
             rhs = " | ".join(alts) if self.gbnf else "\n    | ".join(alts)
             self.rules[index] = (name, rhs)
         return name
@@ -195,15 +188,20 @@ def compile_grammar(
     primitives: PrimitiveSet | type | object | None = None,
     *,
     format: Format = "gbnf",
+    limits: ParseLimits = DEFAULT_LIMITS,
 ) -> CompiledGrammar:
-    """Compile ``grammar`` (default: the paper's) for an agent's primitives."""
+    """Compile ``grammar`` (default: the paper's) for an agent's primitives.
+
+    ``limits`` are the parse limits of the validator the output must agree with: they bound
+    the whitespace of a recursive grammar (:func:`whitespace_bound`).
+    """
     if format not in FORMATS:
         raise GrammarError(f"unknown grammar format {format!r}; choose one of {', '.join(FORMATS)}")
     if primitives is None:
         raise GrammarError("compiling needs the agent's primitives (the leaf texts)")
     gram = grammar or default_grammar()
     prims = primitives_of(primitives)
-    compiler = _Compiler(gram, prims, format)
+    compiler = _Compiler(gram, prims, format, limits)
     text = compiler.compile()
     return CompiledGrammar(format, text, gram.name, tuple(p.name for p in prims), compiler.bound)
 

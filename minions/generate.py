@@ -18,9 +18,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from .analysis import analyze
 from .backends.base import Backend, Completion, Constraint, FinishReason, SamplingParams
 from .errors import ConfigError, TreeParseError
-from .grammar import Elem, Grammar, Item, load_grammar
+from .grammar import Grammar, load_grammar
 from .primitives import PrimitiveSet, load_agent, primitives_of
 from .prompts import ExampleSet, PromptBuilder
 from .tree import Node, parse_xml, to_xml
@@ -91,45 +92,6 @@ def extract_tree(text: str) -> str | None:
     return match.group(0) if match else None
 
 
-def closing_leaf_kinds(grammar: Grammar) -> set[str]:
-    """Node kinds that can be the last child of a composite in ``grammar``."""
-    memo: dict[str, set[str]] = {}
-    nullable: dict[str, bool] = {}
-
-    def is_nullable(item: Item) -> bool:
-        if isinstance(item, Elem):
-            return False
-        if item.symbol not in nullable:
-            nullable[item.symbol] = False  # recursion guard: assume not while computing
-            nullable[item.symbol] = any(
-                all(is_nullable(i) for i in alt) for alt in grammar.rules.get(item.symbol, ())
-            )
-        return nullable[item.symbol]
-
-    def last_of_seq(seq: tuple[Item, ...]) -> set[str]:
-        found: set[str] = set()
-        for item in reversed(seq):
-            found |= last_of(item)
-            if not is_nullable(item):
-                break
-        return found
-
-    def last_of(item: Item) -> set[str]:
-        if isinstance(item, Elem):
-            return {item.kind}
-        if item.symbol not in memo:
-            memo[item.symbol] = set()
-            for alt in grammar.rules.get(item.symbol, ()):
-                memo[item.symbol] |= last_of_seq(alt)
-        return memo[item.symbol]
-
-    kinds: set[str] = set()
-    for _rule, item in grammar.items():
-        if isinstance(item, Elem) and item.children is not None:
-            kinds |= last_of_seq(item.children)
-    return kinds
-
-
 def _resolve_agent(agent: str | type | PrimitiveSet | object) -> PrimitiveSet:
     if isinstance(agent, str):
         return primitives_of(load_agent(agent))
@@ -171,21 +133,13 @@ class TreeGenerator:
         self._examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
         self._builders: dict[tuple[str, int], PromptBuilder] = {}
         self.builder = self._builder(style, shots)
-        leaves = self.grammar.leaf_kinds()
-        roots = {
-            item.kind
-            for alt in self.grammar.closure((self.grammar.start_item,))
-            for item in alt[:1]
-            if isinstance(item, Elem)
-        }
+        analysis = analyze(self.grammar, self.primitives)  # what this agent's trees contain
         self.constraint = Constraint.from_compiled(
             compile_grammar(self.grammar, self.primitives, format="lark"),
             compile_grammar(self.grammar, self.primitives, format="gbnf"),
-            nesting_tags=tuple(
-                k for k in self.grammar.kinds() if k not in leaves and k not in roots
-            ),
-            leaf_tags=tuple(leaves),
-            closing_leaf_tags=tuple(sorted(closing_leaf_kinds(self.grammar) & set(leaves))),
+            nesting_tags=analysis.nesting_tags(),
+            leaf_tags=analysis.leaf_tags(),
+            closing_leaf_tags=analysis.closing_leaf_tags(),
         )
         self.validator = Validator(self.grammar, self.primitives)
 

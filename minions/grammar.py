@@ -82,6 +82,9 @@ class Grammar:
     _closure_cache: dict[tuple[Item, ...], tuple[tuple[Item, ...], ...]] = field(
         default_factory=dict, repr=False
     )
+    _productive_cache: dict[frozenset[str], frozenset[str]] = field(
+        default_factory=dict, repr=False
+    )  # leaf kinds -> productive rules, filled by minions.analysis.analyze
 
     @classmethod
     def from_dict(
@@ -335,29 +338,6 @@ class Grammar:
                     bounds[key] = new
                     changed = True
         return seq((item,))
-
-    def max_depth(self, cap: int = 64) -> int:
-        """Depth of the deepest tree the grammar derives, capped at ``cap``."""
-        memo: dict[str, int] = {}
-
-        def item_depth(item: Item, budget: int) -> int:
-            if budget <= 0:
-                return cap
-            if isinstance(item, Elem):
-                if item.children is None:
-                    return 1
-                return 1 + max((item_depth(c, budget - 1) for c in item.children), default=0)
-            return rule_depth(item.symbol, budget)
-
-        def rule_depth(sym: str, budget: int) -> int:
-            if sym in memo:
-                return memo[sym]
-            memo[sym] = 0
-            best = max((item_depth(i, budget) for alt in self.rules[sym] for i in alt), default=0)
-            memo[sym] = best
-            return best
-
-        return min(cap, item_depth(self.start_item, cap))
 
     def _find_lists(self) -> None:
         for key, alts in self.rules.items():

@@ -17,7 +17,9 @@ Per-rule parameters (:class:`SamplingParams`), for every rule as the paper descr
   the option at ``index``.
 
 Trees come with placeholder leaves (``...``, for Method B) or populated with random primitives
-of the right node type (Method A).
+of the right node type (Method A). For an agent that lacks a leaf kind the grammar uses, only
+the options the agent can complete are drawn from (:func:`minions.analysis.analyze`, the same
+analysis the compiler writes its grammar from), so the derivation never stops half-way.
 """
 
 from __future__ import annotations
@@ -30,10 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from .analysis import analyze
 from .errors import ConfigError
 from .grammar import Elem, Grammar, Item, Ref, default_grammar
 from .primitives import PrimitiveSet, primitives_of
-from .tree import Node
+from .tree import DEFAULT_LIMITS, Node
 
 PLACEHOLDER = "..."
 _RULE_KEYS = {"list_max", "list_always", "only", "exclude", "parent"}
@@ -169,10 +172,18 @@ class Sampler:
         self.grammar = grammar or default_grammar()
         self.params = params or SamplingParams()
         self.primitives = None if primitives is None else primitives_of(primitives)
+        self.analysis = analyze(self.grammar, self.primitives)
+        self.analysis.check()
+        self._options = {rule: self.analysis.options(rule) for rule in self.analysis.productive}
         self._check_params()
 
     def _check_params(self) -> None:
         g = self.grammar
+        if self.params.max_depth > DEFAULT_LIMITS.max_depth:
+            raise ConfigError(
+                f"max_depth {self.params.max_depth} exceeds the parse limit of "
+                f"{DEFAULT_LIMITS.max_depth} levels: deeper trees could not be read back"
+            )
         for rule, rp in self.params.rules.items():
             if rule in g.terminals:
                 raise ConfigError(f"rule {rule!r} is a terminal; it has no options to choose")
@@ -196,6 +207,13 @@ class Sampler:
                     raise ConfigError(f"rule {rule!r}: parent {parent!r} is not a grammar symbol")
             if len(rp.exclude) >= n and rp.only is None:
                 raise ConfigError(f"rule {rule!r}: exclude removes every option")
+            usable = self._options.get(rule, ())
+            if rp.only is not None and rp.only not in usable:
+                raise ConfigError(
+                    f"rule {rule!r}: only option {rp.only} needs a leaf kind "
+                    f"{self.analysis.owner} has no primitive for "
+                    f"({', '.join(self.analysis.missing_kinds)})"
+                )
             if rp.list_max is not None or rp.list_always is not None:
                 shape = g.lists.get(rule)
                 if shape is None:
@@ -278,6 +296,15 @@ class Sampler:
                     options = list(shape.single)
             elif shape is not None and rp.list_max is not None and count + 1 >= rp.list_max:
                 options = [o for o in options if o not in shape.recursive] or list(shape.single)
+        usable = self._options.get(rule, ())
+        if len(usable) < len(alts):
+            options = [o for o in options if o in usable]
+            if not options:
+                raise ConfigError(
+                    f"rule {rule!r}: the sampling parameters leave only options that need a "
+                    f"leaf kind {self.analysis.owner} has no primitive for "
+                    f"({', '.join(self.analysis.missing_kinds)})"
+                )
         codon = int(gen.integers(0, self.params.codon_max + 1))
         codons.append(codon)
         return options[codon % len(options)]

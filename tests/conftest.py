@@ -1,12 +1,15 @@
-"""Shared fixtures: an agent defined here only, and grammar acceptance checkers."""
+"""Shared fixtures: agents and a recursive grammar defined here only; grammar acceptors."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import pytest
 
+from minions import nodes
+from minions.grammar import Grammar
 from minions.primitives import actuator_action, condition, state_action
+from minions.tree import Node
 
 
 class Rover:
@@ -101,3 +104,52 @@ def lark_accepts() -> Callable[[str, str], bool]:
 def gbnf_accepts() -> Callable[[str, str], bool]:
     """``accepts(gbnf_text, string)`` by xgrammar's GBNF engine."""
     return _xgrammar_accepts()
+
+
+class Scout:
+    """A second test agent with no StateAction at all (a leaf kind the grammars use)."""
+
+    @condition(technical="an obstacle is ahead")
+    def obstacle_ahead(self) -> bool:
+        return False
+
+    @condition(technical="the target is in view")
+    def target_seen(self) -> bool:
+        return True
+
+    @actuator_action(technical="turn left")
+    def turn_left(self) -> bool:
+        return True
+
+    @actuator_action(technical="take a photo")
+    def photograph(self) -> bool:
+        return True
+
+
+def _invert(children: Sequence[Node], tick: Callable[[Node], bool]) -> bool:
+    return not tick(children[0])
+
+
+RECURSIVE_RULES = {
+    "B": [["b", ["NODE"]]],
+    "NODE": [["sel", ["NODEn"]], ["seq", ["NODEn"]], ["inv", ["NODE"]], ["LEAF"]],
+    "NODEn": [["NODE", "NODEn"], ["NODE"]],
+    "LEAF": [["p"], ["aa"], ["sa"]],
+    "b": ["BehaviorTree", ["children_nodes"]],
+    "sel": ["Selector", ["children_nodes"]],
+    "seq": ["Sequence", ["children_nodes"]],
+    "inv": ["Inverter", ["children_nodes"]],
+    "p": ["Condition"],
+    "aa": ["ActuatorAction"],
+    "sa": ["StateAction"],
+}
+"""A recursive grammar: any node nests in a Selector, a Sequence or an Inverter, to any depth."""
+
+
+def recursive_grammar() -> Grammar:
+    """:data:`RECURSIVE_RULES` over a private registry with an ``Inverter`` (one child)."""
+    registry = nodes.registry.copy()
+    registry.register(
+        nodes.NodeKind("Inverter", "composite", _invert, min_children=1, max_children=1)
+    )
+    return Grammar.from_dict(RECURSIVE_RULES, name="recursive", registry=registry)

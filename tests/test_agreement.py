@@ -3,6 +3,8 @@
 For the paper's grammar and several parameter presets, 2,000 sampled trees each validate,
 round-trip through XML and are accepted by the compiled GBNF (xgrammar's engine) and Lark
 (llguidance) grammars, pretty and compact; mutated trees are judged the same way by all three.
+The same holds for a recursive grammar (any node inside a Selector, a Sequence or an Inverter,
+to any depth) and for a second agent that lacks a leaf kind the grammars use (no StateAction).
 """
 
 from __future__ import annotations
@@ -14,12 +16,12 @@ import numpy as np
 import pytest
 
 from minions.compile import compile_grammar
-from minions.grammar import default_grammar
+from minions.grammar import Grammar, default_grammar
 from minions.primitives import primitives_of
 from minions.sampling import Sampler, SamplingParams
 from minions.tree import Node, parse_xml, to_xml
 from minions.validate import Validator
-from tests.conftest import Rover
+from tests.conftest import Rover, Scout, recursive_grammar
 
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
@@ -97,8 +99,8 @@ def _replace(tree: Node, path: tuple[int, ...], new: Node) -> Node:
     return tree.with_children(tuple(kids))
 
 
-def _wrong_type(tree: Node, rng: np.random.Generator) -> Node:
-    prims = primitives_of(Rover)
+def _wrong_type(tree: Node, rng: np.random.Generator, agent: type = Rover) -> Node:
+    prims = primitives_of(agent)
     paths = _leaves(tree)
     path = paths[int(rng.integers(len(paths)))]
     leaf = _get(tree, path)
@@ -156,14 +158,15 @@ def test_mutated_trees_are_rejected_by_all(
 KINDS = ["Selector", "Sequence", "Condition", "ActuatorAction", "StateAction"]
 
 
-def _random_mutation(tree: Node, rng: np.random.Generator) -> Node:
+def _random_mutation(tree: Node, rng: np.random.Generator, kinds: list[str] | None = None) -> Node:
+    kinds = kinds or KINDS
     nodes = _leaves(tree) + _composites(tree)[1:]
     path = nodes[int(rng.integers(len(nodes)))]
     node = _get(tree, path)
     op = int(rng.integers(4))
     if op == 0:  # change the kind, keep the content
         return _replace(
-            tree, path, Node(KINDS[int(rng.integers(len(KINDS)))], node.children, node.text)
+            tree, path, Node(kinds[int(rng.integers(len(kinds)))], node.children, node.text)
         )
     parent_path = path[:-1]
     parent = _get(tree, parent_path)
@@ -206,3 +209,127 @@ def test_compiled_grammar_closes_after_the_root(
         assert not lark_accepts(lark, text + suffix)
     assert not gbnf_accepts(gbnf, text[:-1])
     assert not lark_accepts(lark, text[:-1])
+
+
+# -- a recursive grammar and a second agent ---------------------------------------------------
+
+GRAMMARS: dict[str, Callable[[], Grammar]] = {
+    "paper": default_grammar,
+    "recursive": recursive_grammar,
+}
+CASES = [("paper", Scout), ("recursive", Rover), ("recursive", Scout)]
+CASE_IDS = [f"{g}-{a.__name__}" for g, a in CASES]
+M = 400
+
+
+@pytest.fixture(scope="module")
+def cases() -> dict[tuple[str, type], tuple[Grammar, str, str]]:
+    out = {}
+    for name, agent in CASES:
+        grammar = GRAMMARS[name]()
+        out[name, agent] = (
+            grammar,
+            compile_grammar(grammar, agent, format="gbnf").text,
+            compile_grammar(grammar, agent, format="lark").text,
+        )
+    return out
+
+
+@pytest.mark.parametrize(("grammar_name", "agent"), CASES, ids=CASE_IDS)
+def test_other_grammars_and_agents_agree_on_sampled_trees(
+    grammar_name: str,
+    agent: type,
+    cases: dict[tuple[str, type], tuple[Grammar, str, str]],
+    gbnf_accepts: Accepts,
+    lark_accepts: Accepts,
+) -> None:
+    grammar, gbnf, lark = cases[grammar_name, agent]
+    validator = Validator(grammar, agent)
+    depths = []
+    for sample in Sampler(grammar, primitives=agent).sample_many(M, seed=13):
+        tree = sample.tree
+        depths.append(tree.depth)
+        assert validator.validate(tree).valid, to_xml(tree)
+        for pretty in (True, False):
+            text = to_xml(tree, pretty=pretty)
+            assert parse_xml(text) == tree
+            assert gbnf_accepts(gbnf, text), text
+            assert lark_accepts(lark, text), text
+    if grammar_name == "recursive":
+        assert max(depths) >= 10  # deeper than any bound a finite depth would give
+
+
+def _two_child_inverter(tree: Node, rng: np.random.Generator, agent: type) -> Node:
+    # the recursive grammar's Inverter holds exactly one node
+    leaf = Node.leaf("Condition", primitives_of(agent).names("Condition")[0])
+    return tree.with_children((Node.composite("Inverter", tree.children[0], leaf),))
+
+
+def _missing_kind(tree: Node, rng: np.random.Generator, agent: type) -> Node:
+    # a StateAction for an agent that has none, with a name another agent has
+    extra = Node.leaf("StateAction", "wander")
+    return tree.with_children((Node.composite("Sequence", extra, tree.children[0]),))
+
+
+OTHER_MUTATIONS: dict[str, Callable[[Node, np.random.Generator, type], Node]] = {
+    "wrong-type": _wrong_type,
+    "extra-child": lambda tree, rng, agent: _extra_root_child(tree, rng),
+    "hallucinated": lambda tree, rng, agent: _hallucinated(tree, rng),
+    "two-child-inverter": _two_child_inverter,
+    "missing-kind": _missing_kind,
+}
+
+
+MUTATION_CASES = [
+    (g, a, m)
+    for g, a in CASES
+    for m in sorted(OTHER_MUTATIONS)
+    if m != "missing-kind" or a is Scout  # only Scout lacks a leaf kind
+]
+
+
+@pytest.mark.parametrize(
+    ("grammar_name", "agent", "mutation"),
+    MUTATION_CASES,
+    ids=[f"{g}-{a.__name__}-{m}" for g, a, m in MUTATION_CASES],
+)
+def test_other_grammars_and_agents_reject_mutations(
+    grammar_name: str,
+    agent: type,
+    mutation: str,
+    cases: dict[tuple[str, type], tuple[Grammar, str, str]],
+    gbnf_accepts: Accepts,
+    lark_accepts: Accepts,
+) -> None:
+    grammar, gbnf, lark = cases[grammar_name, agent]
+    validator = Validator(grammar, agent)
+    rng = np.random.default_rng(17)
+    for sample in Sampler(grammar, primitives=agent).sample_many(40, seed=19):
+        bad = OTHER_MUTATIONS[mutation](sample.tree, rng, agent)
+        assert not validator.validate(bad).valid, to_xml(bad)
+        for pretty in (True, False):
+            text = to_xml(bad, pretty=pretty)
+            assert not gbnf_accepts(gbnf, text), text
+            assert not lark_accepts(lark, text), text
+
+
+@pytest.mark.parametrize(("grammar_name", "agent"), CASES, ids=CASE_IDS)
+def test_other_grammars_and_agents_judge_random_mutations_alike(
+    grammar_name: str,
+    agent: type,
+    cases: dict[tuple[str, type], tuple[Grammar, str, str]],
+    gbnf_accepts: Accepts,
+    lark_accepts: Accepts,
+) -> None:
+    grammar, gbnf, lark = cases[grammar_name, agent]
+    validator = Validator(grammar, agent)
+    rng = np.random.default_rng(23)
+    verdicts = {True: 0, False: 0}
+    for sample in Sampler(grammar, primitives=agent).sample_many(300, seed=29):
+        tree = _random_mutation(sample.tree, rng, [*KINDS, "Inverter"])
+        text = to_xml(tree, pretty=bool(rng.integers(2)))
+        valid = validator.validate(text).valid
+        verdicts[valid] += 1
+        assert gbnf_accepts(gbnf, text) == valid, text
+        assert lark_accepts(lark, text) == valid, text
+    assert verdicts[True] > 10 and verdicts[False] > 10  # both sides were exercised

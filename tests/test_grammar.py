@@ -11,6 +11,7 @@ import pytest
 
 import grammars
 from grammars.paper_listing import grammar_rules
+from minions.analysis import analyze
 from minions.errors import GrammarError
 from minions.grammar import Grammar, default_grammar, load_grammar
 
@@ -24,7 +25,7 @@ def test_default_is_the_papers_listing() -> None:
     grammar = default_grammar()
     assert grammar.start == "B"
     assert set(grammar.lists) == {"SEQn", "Pn"}
-    assert grammar.max_depth() == 4
+    assert analyze(grammar).max_depth() == 4
     assert load_grammar("grammars.paper_listing:grammar_rules").source == grammar.source
 
 

@@ -4,7 +4,7 @@ from typing import Any
 
 import pytest
 
-from minions.errors import ConfigError
+from minions.errors import ConfigError, GrammarError
 from minions.grammar import Grammar
 from minions.sampling import PLACEHOLDER, Sampler, SamplingParams
 from minions.tree import Node
@@ -165,5 +165,5 @@ def test_populating_needs_primitives_of_each_kind() -> None:
             """
             return True
 
-    with pytest.raises(ConfigError, match="has no StateAction primitive"):
-        Sampler(grammar, primitives=NoStates).sample(0)
+    with pytest.raises(GrammarError, match=r"primitives of NoStates .*: StateAction"):
+        Sampler(grammar, primitives=NoStates)

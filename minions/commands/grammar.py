@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from ..analysis import analyze
 from ..compile import FORMATS, compile_grammar
 from ..sampling import Sampler, SamplingParams
 from ._common import add_agent_arg, add_grammar_arg, resolve_agent, resolve_grammar
@@ -75,7 +76,7 @@ def _check(args: argparse.Namespace) -> int:
         "nonterminals": list(grammar.rules),
         "terminals": {k: t.kind for k, t in grammar.terminals.items()},
         "lists": sorted(grammar.lists),
-        "max_depth": grammar.max_depth(),
+        "max_depth": analyze(grammar).max_depth(),  # None: recursive
     }
     print(json.dumps(info, indent=2))
     return 0
