@@ -462,8 +462,11 @@ def score_trees(
     :class:`Task`). A text that is not exactly one valid tree for ``agent`` (default: the
     environment's) and ``grammar`` (default: the paper's) scores 0 and is not simulated. The
     simulations run through :func:`sim.evaluate` (``workers`` processes, default: the CPU
-    count; a small batch runs in this process); a simulation that fails scores 0 with its error.
-    ``params`` are extra environment params (``agents``, ``parts``, ...).
+    count; a small batch runs in this process); a simulation that fails scores 0 with its error
+    and the rest go on, even when a worker process dies (a segfault): only its own simulations
+    fail. In this process (``workers=1``, a small batch) Python exceptions are contained, a
+    segfault is not. Each distinct (tree, seed) runs once per call. ``params`` are extra
+    environment params (``agents``, ``parts``, ...).
     """
     from .batch import Recipe
 
