@@ -198,6 +198,7 @@ class Grammar:
         self._check_left_recursion(nullable)
         self._check_productive()
         self._check_root()
+        self._check_child_counts()
         self._find_lists()
 
     def _refs(self, seq: tuple[Item, ...]) -> Iterator[str]:
@@ -316,15 +317,34 @@ class Grammar:
                 f"{'many' if hi > 1 else hi}"
             )
 
-    def length_bounds(self, item: Item) -> tuple[int, int]:
-        """Minimum and maximum (capped at 2) number of sibling nodes ``item`` derives."""
+    def _check_child_counts(self) -> None:
+        """Each composite's children pattern stays within its kind's ``min/max_children``."""
+        for rule, item in self.items():
+            if not isinstance(item, Elem) or item.children is None:
+                continue
+            kind = self.registry[item.kind]
+            most = kind.max_children
+            lo, hi = self.length_bounds(item.children, cap=(most or kind.min_children) + 1)
+            if lo < kind.min_children:
+                need, got = f"at least {kind.min_children}", f"only {lo}"
+            elif most is not None and hi > most:
+                need, got = f"at most {most}", f"more than {most}"
+            else:
+                continue
+            raise GrammarError(
+                f"{self.name}: rule {rule!r}: <{kind.name}> (terminal {item.terminal!r}) takes "
+                f"{need} child node(s), but its children pattern can give it {got}"
+            )
+
+    def length_bounds(self, item: Item | tuple[Item, ...], cap: int = 2) -> tuple[int, int]:
+        """Minimum and maximum (capped at ``cap``) number of sibling nodes ``item`` derives."""
         bounds: dict[str, tuple[int, int]] = {k: (10**9, 0) for k in self.rules}
 
         def seq(items: tuple[Item, ...]) -> tuple[int, int]:
             lo = hi = 0
             for it in items:
                 a, b = (1, 1) if isinstance(it, Elem) else bounds[it.symbol]
-                lo, hi = lo + a, min(2, hi + b)
+                lo, hi = lo + a, min(cap, hi + b)
             return lo, hi
 
         changed = True
@@ -337,7 +357,7 @@ class Grammar:
                 if new != bounds[key]:
                     bounds[key] = new
                     changed = True
-        return seq((item,))
+        return seq(item if isinstance(item, tuple) else (item,))
 
     def _find_lists(self) -> None:
         for key, alts in self.rules.items():

@@ -9,7 +9,13 @@ accept. Validation collects every issue; raising is the caller's choice
 
 Issue codes: ``xml`` (not parseable or unsafe), ``unknown-tag``, ``unexpected-node``,
 ``missing-node``, ``leaf-has-children``, ``empty-leaf``, ``unknown-primitive``,
-``wrong-node-type``, ``unexpected-attribute``, ``unexpected-text``.
+``wrong-node-type``, ``unexpected-attribute``, ``unexpected-text``, ``too-few-children`` and
+``too-many-children`` (a composite outside its kind's ``min_children`` / ``max_children``;
+a grammar that could derive such a node is refused when it is loaded, so these come with a
+structural issue and say the reason in the kind's own terms).
+
+A :class:`Validator` holds no state between calls (each call's memo is its own), so one
+instance can serve many threads at once, as the server does.
 """
 
 from __future__ import annotations
@@ -20,8 +26,12 @@ from typing import Any
 
 from .errors import TreeParseError, TreeValidationError
 from .grammar import Elem, Grammar, Item, default_grammar, load_grammar
+from .nodes import NodeKind
 from .primitives import PrimitiveSet, primitives_of
 from .tree import Node, ParseLimits, child_paths, parse_xml
+
+_Memo = dict[tuple[int, int], bool]
+"""Whether a node matched a grammar item, keyed by their ids; one per validation call."""
 
 CODES = (
     "xml",
@@ -34,6 +44,8 @@ CODES = (
     "wrong-node-type",
     "unexpected-attribute",
     "unexpected-text",
+    "too-few-children",
+    "too-many-children",
 )
 
 
@@ -105,7 +117,6 @@ class Validator:
         self.primitives = None if primitives is None else primitives_of(primitives)
         self.limits = limits or ParseLimits()
         self._root_patterns: tuple[tuple[Item, ...], ...] = ((self.grammar.start_item,),)
-        self._memo: dict[tuple[int, int], bool] = {}
 
     def __call__(self, tree: Node | str | bytes) -> ValidationReport:
         return self.validate(tree)
@@ -117,11 +128,11 @@ class Validator:
             except TreeParseError as exc:
                 return ValidationReport((Issue("xml", exc.reason, "", exc.line),))
         issues: list[Issue] = []
-        self._memo = {}
+        memo: _Memo = {}  # this call's only: the instance stays shareable between threads
         root_path = f"/{tree.kind}"
         self._local(tree, root_path, issues)
         holder = Node("", (tree,))
-        self._children(holder, "", self._root_patterns, issues, [root_path])
+        self._children(holder, "", self._root_patterns, issues, memo, [root_path])
         issues.sort(key=lambda i: (i.line or 0, _order(i.path)))
         return ValidationReport(tuple(issues), tree)
 
@@ -153,7 +164,9 @@ class Validator:
                     )
                 )
             self._leaf_text(node, path, issues)
-        elif node.text and kind is not None:
+        elif kind is not None:
+            self._child_count(node, kind, path, issues)
+        if kind is not None and not kind.is_leaf and node.text:
             issues.append(
                 Issue(
                     "unexpected-text",
@@ -167,6 +180,34 @@ class Validator:
         if kind is None or not kind.is_leaf:
             for child_path, child in zip(child_paths(node, path), node.children, strict=True):
                 self._local(child, child_path, issues)
+
+    @staticmethod
+    def _child_count(node: Node, kind: NodeKind, path: str, issues: list[Issue]) -> None:
+        count = len(node.children)
+        if count < kind.min_children:
+            issues.append(
+                Issue(
+                    "too-few-children",
+                    f"<{node.kind}> holds {count} child node(s); it needs at least "
+                    f"{kind.min_children}",
+                    path,
+                    node.line,
+                    str(count),
+                    (),
+                )
+            )
+        elif kind.max_children is not None and count > kind.max_children:
+            issues.append(
+                Issue(
+                    "too-many-children",
+                    f"<{node.kind}> holds {count} child nodes; it takes at most "
+                    f"{kind.max_children}",
+                    path,
+                    node.line,
+                    str(count),
+                    (),
+                )
+            )
 
     def _leaf_text(self, node: Node, path: str, issues: list[Issue]) -> None:
         name = (node.text or "").strip()
@@ -212,20 +253,20 @@ class Validator:
 
     # -- structure: children sequences against the grammar ---------------------------------
 
-    def _matches(self, node: Node, elem: Elem) -> bool:
+    def _matches(self, node: Node, elem: Elem, memo: _Memo) -> bool:
         if node.kind != elem.kind:
             return False
         if elem.children is None:
             return True
         key = (id(node), id(elem))
-        hit = self._memo.get(key)
+        hit = memo.get(key)
         if hit is None:
-            hit = self._seq_matches(node.children, (elem.children,))
-            self._memo[key] = hit
+            hit = self._seq_matches(node.children, (elem.children,), memo)
+            memo[key] = hit
         return hit
 
     def _seq_matches(
-        self, children: tuple[Node, ...], patterns: Iterable[tuple[Item, ...]]
+        self, children: tuple[Node, ...], patterns: Iterable[tuple[Item, ...]], memo: _Memo
     ) -> bool:
         grammar = self.grammar
         configs: set[tuple[Item, ...]] = set()
@@ -237,7 +278,7 @@ class Validator:
                 if cfg:
                     head = cfg[0]
                     assert isinstance(head, Elem)
-                    if self._matches(child, head):
+                    if self._matches(child, head, memo):
                         nxt.update(grammar.closure(cfg[1:]))
             if not nxt:
                 return False
@@ -250,6 +291,7 @@ class Validator:
         path: str,
         patterns: Iterable[tuple[Item, ...]],
         issues: list[Issue],
+        memo: _Memo,
         paths: list[str] | None = None,
     ) -> None:
         grammar = self.grammar
@@ -274,7 +316,7 @@ class Validator:
                     )
                 )
                 continue
-            good = [cfg for cfg in heads if self._matches(child, _head(cfg))]
+            good = [cfg for cfg in heads if self._matches(child, _head(cfg), memo)]
             if good or heads:
                 last_ok = child.kind
             if good:
@@ -283,7 +325,7 @@ class Validator:
             if heads:
                 inner = [c for c in (_head(cfg).children for cfg in heads) if c is not None]
                 if inner and not grammar.registry[child.kind].is_leaf:
-                    self._children(child, child_path, inner, issues)
+                    self._children(child, child_path, inner, issues, memo)
                 configs = {c for cfg in heads for c in grammar.closure(cfg[1:])}
                 continue
             ordinal = _ordinal(position + 1)

@@ -16,6 +16,7 @@ from minions.errors import GrammarError
 from minions.grammar import Grammar, default_grammar, load_grammar
 
 ROOT = {"b": ["BehaviorTree", ["children_nodes"]], "p": ["Condition"]}
+SEQ = {"seq": ["Sequence", ["children_nodes"]]}
 
 
 def test_default_is_the_papers_listing() -> None:
@@ -80,6 +81,16 @@ def test_grammars_found_from_any_directory(tmp_path: Path) -> None:
         ({"B": [["p", "p"]], **ROOT, "b": ["Selector", ["children_nodes"]]}, "unreachable"),
         ({"B": [["b", [7]]], **ROOT}, "symbols are strings"),
         ({"1B": [["b"]], **ROOT}, "must start with a letter"),
+        (
+            {"B": [["b", ["p", "p"]]], **ROOT},
+            r"rule 'B': <BehaviorTree> \(terminal 'b'\) takes at most 1 child node\(s\), but "
+            "its children pattern can give it more than 1",
+        ),
+        (
+            {"B": [["b", ["seq", ["Pn"]]]], "Pn": [["p", "Pn"], []], **ROOT, **SEQ},
+            r"<Sequence> \(terminal 'seq'\) takes at least 1 child node\(s\), but its "
+            "children pattern can give it only 0",
+        ),
     ],
 )
 def test_broken_grammars_name_the_rule(rules: dict[str, Any], match: str) -> None:
@@ -89,7 +100,8 @@ def test_broken_grammars_name_the_rule(rules: dict[str, Any], match: str) -> Non
 
 def test_load_from_json_file_and_errors(tmp_path: Path) -> None:
     good = tmp_path / "g.json"
-    good.write_text(json.dumps({"B": [["b", ["Pn"]]], "Pn": [["p", "Pn"], ["p"]], **ROOT}))
+    rules = {"B": [["b", ["seq", ["Pn"]]]], "Pn": [["p", "Pn"], ["p"]], **ROOT, **SEQ}
+    good.write_text(json.dumps(rules))
     grammar = load_grammar(str(good))
     assert grammar.name == "g" and "Pn" in grammar.lists
     bad = tmp_path / "bad.json"

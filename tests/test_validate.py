@@ -1,13 +1,18 @@
 from __future__ import annotations
 
 import json
+import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from minions.errors import TreeValidationError
+from minions.sampling import Sampler
+from minions.tree import to_xml
 from minions.validate import CODES, Validator, validate
-from tests.conftest import Rover
+from tests.conftest import Rover, recursive_grammar
 
 CORPUS = Path(__file__).parent / "corpus"
 EXPECTED = json.loads((CORPUS / "expected.json").read_text())
@@ -109,3 +114,57 @@ def test_raise_for_issues() -> None:
     Validator(primitives=Rover).validate(
         (CORPUS / "valid" / "one_action.xml").read_text()
     ).raise_for_issues()
+
+
+def test_child_counts_of_the_kinds_are_enforced() -> None:
+    report = validate("<BehaviorTree></BehaviorTree>", primitives=Rover)
+    few = report.issues[0]
+    assert (few.code, few.path, few.found) == ("too-few-children", "/BehaviorTree", "0")
+    assert few.message == "<BehaviorTree> holds 0 child node(s); it needs at least 1"
+    inverter = (
+        "<BehaviorTree><Inverter><Condition>sees_rock</Condition>"
+        "<Condition>at_dock</Condition></Inverter></BehaviorTree>"
+    )
+    report = Validator(recursive_grammar(), Rover).validate(inverter)
+    many = [i for i in report.issues if i.code == "too-many-children"]
+    assert [(i.path, i.found) for i in many] == [("/BehaviorTree/Inverter", "2")]
+    assert many[0].message == "<Inverter> holds 2 child nodes; it takes at most 1"
+    one = "<BehaviorTree><Inverter><Condition>at_dock</Condition></Inverter></BehaviorTree>"
+    assert Validator(recursive_grammar(), Rover).validate(one).valid
+
+
+def _corrupt(text: str, rng: np.random.Generator) -> str:
+    """A tree text with one tag renamed, so that about half the inputs are invalid."""
+    tags = ["Condition", "Selector", "Sequence", "Inverter", "StateAction"]
+    old, new = (tags[int(i)] for i in rng.choice(len(tags), 2, replace=False))
+    return text.replace(f"<{old}>", f"<{new}>", 1).replace(f"</{old}>", f"</{new}>", 1)
+
+
+def test_one_validator_serves_many_threads_with_the_serial_results() -> None:
+    grammar = recursive_grammar()
+    validator = Validator(grammar, Rover)
+    rng = np.random.default_rng(5)
+    texts = [
+        _corrupt(to_xml(s.tree), rng) if i % 2 else to_xml(s.tree)
+        for i, s in enumerate(Sampler(grammar, primitives=Rover).sample_many(400, seed=8))
+    ]
+    serial = [validator.validate(text).to_dict() for text in texts]
+    assert 50 < sum(r["valid"] for r in serial) < 350  # both verdicts are exercised
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as the interpreter allows
+    try:
+        with ThreadPoolExecutor(max_workers=16) as pool:
+            for _ in range(3):
+                threaded = list(pool.map(lambda t: validator.validate(t).to_dict(), texts))
+                assert threaded == serial
+    finally:
+        sys.setswitchinterval(interval)
+
+
+def test_validating_leaves_the_instance_untouched() -> None:
+    validator = Validator(recursive_grammar(), Rover)
+    before = {name: (id(value), repr(value)) for name, value in vars(validator).items()}
+    for text in ("<BehaviorTree><Condition>at_dock</Condition></BehaviorTree>", "<x/>", "<"):
+        validator.validate(text)
+    after = {name: (id(value), repr(value)) for name, value in vars(validator).items()}
+    assert after == before  # nothing of a call stays on the shared instance
