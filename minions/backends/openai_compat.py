@@ -5,9 +5,12 @@ Chat messages go to ``/chat/completions``, a raw prompt to ``/completions``. The
 * ``grammar_mode="gbnf"`` sends the compiled GBNF in the request's ``grammar`` field (the
   llama.cpp servers, llama-cpp-python's and llama-server, take it) and trusts the server;
 * ``grammar_mode="auto"`` (default) sends it too, then checks the answer against the grammar
-  (llguidance, byte by byte): only an answer that matches counts as ``constrained``. A server
-  that refuses the field (HTTP 400/422 naming it) or ignores it is remembered as not taking
-  grammars, and later requests go without one;
+  (llguidance, byte by byte): an answer that stopped counts as ``constrained`` only when it is
+  a complete sentence of the grammar (the matcher is in an accepting state), not when it is a
+  valid prefix that ended early; one cut by ``max_tokens`` counts when it is a valid prefix
+  from a server known to enforce grammars. A server that refuses the field (HTTP 400/422
+  naming it) or ignores it is remembered as not taking grammars, and later requests go
+  without one;
 * ``grammar_mode="none"`` never sends one.
 
 An unconstrained answer comes back with ``constrained=False``; :class:`~minions.generate.
@@ -36,6 +39,7 @@ from .base import (
 )
 
 GrammarMode = Literal["auto", "gbnf", "none"]
+Verdict = Literal["complete", "prefix", "invalid"]
 DEFAULT_BASE_URL = "http://127.0.0.1:8080/v1"
 
 
@@ -158,10 +162,13 @@ class OpenAICompatBackend:
         if send and grammar is not None:
             if self.grammar_mode == "gbnf":
                 constrained = True
-            elif finish == "stop" or self.takes_grammar:
-                constrained = self._matches(grammar, text)
-                if finish == "stop":
+            elif finish == "stop":
+                verdict = self.verdict(grammar, text)
+                constrained = verdict == "complete"
+                if verdict != "prefix":  # an early stop proves neither way
                     self.takes_grammar = constrained
+            elif self.takes_grammar:
+                constrained = self.verdict(grammar, text) != "invalid"
         return Completion(
             text=text,
             tokens_generated=int(usage.get("completion_tokens") or 0),
@@ -172,8 +179,9 @@ class OpenAICompatBackend:
             prompt_tokens=int(usage.get("prompt_tokens") or 0),
         )
 
-    def _matches(self, grammar: Constraint, text: str) -> bool:
-        """Whether ``text`` is a complete sentence of ``grammar`` (or a prefix cut by length)."""
+    def verdict(self, grammar: Constraint, text: str) -> Verdict:
+        """``complete`` when ``text`` is a sentence of ``grammar`` (an accepting state),
+        ``prefix`` when it is only the start of one, ``invalid`` otherwise."""
         llg = import_llguidance()
         from ._guidance import guidance_grammar
 
@@ -183,7 +191,9 @@ class OpenAICompatBackend:
         tok = llg.LLTokenizer("byte")
         matcher = llg.LLMatcher(tok, self._checkers[key], log_level=0)
         ok = matcher.consume_tokens(tok.tokenize_bytes(text.encode("utf-8")))
-        return bool(ok and not matcher.is_error())
+        if not ok or matcher.is_error():
+            return "invalid"
+        return "complete" if matcher.is_accepting() else "prefix"
 
     def generate_batch(
         self,
