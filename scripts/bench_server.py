@@ -6,12 +6,14 @@
 Each server runs on a loopback port chosen here, a fresh process per level, one at a time (never
 two together, so they do not share the CPU), and is always stopped. Every request is an OpenAI
 chat completion for a task from a fixed list: ``minions serve`` gets the task as the user message
-and builds the prompt itself (its defaults: greedy, repetition penalty 1.3 on sampled choices);
-llama.cpp's server gets the very prompt minions builds (system message with the primitives, then
-the task), the agent's GBNF grammar in its ``grammar`` field, temperature 0 and the same
-``max_tokens``, its other sampling settings left at the server's defaults. Each returned tree is
-checked with the validator; "valid/s" counts only valid trees. The first request to each fresh
-server (the prompt's evaluation) is not timed.
+and builds the prompt itself; llama.cpp's server gets the very prompt minions builds (system
+message with the primitives, then the task) and the agent's GBNF grammar in its ``grammar``
+field. Both get the same policy in every request: temperature 0 (greedy), ``repeat_penalty``
+(``--repetition-penalty``, 1.3) over the last ``--repeat-last-n`` tokens (64, llama.cpp's rule:
+its server is started with ``--last_n_tokens_size`` to match, minions gets ``repeat_last_n``),
+and the same ``max_tokens``. Each returned tree is checked with the validator; "valid/s" counts
+only valid trees, and the table says how many answers of each side were valid and how many hit
+the token limit. The first request to each fresh server (the prompt's evaluation) is not timed.
 
 Clients are closed loops (each sends its next request when the previous one returns) over a
 shared number of requests per level (``--requests``, default ``max(4, clients)``). No request
@@ -61,6 +63,7 @@ class Level:
     clients: int
     requests: int
     valid: int
+    hit_limit: int
     errors: int
     unfinished: int
     seconds: float
@@ -125,7 +128,7 @@ def run_level(
     total: int,
     max_seconds: float,
     hard_seconds: float,
-    request: Callable[[httpx.Client, str, float], str | None],
+    request: Callable[[httpx.Client, str, float], tuple[str, str] | None],
     is_valid: Callable[[str], bool],
 ) -> Level:
     """``clients`` closed-loop clients share ``total`` requests. No request starts after
@@ -134,11 +137,11 @@ def run_level(
     lock = threading.Lock()
     issued = 0
     latencies: list[float] = []
-    valid = errors = unfinished = 0
+    valid = errors = unfinished = hit_limit = 0
     started = time.perf_counter()
 
     def client(index: int) -> None:
-        nonlocal issued, valid, errors, unfinished
+        nonlocal issued, valid, errors, unfinished, hit_limit
         with httpx.Client() as http:
             while True:
                 with lock:
@@ -149,7 +152,7 @@ def run_level(
                 t0 = time.perf_counter()
                 left = max(1.0, hard_seconds - (t0 - started))
                 try:
-                    tree = request(http, task, left)
+                    answer = request(http, task, left)
                 except httpx.TimeoutException:
                     with lock:
                         unfinished += 1
@@ -157,13 +160,14 @@ def run_level(
                     return
                 except httpx.HTTPError as exc:
                     print(f"  {name}: request failed: {exc!r}", file=sys.stderr)
-                    tree = None
+                    answer = None
                 elapsed = time.perf_counter() - t0
-                ok = tree is not None and is_valid(tree)
+                ok = answer is not None and is_valid(answer[0])
                 with lock:
                     latencies.append(elapsed)
                     valid += ok
-                    errors += tree is None
+                    errors += answer is None
+                    hit_limit += answer is not None and answer[1] == "length"
 
     threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
     for t in threads:
@@ -177,6 +181,7 @@ def run_level(
         clients,
         done,
         valid,
+        hit_limit,
         errors,
         unfinished,
         round(wall, 2),
@@ -211,6 +216,15 @@ def main(argv: list[str] | None = None) -> int:
         help="comma list of minions, minions-batch (minions serve --batch-llama), llama.cpp",
     )
     parser.add_argument("--max-tokens", type=int, default=384)
+    parser.add_argument(
+        "--repetition-penalty", type=float, default=1.3, help="for both servers (default 1.3)"
+    )
+    parser.add_argument(
+        "--repeat-last-n",
+        type=int,
+        default=64,
+        help="the penalty's window in tokens, for both servers (default 64, llama.cpp's)",
+    )
     parser.add_argument("--max-batch", type=int, default=16, help="minions-batch: --max-batch")
     parser.add_argument("--model", default="default")
     parser.add_argument(
@@ -240,30 +254,34 @@ def main(argv: list[str] | None = None) -> int:
     def is_valid(tree: str) -> bool:
         return validator.validate(tree).valid
 
-    def content(r: httpx.Response) -> str | None:
+    def content(r: httpx.Response) -> tuple[str, str] | None:
+        """The answer's text and its finish reason."""
         if r.status_code != 200:
             print(f"  HTTP {r.status_code}: {r.text[:200]}", file=sys.stderr)
             return None
-        return str(r.json()["choices"][0]["message"]["content"])
+        choice = r.json()["choices"][0]
+        return str(choice["message"]["content"]), str(choice.get("finish_reason"))
 
-    def ask_minions(url: str) -> Callable[[httpx.Client, str, float], str | None]:
-        def ask(http: httpx.Client, task: str, timeout: float) -> str | None:
-            body = {
-                "messages": [{"role": "user", "content": task}],
-                "temperature": 0,
-                "max_tokens": args.max_tokens,
-            }
+    policy = {
+        "temperature": 0,
+        "repeat_penalty": args.repetition_penalty,
+        "repeat_last_n": args.repeat_last_n,
+        "max_tokens": args.max_tokens,
+    }
+
+    def ask_minions(url: str) -> Callable[[httpx.Client, str, float], tuple[str, str] | None]:
+        def ask(http: httpx.Client, task: str, timeout: float) -> tuple[str, str] | None:
+            body = {"messages": [{"role": "user", "content": task}], **policy}
             return content(http.post(f"{url}/v1/chat/completions", json=body, timeout=timeout))
 
         return ask
 
-    def ask_llama(url: str) -> Callable[[httpx.Client, str, float], str | None]:
-        def ask(http: httpx.Client, task: str, timeout: float) -> str | None:
+    def ask_llama(url: str) -> Callable[[httpx.Client, str, float], tuple[str, str] | None]:
+        def ask(http: httpx.Client, task: str, timeout: float) -> tuple[str, str] | None:
             body = {
                 "messages": builder.build(task, format="chat"),
                 "grammar": gbnf,
-                "temperature": 0,
-                "max_tokens": args.max_tokens,
+                **policy,
                 "seed": 0,
             }
             return content(http.post(f"{url}/v1/chat/completions", json=body, timeout=timeout))
@@ -308,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
             "4096",
             "--verbose",
             "False",
+            "--last_n_tokens_size",
+            str(args.repeat_last_n),
         ]
         if args.threads is not None:
             cmd += ["--n_threads", str(args.threads), "--n_threads_batch", str(args.threads)]
@@ -333,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
             results.append(level)
             print(
                 f"  {kind:13s} {clients:3d} clients: {level.requests} done, {level.valid} "
-                f"valid, {level.unfinished} unfinished, {level.valid_per_s:.3f} valid/s, "
+                f"valid, {level.hit_limit} hit the token limit, {level.unfinished} unfinished, "
+                f"{level.valid_per_s:.3f} valid/s, "
                 f"p50 {level.p50_s:.2f} s, p99 {level.p99_s:.2f} s",
                 flush=True,
             )
@@ -344,22 +365,33 @@ def main(argv: list[str] | None = None) -> int:
 
     options: dict[str, Any] = {} if args.threads is None else {"n_threads": args.threads}
     gen = TreeGenerator(load_backend("llama", args.model, **options))
-    gen.generate(TASKS[0], max_tokens=args.max_tokens)
+    same = {
+        "max_tokens": args.max_tokens,
+        "temperature": 0.0,
+        "repetition_penalty": args.repetition_penalty,
+        "repetition_last_n": args.repeat_last_n,
+    }
+    gen.generate(TASKS[0], **same)
     single: list[float] = []
     for task in TASKS[: max(4, args.requests or 4)]:
         t0 = time.perf_counter()
-        gen.generate(task, max_tokens=args.max_tokens)
+        gen.generate(task, **same)
         single.append(time.perf_counter() - t0)
     gen_p50, gen_p99 = percentile(single, 50), percentile(single, 99)
 
     print(
-        f"\n{'server':13s} {'clients':>7s} {'done':>5s} {'valid':>5s} {'unfin':>5s} "
+        f"\npolicy for both: greedy, repetition penalty {args.repetition_penalty} over the last "
+        f"{args.repeat_last_n} tokens, max_tokens {args.max_tokens}"
+    )
+    print(
+        f"{'server':13s} {'clients':>7s} {'done':>5s} {'valid':>5s} {'limit':>5s} {'unfin':>5s} "
         f"{'req/s':>7s} {'valid/s':>8s} {'p50 s':>7s} {'p99 s':>8s}"
     )
     for r in results:
         mark = ">" if r.unfinished else " "
         print(
-            f"{r.server:13s} {r.clients:7d} {r.requests:5d} {r.valid:5d} {r.unfinished:5d} "
+            f"{r.server:13s} {r.clients:7d} {r.requests:5d} {r.valid:5d} {r.hit_limit:5d} "
+            f"{r.unfinished:5d} "
             f"{r.req_per_s:7.3f} {r.valid_per_s:8.3f} {r.p50_s:7.2f} {mark}{r.p99_s:7.2f}"
         )
     ratios: dict[str, dict[int, float]] = {}
@@ -390,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
                     "ratios": ratios,
                     "generate": {"p50_s": gen_p50, "p99_s": gen_p99, "n": len(single)},
                     "max_tokens": args.max_tokens,
+                    "policy": policy,
                     "model": gguf,
                 },
                 indent=2,

@@ -169,4 +169,7 @@ def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert constrained["sampled_tokens"] + constrained["forced_tokens"] >= constrained["tokens"]
     assert llama["modes"]["gbnf"]["forced_tokens"] == 0
     assert 0 < llama["forced_share"] < 1
+    # the first tree, with the prompt prefix evaluated vs read back from disk, in the same run
+    assert llama["first_tree_warm_read_prefix"] is True
+    assert 0 < llama["first_tree_warm_seconds"] < llama["first_tree_cold_seconds"]
     assert "openai" in figures["skipped"]

@@ -158,6 +158,14 @@ def test_trees_with_options(client: TestClient, checker: Validator) -> None:
     assert r.json()["valid"] is True and _valid(checker, r.json()["tree"])
 
 
+def test_trees_with_llama_cpps_penalty_rule(client: TestClient, checker: Validator) -> None:
+    """The benchmark's policy: the same request body as llama.cpp's server takes."""
+    body = {"task": TASK, "temperature": 0, "repeat_penalty": 1.3, "repeat_last_n": 64}
+    r = client.post("/v1/trees", json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["valid"] is True and _valid(checker, r.json()["tree"])
+
+
 def test_trees_token_limit_reached_is_an_invalid_answer(client: TestClient) -> None:
     r = client.post("/v1/trees", json={"task": TASK, "max_tokens": 4})
     assert r.status_code == 200
@@ -179,6 +187,8 @@ def test_trees_token_limit_reached_is_an_invalid_answer(client: TestClient) -> N
         ({"task": TASK, "shots": 9}, 422, "shots: Input should be less than or equal to 2"),
         ({"task": TASK, "style": "poetic"}, 422, "style: Input should be 'layman'"),
         ({"task": TASK, "seed": -3}, 422, "seed: Input should be greater than"),
+        ({"task": TASK, "repeat_penalty": 0.5}, 422, "repeat_penalty: Input should be greater"),
+        ({"task": TASK, "repeat_last_n": -1}, 422, "repeat_last_n: Input should be greater"),
         ({"task": TASK, "color": "red"}, 422, "color: Extra inputs are not permitted"),
         ({"task": "x" * 5000}, 422, "task: String should have at most 4000 characters"),
         ([1, 2], 422, "Input should be a valid dictionary"),

@@ -7,7 +7,10 @@ on the right and the padding is masked out of attention. This is the backend the
 samples from (``generate_batch`` with K prompts gives K trees in one batched loop).
 
 A GGUF file is dequantised by transformers on first use (tens of seconds) and saved as a
-transformers directory under :func:`minions.models.cache_dir`, so later loads take seconds.
+transformers directory under :func:`minions.models.cache_dir`, so later loads take seconds. The
+KV cache of the prompt's stable part (the system prompt and the shots) is kept in memory and on
+disk (:class:`~minions.backends.prefix_store.PrefixStore`), so a new process evaluates only the
+task.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from .base import (
     check_messages,
     is_messages,
 )
+from .prefix_store import PrefixStore, dir_identity, file_identity
 
 
 def _import_torch() -> tuple[Any, Any]:
@@ -65,7 +69,12 @@ class TransformersBackend:
         n_threads: int | None = None,
         cache: bool = True,
         prefix_cache: bool = True,
+        prefix_store: PrefixStore | None = None,
+        persist_prefix: bool = True,
     ) -> None:
+        """``prefix_store``: where the prompt prefixes' KV caches go (default: a
+        :class:`PrefixStore` under :func:`minions.models.cache_dir`); ``persist_prefix=False``
+        keeps them in memory only (a hub model is never persisted)."""
         torch, transformers = _import_torch()
         self._torch = torch
         ref = model if isinstance(model, ModelRef) else resolve_model(model)
@@ -104,6 +113,15 @@ class TransformersBackend:
         self._guidance: GuidanceCache | None = None
         self.prefix_cache = prefix_cache
         self._prefix: tuple[tuple[int, ...], Any] | None = None
+        self._ref = ref
+        self._dtype = str(torch_dtype)
+        self.prefix_store = (
+            (prefix_store or PrefixStore())
+            if persist_prefix and prefix_cache and ref.kind in ("gguf", "hf_dir")
+            else None
+        )
+        self.prefix_loads = 0
+        """Prompt prefixes read back from :attr:`prefix_store` (instead of evaluated)."""
         self._lock = threading.Lock()
         import inspect
 
@@ -263,6 +281,7 @@ class TransformersBackend:
         self, prompts: list[Prompt], grammar: Constraint | None, params: list[SamplingParams]
     ) -> list[Completion]:
         token_lists = [self.tokenize(p) for p in prompts]
+        stable = self.stable_prefix(prompts[0], token_lists[0])
         matchers: list[Any] = []
         wraps: list[WrapUp | None] = []
         if grammar is not None:
@@ -273,12 +292,91 @@ class TransformersBackend:
                 for p in params
             ]
         with self._lock, self._torch.inference_mode():
-            return self._decode(token_lists, matchers, wraps, params)
+            return self._decode(token_lists, matchers, wraps, params, stable)
 
     PREFIX_MIN = 32
     """Shortest shared prompt prefix worth keeping in the prefix cache."""
 
-    def _prefill(self, prompts: list[list[int]]) -> tuple[Any, Any, Any]:
+    def stable_prefix(self, prompt: Prompt, tokens: list[int]) -> int:
+        """How many of ``tokens`` are the prompt's stable part (every chat message but the
+        last, as the template renders them); 0 when there is no store to keep it in."""
+        if self.prefix_store is None or not is_messages(prompt) or len(prompt) < 2:
+            return 0
+        head = self.tokenize(check_messages(prompt)[:-1])  # type: ignore[arg-type]
+        n = next(
+            (k for k, (x, y) in enumerate(zip(head, tokens, strict=False)) if x != y),
+            min(len(head), len(tokens)),
+        )
+        return n if n >= self.PREFIX_MIN else 0
+
+    def _prefix_key(self, prefix: tuple[int, ...]) -> dict[str, Any]:
+        import transformers
+
+        from .. import __version__
+
+        ref = self._ref
+        model = file_identity(ref.path) if ref.kind == "gguf" else dir_identity(ref.path)
+        ids = ",".join(map(str, prefix)).encode()
+        return {
+            "kind": "hf",
+            "model": model,
+            "tokens": len(prefix),
+            "tokens_sha256": hashlib.sha256(ids).hexdigest(),
+            "versions": {
+                "minions": __version__,
+                "torch": self._torch.__version__,
+                "transformers": transformers.__version__,
+            },
+            "dtype": self._dtype,
+        }
+
+    def _load_prefix(self, prefix: tuple[int, ...]) -> Any:
+        """The KV cache of ``prefix`` from the store, or None."""
+        assert self.prefix_store is not None
+        payload = self.prefix_store.load(self._prefix_key(prefix))
+        if payload is None:
+            return None
+        from safetensors import SafetensorError
+        from safetensors.torch import load
+        from transformers import DynamicCache
+
+        try:
+            tensors = load(payload)
+            layers = len(tensors) // 2
+            cache = DynamicCache()
+            for i in range(layers):
+                k, v = tensors[f"k{i}"], tensors[f"v{i}"]
+                if k.shape[-2] != len(prefix) or v.shape[-2] != len(prefix):
+                    raise ValueError(f"layer {i} holds {k.shape[-2]} positions")
+                cache.update(k.to(self.device), v.to(self.device), i)
+        except (SafetensorError, KeyError, ValueError, RuntimeError):
+            # checksummed but not a cache of this model: stale, rebuild it
+            self.prefix_store.rebuilt += 1
+            self.prefix_store.path(self._prefix_key(prefix)).unlink(missing_ok=True)
+            return None
+        if layers != int(self.lm.config.num_hidden_layers):
+            self.prefix_store.rebuilt += 1
+            self.prefix_store.path(self._prefix_key(prefix)).unlink(missing_ok=True)
+            return None
+        self.prefix_loads += 1
+        return cache
+
+    def _save_prefix(self, prefix: tuple[int, ...], cache: Any) -> None:
+        assert self.prefix_store is not None
+        from safetensors.torch import save
+
+        layers = getattr(cache, "layers", None)
+        if layers is not None:
+            pairs = [(layer.keys, layer.values) for layer in layers]
+        else:  # transformers 4.x
+            pairs = list(zip(cache.key_cache, cache.value_cache, strict=True))
+        tensors: dict[str, Any] = {}
+        for i, (k, v) in enumerate(pairs):
+            tensors[f"k{i}"] = k.detach().to("cpu").contiguous()
+            tensors[f"v{i}"] = v.detach().to("cpu").contiguous()
+        self.prefix_store.save(self._prefix_key(prefix), save(tensors))
+
+    def _prefill(self, prompts: list[list[int]], stable: int = 0) -> tuple[Any, Any, Any]:
         """Run the prompts; return the last logits, the KV cache and the attention mask.
 
         The prompts' longest common prefix (the system prompt and the shots) is computed once
@@ -299,7 +397,7 @@ class TransformersBackend:
         common = min(common, min(len(p) for p in prompts) - 1)  # every row keeps a suffix
         cache = None
         if self.prefix_cache and common >= self.PREFIX_MIN:
-            common, cache = self._cached_prefix(prompts[0], common)
+            common, cache = self._cached_prefix(prompts[0], common, min(stable, common))
             if b > 1:
                 cache.batch_repeat_interleave(b)
         else:
@@ -319,11 +417,15 @@ class TransformersBackend:
         )
         return logits, cache, attn
 
-    def _cached_prefix(self, prompt: list[int], common: int) -> tuple[int, Any]:
-        """A copy of the KV cache of ``prompt[:n]`` for the longest usable ``n <= common``."""
+    def _cached_prefix(self, prompt: list[int], common: int, stable: int = 0) -> tuple[int, Any]:
+        """A copy of the KV cache of ``prompt[:n]`` for the longest usable ``n <= common``.
+
+        In memory the longest shared prefix is kept; when the memory has none, the first
+        ``stable`` tokens (the system prompt and the shots) come from the prefix store, or are
+        evaluated and written there.
+        """
         import copy
 
-        torch = self._torch
         if self._prefix is not None:
             key, stored = self._prefix
             shared = next(
@@ -335,7 +437,23 @@ class TransformersBackend:
                     stored.crop(shared - len(key))  # negative: drop that many (any version)
                     self._prefix = (key[:shared], stored)
                 return shared, copy.deepcopy(stored)
+        if self.prefix_store is not None and stable >= self.PREFIX_MIN:
+            key = tuple(prompt[:stable])
+            loaded = self._load_prefix(key)
+            if loaded is None:
+                loaded = self._evaluate(key)
+                self._save_prefix(key, loaded)
+            self._prefix = (key, loaded)
+            return stable, copy.deepcopy(loaded)
         key = tuple(prompt[:common])
+        stored = self._evaluate(key)
+        self._prefix = (key, stored)
+        return common, copy.deepcopy(stored)
+
+    def _evaluate(self, key: tuple[int, ...]) -> Any:
+        """The KV cache of the tokens ``key`` from scratch."""
+        torch = self._torch
+        common = len(key)
         ids = torch.tensor([list(key)], dtype=torch.long, device=self.device)
         pos = torch.arange(common, device=self.device).unsqueeze(0)
         _, stored = self._forward(
@@ -345,8 +463,7 @@ class TransformersBackend:
             attention_mask=torch.ones_like(ids),
             position_ids=pos,
         )
-        self._prefix = (key, stored)
-        return common, copy.deepcopy(stored)
+        return stored
 
     def _decode(
         self,
@@ -354,11 +471,12 @@ class TransformersBackend:
         matchers: list[Any],
         wraps: list[WrapUp | None],
         params: list[SamplingParams],
+        stable: int = 0,
     ) -> list[Completion]:
         torch = self._torch
         started = time.perf_counter()
         b = len(prompts)
-        logits, past, attn = self._prefill(prompts)
+        logits, past, attn = self._prefill(prompts, stable)
         last = logits[:, -1, :].float().cpu().numpy()
         prefill = time.perf_counter() - started
         lengths = [len(p) for p in prompts]

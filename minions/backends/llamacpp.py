@@ -9,12 +9,15 @@ grammar engines.
   it checks the grammar against the whole vocabulary at every step).
 
 The context is reused between calls: a prompt that shares a prefix with the previous one (the
-system prompt and the shots) only evaluates its new tokens. One call runs at a time (a lock), so
-a server can share one backend between threads.
+system prompt and the shots) only evaluates its new tokens. That prefix's evaluated state (the
+KV cells of the sequence) is also kept on disk (:class:`~minions.backends.prefix_store.
+PrefixStore`), so a new process reads it back instead of evaluating ~700 prompt tokens again.
+One call runs at a time (a lock), so a server can share one backend between threads.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import threading
 import time
@@ -36,6 +39,7 @@ from .base import (
     check_messages,
     is_messages,
 )
+from .prefix_store import PrefixStore, file_identity
 
 Engine = Literal["llguidance", "gbnf"]
 ENGINES: tuple[Engine, ...] = ("llguidance", "gbnf")
@@ -66,7 +70,12 @@ class LlamaCppBackend:
         engine: Engine = "llguidance",
         n_batch: int = 512,
         verbose: bool = False,
+        prefix_store: PrefixStore | None = None,
+        persist_prefix: bool = True,
     ) -> None:
+        """``prefix_store``: where the evaluated prompt prefixes go (default: a
+        :class:`PrefixStore` under :func:`minions.models.cache_dir`); ``persist_prefix=False``
+        keeps them in memory only."""
         if engine not in ENGINES:
             raise ConfigError(
                 f"unknown llama.cpp grammar engine {engine!r}; valid: {', '.join(ENGINES)}"
@@ -105,6 +114,9 @@ class LlamaCppBackend:
         self._lock = threading.Lock()
         self._guidance: GuidanceCache | None = None
         self._formatter = self._chat_formatter()
+        self.prefix_store = (prefix_store or PrefixStore()) if persist_prefix else None
+        self.prefix_loads = 0
+        """Prompt prefixes read back from :attr:`prefix_store` (instead of evaluated)."""
 
     # ----- prompts -------------------------------------------------------------------------
 
@@ -173,8 +185,93 @@ class LlamaCppBackend:
     PROMPT_BATCH = 64
     """Prompt suffixes at least this long are evaluated with ``n_threads_prompt`` threads."""
 
-    def _feed_prompt(self, tokens: list[int]) -> None:
-        """Evaluate ``tokens``, reusing the context's longest common prefix."""
+    PREFIX_MIN = 32
+    """Shortest stable prompt prefix worth keeping on disk."""
+
+    def stable_prefix(self, prompt: Prompt, tokens: list[int]) -> int:
+        """How many of ``tokens`` are the prompt's stable part: every chat message but the last
+        (the system prompt and the shots), as the model's template renders them."""
+        if not is_messages(prompt) or len(prompt) < 2:
+            return 0
+        head = self.tokenize(check_messages(prompt)[:-1])  # type: ignore[arg-type]
+        n = 0
+        for a, b in zip(head, tokens, strict=False):
+            if a != b:
+                break
+            n += 1
+        n = min(n, len(tokens) - 1)
+        return n if n >= self.PREFIX_MIN else 0
+
+    def _prefix_key(self, prefix: list[int]) -> dict[str, Any]:
+        import hashlib
+
+        from .. import __version__
+
+        params = self.llm.context_params
+        ids = np.asarray(prefix, dtype=np.int64).tobytes()
+        return {
+            "kind": "llama",
+            "model": file_identity(self.model),
+            "tokens": len(prefix),
+            "tokens_sha256": hashlib.sha256(ids).hexdigest(),
+            "versions": {"minions": __version__, "llama_cpp": self._lc.__version__},
+            "context": {
+                "n_ctx": self.n_ctx,
+                "type_k": int(params.type_k),
+                "type_v": int(params.type_v),
+                "flash_attn": int(getattr(params, "flash_attn_type", 0)),
+            },
+        }
+
+    def _truncate(self, keep: int) -> int:
+        """Keep the context's first ``keep`` tokens (or none); the number kept."""
+        llm = self.llm
+        if keep > 0 and llm._ctx.kv_cache_seq_rm(-1, keep, -1):
+            llm.n_tokens = keep
+            return keep
+        llm.reset()
+        return 0
+
+    def _load_prefix(self, prefix: list[int]) -> bool:
+        """Restore ``prefix``'s evaluated state from the store; False when absent or unusable."""
+        assert self.prefix_store is not None
+        key = self._prefix_key(prefix)
+        payload = self.prefix_store.load(key)
+        if payload is None:
+            return False
+        llm, lc = self.llm, self._lc
+        self._truncate(0)
+        llm._ctx.kv_cache_seq_rm(-1, 0, -1)
+        buf = (ctypes.c_uint8 * len(payload)).from_buffer_copy(payload)
+        if lc.llama_state_seq_set_data(llm._ctx.ctx, buf, len(payload), 0) != len(payload):
+            # checksummed but not a state this llama.cpp reads: stale, rebuild it
+            self.prefix_store.rebuilt += 1
+            self.prefix_store.path(key).unlink(missing_ok=True)
+            self._truncate(0)
+            llm._ctx.kv_cache_seq_rm(-1, 0, -1)
+            return False
+        llm.input_ids[: len(prefix)] = prefix
+        llm.n_tokens = len(prefix)
+        llm._requires_eval = True  # the logits are not part of the state
+        self.prefix_loads += 1
+        return True
+
+    def _save_prefix(self, prefix: list[int]) -> None:
+        """Write the context (which holds exactly ``prefix``) to the store, best effort."""
+        assert self.prefix_store is not None
+        llm, lc = self.llm, self._lc
+        size = int(lc.llama_state_seq_get_size(llm._ctx.ctx, 0))
+        buf = (ctypes.c_uint8 * size)()
+        n = int(lc.llama_state_seq_get_data(llm._ctx.ctx, buf, size, 0))
+        if 0 < n <= size:
+            self.prefix_store.save(self._prefix_key(prefix), bytes(buf[:n]))
+
+    def _feed_prompt(self, tokens: list[int], stable: int = 0) -> None:
+        """Evaluate ``tokens``, reusing the context's longest common prefix.
+
+        When the context lacks the first ``stable`` tokens (a new process, another prompt),
+        they come from the prefix store, or are evaluated and written there.
+        """
         llm = self.llm
         cached = list(llm.input_ids[: llm.n_tokens])
         common = 0
@@ -183,12 +280,21 @@ class LlamaCppBackend:
                 break
             common += 1
         common = min(common, len(tokens) - 1)  # re-evaluate at least one token for fresh logits
-        if common > 0 and llm._ctx.kv_cache_seq_rm(-1, common, -1):
-            llm.n_tokens = common
+        stable = min(stable, len(tokens) - 1)
+        if self.prefix_store is not None and stable >= self.PREFIX_MIN and common < stable:
+            if self._load_prefix(tokens[:stable]):
+                common = stable
+            else:
+                common = self._truncate(common)
+                self._eval_prompt(tokens[common:stable])
+                self._save_prefix(tokens[:stable])
+                common = stable
         else:
-            llm.reset()
-            common = 0
-        rest = tokens[common:]
+            common = self._truncate(common)
+        self._eval_prompt(tokens[common:])
+
+    def _eval_prompt(self, rest: list[int]) -> None:
+        llm = self.llm
         if len(rest) >= self.PROMPT_BATCH and self.n_threads_prompt != self.n_threads:
             self._lc.llama_set_n_threads(llm._ctx.ctx, self.n_threads, self.n_threads_prompt)
             try:
@@ -212,8 +318,9 @@ class LlamaCppBackend:
                 f"{self.n_ctx} (pass a larger n_ctx)"
             )
         max_tokens = min(params.max_tokens, self.n_ctx - len(tokens))
+        stable = self.stable_prefix(prompt, tokens) if self.prefix_store is not None else 0
         if grammar is not None and self.engine == "gbnf":
-            return self._generate_gbnf(tokens, grammar, params, max_tokens)
+            return self._generate_gbnf(tokens, grammar, params, max_tokens, stable)
         matcher = self.guidance().matcher(grammar) if grammar is not None else None
         wrap = (
             WrapUp(self.guidance().tokenizer, grammar, max_tokens)
@@ -221,7 +328,7 @@ class LlamaCppBackend:
             else None
         )
         with self._lock:
-            return self._decode(tokens, matcher, params, max_tokens, wrap)
+            return self._decode(tokens, matcher, params, max_tokens, wrap, stable)
 
     def generate_batch(
         self,
@@ -244,6 +351,7 @@ class LlamaCppBackend:
         params: SamplingParams,
         max_tokens: int,
         wrap: WrapUp | None = None,
+        stable: int = 0,
     ) -> Completion:
         started = time.perf_counter()
         decoder = SequenceDecoder(
@@ -254,7 +362,7 @@ class LlamaCppBackend:
             wrap=wrap,
             max_tokens=max_tokens,
         )
-        self._feed_prompt(tokens)
+        self._feed_prompt(tokens, stable)
         prefill = time.perf_counter() - started
         while new := decoder.step(self._logits()):
             self.llm.eval(new)
@@ -274,7 +382,12 @@ class LlamaCppBackend:
         )
 
     def _generate_gbnf(
-        self, tokens: list[int], grammar: Constraint, params: SamplingParams, max_tokens: int
+        self,
+        tokens: list[int],
+        grammar: Constraint,
+        params: SamplingParams,
+        max_tokens: int,
+        stable: int = 0,
     ) -> Completion:
         if not grammar.gbnf:
             raise ConfigError("the gbnf engine needs a GBNF grammar (Constraint.gbnf)")
@@ -282,7 +395,7 @@ class LlamaCppBackend:
         from llama_cpp.llama_grammar import LlamaGrammar
 
         compiled = LlamaGrammar.from_string(grammar.gbnf, verbose=False)
-        return self.native_completion(tokens, params, max_tokens, compiled)
+        return self.native_completion(tokens, params, max_tokens, compiled, stable=stable)
 
     def native_completion(
         self,
@@ -290,6 +403,8 @@ class LlamaCppBackend:
         params: SamplingParams,
         max_tokens: int,
         grammar: Any = None,
+        *,
+        stable: int = 0,
     ) -> Completion:
         """Decode with llama.cpp's own sampler (``create_completion``), under a ``LlamaGrammar``
         or free: the baseline the benchmarks compare our loop with.
@@ -300,7 +415,7 @@ class LlamaCppBackend:
         """
         with self._lock:
             started = time.perf_counter()
-            self._feed_prompt(tokens)
+            self._feed_prompt(tokens, stable)
             prefill = time.perf_counter() - started
             result: Any = self.llm.create_completion(
                 prompt=tokens,

@@ -20,6 +20,11 @@ excluded) and the grammar's part of it (mask, plus the forced-token lookup), con
 unconstrained. Forced tokens get their own line (their share of the output, and the sampling
 steps they saved) instead of being folded into tokens/s. Valid trees/s (the whole call) and how
 many trees hit the token limit are kept per mode.
+
+First tree: load + first tree with an empty prompt-prefix cache (``first_tree_cold_seconds``: the
+system prompt and the shots are evaluated, then written to disk) and, in a new backend, with that
+cache present (``first_tree_warm_seconds``: only the task is evaluated), in the same run. The
+benchmark keeps its prefix files in a temporary folder, not in the user's cache.
 """
 
 from __future__ import annotations
@@ -76,17 +81,19 @@ def register(sub: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def _modes(backend_name: str, model: str, outlines: bool) -> tuple[dict[str, Any], float]:
+def _modes(
+    backend_name: str, model: str, outlines: bool, store: Any
+) -> tuple[dict[str, Any], float]:
     """Backends per mode; the load time of the first one."""
     from ..backends import load_backend
 
     started = time.perf_counter()
-    main = load_backend(backend_name, model)
+    main = load_backend(backend_name, model, prefix_store=store)
     load = time.perf_counter() - started
     modes: dict[str, Any] = {"constrained": main, "unconstrained": main}
     if backend_name == "llama":
         # a second context: llama.cpp's sampler keeps its own prompt cache
-        modes["gbnf"] = load_backend("llama", model, engine="gbnf")
+        modes["gbnf"] = load_backend("llama", model, engine="gbnf", prefix_store=store)
         modes["native"] = modes["gbnf"]
     if backend_name == "hf" and outlines:
         from .bench_outlines import outlines_available
@@ -184,6 +191,21 @@ class _Runner:
         }
 
 
+def first_tree_seconds(
+    name: str, model: str, root: Any, *, shots: int, params: Any, task: str
+) -> tuple[float, int]:
+    """Load a fresh backend whose prefix store is ``root``, generate one tree: the seconds, and
+    how many prompt prefixes it read from disk."""
+    from ..backends import load_backend
+    from ..backends.prefix_store import PrefixStore
+    from ..generate import TreeGenerator
+
+    started = time.perf_counter()
+    backend: Any = load_backend(name, model, prefix_store=PrefixStore(root))
+    TreeGenerator(backend, shots=shots, params=params).generate(task)
+    return time.perf_counter() - started, int(backend.prefix_loads)
+
+
 def measure_backend(
     name: str,
     *,
@@ -195,22 +217,52 @@ def measure_backend(
     penalty: float = 1.3,
     outlines: bool = True,
 ) -> dict[str, Any]:
-    from ..backends import SamplingParams
-    from ..generate import TreeGenerator
+    import shutil
+    import tempfile
+    from pathlib import Path
 
-    modes, load = _modes(name, model, outlines)
+    from ..backends import SamplingParams
+    from ..backends.prefix_store import PrefixStore
+
     params = SamplingParams(
         temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty, repetition_last_n=LAST_N
     )
+    tmp = Path(tempfile.mkdtemp(prefix="minions-bench-prefix-"))
+    try:
+        root = tmp / "prefix"
+        cold, _ = first_tree_seconds(name, model, root, shots=shots, params=params, task=tasks[0])
+        warm, loads = first_tree_seconds(
+            name, model, root, shots=shots, params=params, task=tasks[0]
+        )
+        out = _measure_modes(name, model, tasks, rounds, shots, params, outlines, PrefixStore(root))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    out["first_tree_cold_seconds"] = round(cold, 3)
+    out["first_tree_warm_seconds"] = round(warm, 3)
+    out["first_tree_warm_read_prefix"] = bool(loads)
+    return out
+
+
+def _measure_modes(
+    name: str,
+    model: str,
+    tasks: tuple[str, ...],
+    rounds: int,
+    shots: int,
+    params: Any,
+    outlines: bool,
+    store: Any,
+) -> dict[str, Any]:
+    from ..generate import TreeGenerator
+
+    penalty, max_tokens = params.repetition_penalty, params.max_tokens
+    modes, load = _modes(name, model, outlines, store)
     runners = []
     for mode, backend in modes.items():
         gen = TreeGenerator(backend, shots=shots, params=params)
         runners.append(_Runner(mode, backend, gen, params))
-    first = time.perf_counter()
-    runners[0].call(tasks[0])  # warm-up: the prompt prefix and the grammar
-    first_tree = load + time.perf_counter() - first
-    for r in runners[1:]:
-        r.call(tasks[0])  # each mode's own warm-up (outlines builds its tokenizer here)
+    for r in runners:
+        r.call(tasks[0])  # each mode's warm-up: the prompt prefix, the grammar, outlines' setup
     for _ in range(rounds):
         for task in tasks:
             for r in runners:
@@ -231,7 +283,6 @@ def measure_backend(
             "stop": "end of grammar or end token",
         },
         "load_seconds": round(load, 3),
-        "load_and_first_tree_seconds": round(first_tree, 3),
         "modes": per,
         "constrained_ms_per_sampled_token": c["ms_per_sampled_token"],
         "unconstrained_ms_per_sampled_token": u["ms_per_sampled_token"],
@@ -275,8 +326,7 @@ def report(figures: dict[str, Any]) -> str:
             f"backend {name} · model {f['model']} · {f['prompts']} prompts × {f['rounds']} rounds"
             f" · {f['shots']}-shot · policy: greedy, repetition penalty "
             f"{pol['repetition_penalty']} over the last {pol['repetition_last_n']} tokens, max "
-            f"{pol['max_tokens']} tokens, every mode · load {f['load_seconds']:.2f} s, "
-            f"load + first tree {f['load_and_first_tree_seconds']:.2f} s"
+            f"{pol['max_tokens']} tokens, every mode · load {f['load_seconds']:.2f} s"
         )
         lines.append(
             f"  {'mode':14s} {'ms/sampled':>10s} {'mask ms':>8s} {'valid':>7s} {'limit':>6s} "
@@ -315,8 +365,9 @@ def report(figures: dict[str, Any]) -> str:
                 )
         if "first_tree_cold_seconds" in f:
             lines.append(
-                f"  load + first tree: cold cache {f['first_tree_cold_seconds']:.2f} s, warm "
-                f"cache {f['first_tree_warm_seconds']:.2f} s (prompt prefix on disk)"
+                f"  load + first tree: {f['first_tree_cold_seconds']:.2f} s with an empty "
+                f"prompt-prefix cache, {f['first_tree_warm_seconds']:.2f} s with it on disk"
+                + ("" if f["first_tree_warm_read_prefix"] else " (the prefix was NOT read back)")
             )
     for name, why in figures.get("skipped", {}).items():
         lines.append(f"backend {name}: skipped ({why})")

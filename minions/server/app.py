@@ -175,6 +175,8 @@ def create_app(
             top_p=body.top_p,
             seed=body.seed,
             max_tokens=body.max_tokens,
+            repeat_penalty=body.repeat_penalty,
+            repeat_last_n=body.repeat_last_n,
         )
         (gen,) = await st.generate(Job([body.task], params, body.style, body.shots))
         return TreeResponse(
@@ -209,6 +211,8 @@ def create_app(
             top_p=body.top_p,
             seed=body.seed,
             max_tokens=body.max_completion_tokens or body.max_tokens,
+            repeat_penalty=body.repeat_penalty,
+            repeat_last_n=body.repeat_last_n,
         )
         job = Job([task] * body.n, params)
         ident = f"chatcmpl-{uuid.uuid4().hex[:24]}"

@@ -72,6 +72,16 @@ class TreeRequest(_Strict):
     top_p: float | None = Field(None, gt=0.0, le=1.0)
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
     max_tokens: int | None = Field(None, ge=1, description="token limit of the tree")
+    repeat_penalty: float | None = Field(
+        None, ge=1.0, le=2.0, description="repetition penalty (llama.cpp's name; 1 is off)"
+    )
+    repeat_last_n: int | None = Field(
+        None,
+        ge=0,
+        le=4096,
+        description="the penalty counts the last N tokens, forced ones included (llama.cpp's "
+        "rule); 0: the tokens sampled in the answer",
+    )
 
 
 class IssueOut(BaseModel):
@@ -117,6 +127,16 @@ class ChatRequest(BaseModel):
     top_p: float | None = Field(None, gt=0.0, le=1.0)
     max_tokens: int | None = Field(None, ge=1)
     max_completion_tokens: int | None = Field(None, ge=1)
+    repeat_penalty: float | None = Field(
+        None, ge=1.0, le=2.0, description="repetition penalty (llama.cpp's name; 1 is off)"
+    )
+    repeat_last_n: int | None = Field(
+        None,
+        ge=0,
+        le=4096,
+        description="the penalty counts the last N tokens, forced ones included (llama.cpp's "
+        "rule); 0: the tokens sampled in the answer",
+    )
     n: int = Field(1, ge=1)
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
     stream: bool = False

@@ -127,6 +127,8 @@ class ServerState:
         top_p: float | None,
         seed: int | None,
         max_tokens: int | None,
+        repeat_penalty: float | None = None,
+        repeat_last_n: int | None = None,
     ) -> SamplingParams:
         assert self.generator is not None
         limit = self.settings.max_tokens_limit
@@ -143,6 +145,10 @@ class ServerState:
             changes["max_tokens"] = max_tokens
         if seed is not None:
             changes["seed"] = seed
+        if repeat_penalty is not None:
+            changes["repetition_penalty"] = repeat_penalty
+        if repeat_last_n is not None:
+            changes["repetition_last_n"] = repeat_last_n
         return replace(self.generator.params, **changes)
 
     async def generate(self, job: Job) -> list[Generation]:
