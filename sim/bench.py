@@ -1,12 +1,15 @@
 """Simulator benchmark: robot-steps per second, alone, batched, and as the swarm grows.
 
-Figures (the maintain tree of :mod:`sim.trees`, Foraging-v0 defaults: 10 robots, 20 parts):
+Figures (Foraging-v0 defaults: 10 robots, 20 parts), over the reference trees the README names:
+the hand-written maintain, clean and find trees of :mod:`sim.trees` and a tree sampled from the
+paper's grammar for the robot (seed 0), each named in the output:
 
-* ``robot_steps_per_s`` — one simulation of 1,000 steps on one core (best of ``repeat``);
+* ``trees`` — one simulation of 1,000 steps of each tree on one core (median of ``repeat``);
+* ``robot_steps_per_s`` — the same over all of them: robot-steps over the summed median times;
 * ``batched_robot_steps_per_s`` — many simulations at once through :func:`sim.evaluate`
-  (process pool over every core; each task runs a chunk as one batched world);
-* ``scaling`` — one simulation with 10, 100 and 1,000 robots: CPU microseconds per robot-step
-  (and wall).
+  (process pool over every core; each task runs a chunk as one batched world), the trees in turn;
+* ``scaling`` — one simulation of the maintain tree with 10, 100 and 1,000 robots: CPU
+  microseconds per robot-step (and wall).
 
 Wall-clock figures suffer when other processes share the cores; the CPU-time figures beside
 them are what an idle machine gives.
@@ -18,31 +21,46 @@ Ratios are against the paper's reference implementation measured on this kind of
 from __future__ import annotations
 
 import os
+import statistics
 import time
 from typing import Any
 
 from .batch import Recipe, evaluate
 from .env import make
 from .foraging import run_batch
-from .trees import MAINTAIN
+from .trees import CLEAN, FIND, MAINTAIN
 
 REFERENCE_ROBOT_STEPS_PER_S = 1.9e4
 TARGETS = {"robot_steps_per_s": 1.9e5, "batched_robot_steps_per_s": 1.0e6}
 
 
+def sampled_tree(seed: int = 0) -> str:
+    """A tree sampled from the paper's grammar for the foraging robot (genotype sampling)."""
+    from minions import sample_trees, to_xml
+
+    from .robot import RobotAgent
+
+    return to_xml(sample_trees(1, seed=seed, primitives=RobotAgent)[0].tree, pretty=False)
+
+
+def reference_trees() -> dict[str, str]:
+    """The trees the benchmark times, by name."""
+    return {"maintain": MAINTAIN, "clean": CLEAN, "find": FIND, "sampled (seed 0)": sampled_tree()}
+
+
 def one_sim(
-    *, agents: int = 10, steps: int = 1000, repeat: int = 3, seed: int = 0
+    tree: str = MAINTAIN, *, agents: int = 10, steps: int = 1000, repeat: int = 3, seed: int = 0
 ) -> tuple[float, float]:
-    """Best wall time and best CPU time (s) of one simulation of the maintain tree."""
-    best = best_cpu = float("inf")
+    """Median wall time and median CPU time (s) of one simulation of ``tree``."""
+    walls, cpus = [], []
     for k in range(repeat):
         env = make("Foraging-v0", agents=agents, steps=steps, seed=seed + k)
         env.reset(seed=seed + k)
         start, cpu = time.perf_counter(), time.process_time()
-        env.run(MAINTAIN)
-        best = min(best, time.perf_counter() - start)
-        best_cpu = min(best_cpu, time.process_time() - cpu)
-    return best, best_cpu
+        env.run(tree)
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - cpu)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def measure(
@@ -55,17 +73,41 @@ def measure(
 ) -> dict[str, Any]:
     """Run every figure; returns them as a JSON-able dict."""
     agents = 10
-    one_s, one_cpu = one_sim(agents=agents, steps=steps, repeat=repeat)
+    trees = reference_trees()
+    names = list(trees)
+    per_tree: list[dict[str, Any]] = []
+    walls: list[float] = []
+    cpus: list[float] = []
+    for name, tree in trees.items():
+        secs, cpu_s = one_sim(tree, agents=agents, steps=steps, repeat=repeat)
+        walls.append(secs)
+        cpus.append(cpu_s)
+        per_tree.append(
+            {
+                "tree": name,
+                "seconds": secs,
+                "cpu_seconds": cpu_s,
+                "robot_steps_per_s": agents * steps / secs,
+                "robot_steps_per_s_vs_reference": agents
+                * steps
+                / secs
+                / REFERENCE_ROBOT_STEPS_PER_S,
+            }
+        )
+    one_s = sum(walls) / len(walls)
+    one_cpu = sum(cpus) / len(cpus)
     single = agents * steps / one_s
 
     chunk = 32
     start, cpu = time.perf_counter(), time.process_time()
-    run_batch([(MAINTAIN, s) for s in range(chunk)], {"steps": steps})
+    run_batch([(trees[names[s % len(names)]], s) for s in range(chunk)], {"steps": steps})
     core_batched = chunk * agents * steps / (time.perf_counter() - start)
     core_batched_cpu = chunk * agents * steps / (time.process_time() - cpu)
 
     n_workers = workers or os.cpu_count() or 1
-    recipes = [Recipe(MAINTAIN, seed=s, params={"steps": steps}) for s in range(sims)]
+    recipes = [
+        Recipe(trees[names[s % len(names)]], seed=s, params={"steps": steps}) for s in range(sims)
+    ]
     start = time.perf_counter()
     results = evaluate(
         recipes, workers=n_workers, progress=False, chunk_size=max(1, -(-sims // (2 * n_workers)))
@@ -79,7 +121,7 @@ def measure(
     rows = []
     for n in scaling:
         n_steps = max(50, min(steps, 100_000 // n))
-        secs, cpu = one_sim(agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
+        secs, cpu = one_sim(MAINTAIN, agents=n, steps=n_steps, repeat=1 if n > 100 else repeat)
         rows.append(
             {
                 "agents": n,
@@ -96,7 +138,10 @@ def measure(
         row["cost_vs_10_robots"] = row["us_per_robot_step"] / base
 
     return {
-        "tree": "maintain (sim.trees.MAINTAIN)",
+        "tree": "mean over " + ", ".join(names) + " (sim.trees; scaling: maintain)",
+        "trees": per_tree,
+        "sampled_tree_xml": trees[names[-1]],
+        "repeat": repeat,
         "steps": steps,
         "one_simulation_s": one_s,
         "robot_steps_per_s": single,
@@ -121,16 +166,23 @@ def report(figures: dict[str, Any]) -> str:
     ref = figures["reference_robot_steps_per_s"]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
     lines = [
+        f"{row['tree']:19s} {row['robot_steps_per_s']:12,.0f} robot-steps/s  "
+        f"({row['robot_steps_per_s_vs_reference']:.1f}x the reference)   "
+        f"{row['seconds'] * 1e3:.1f} ms per simulation (median of {figures['repeat']})"
+        for row in figures["trees"]
+    ]
+    lines += [
         f"one simulation      {figures['robot_steps_per_s']:12,.0f} robot-steps/s  "
         f"({figures['robot_steps_per_s_vs_reference']:.1f}x the reference's {ref:,.0f}; "
-        f"target 10x)   {figures['one_simulation_s'] * 1e3:.1f} ms per simulation",
+        f"target 10x)   {figures['one_simulation_s'] * 1e3:.1f} ms per simulation, the mean "
+        f"over the {len(figures['trees'])} trees",
         f"batched, one core   {figures['batched_one_core_robot_steps_per_s']:12,.0f} "
         f"robot-steps/s  "
         f"({figures['batched_one_core_robot_steps_per_s'] / ref:.1f}x)",
         f"batched, {figures['batched_workers']} workers "
         f"{figures['batched_robot_steps_per_s']:12,.0f} robot-steps/s  "
         f"({figures['batched_vs_reference']:.1f}x; target 1,000,000/s)"
-        f"   {figures['batched_sims']} simulations",
+        f"   {figures['batched_sims']} simulations, the trees in turn",
     ]
     lines.append(
         f"CPU-time figures (what an idle machine would give): one simulation "
@@ -142,7 +194,7 @@ def report(figures: dict[str, Any]) -> str:
     )
     for row in figures["scaling"]:
         lines.append(
-            f"{row['agents']:5d} robots        {row['us_per_robot_step']:8.2f} us CPU "
+            f"{row['agents']:5d} robots, maintain {row['us_per_robot_step']:8.2f} us CPU "
             f"per robot-step  ({row['cost_vs_10_robots']:.2f}x the 10-robot cost; "
             f"wall {row['us_per_robot_step_wall']:.2f} us)"
         )

@@ -1,6 +1,7 @@
 """``minions bench sim``: simulator speed in robot-steps/s against the paper's reference.
 
-One simulation (10 robots, 20 parts, 1,000 steps, the hand-written maintain tree) on one core,
+One simulation (10 robots, 20 parts, 1,000 steps) of each reference tree (maintain, clean, find
+and a tree sampled from the grammar, each named in the output) on one core,
 many simulations batched over every core, and the cost per robot-step with 10, 100 and 1,000
 robots. Ratios are against the reference implementation's 1.9×10^4 robot-steps/s.
 """

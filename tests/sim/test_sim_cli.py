@@ -116,6 +116,12 @@ def test_bench_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert figures["robot_steps_per_s"] > 0 and figures["batched_failed"] == 0
     assert [row["agents"] for row in figures["scaling"]] == [10, 100]
     assert figures["reference_robot_steps_per_s"] == 1.9e4
+    # every reference tree is timed and named, and the headline is over all of them
+    names = [row["tree"] for row in figures["trees"]]
+    assert names == ["maintain", "clean", "find", "sampled (seed 0)"]
+    assert figures["sampled_tree_xml"].startswith("<BehaviorTree>")
+    mean = sum(row["seconds"] for row in figures["trees"]) / 4
+    assert figures["one_simulation_s"] == pytest.approx(mean)
 
 
 def test_simulate_many_runs(tree_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
