@@ -18,6 +18,7 @@ from minions.compile import compile_grammar
 from minions.errors import ConfigError, GrammarError
 from minions.models import EMBEDDED, resolve_model
 from minions.primitives import load_agent
+from minions.validate import validate
 from tests.llm_support import llama_backend, llama_gbnf_backend
 
 pytestmark = pytest.mark.slow
@@ -237,8 +238,8 @@ def test_gbnf_engine_is_the_llama_cpp_baseline() -> None:
         MESSAGES, grammar=_robot_constraint(), params=SamplingParams(max_tokens=200)
     )
     assert out.constrained and out.tokens_forced == 0
-    if out.finish_reason == "stop":
-        assert out.text.rstrip().endswith("</BehaviorTree>")
+    assert out.finish_reason == "stop", out.text  # greedy: this prompt closes within 200
+    assert validate(out.text, primitives=ROBOT).valid
 
 
 def test_unknown_engine_lists_the_valid_ones() -> None:

@@ -14,8 +14,6 @@ from minions.primitives import load_agent, primitives_of
 from minions.prompts import STYLES
 from tests.llm_support import TASKS, Picker
 
-pytest.importorskip("torch")
-pytest.importorskip("transformers")
 pytestmark = pytest.mark.slow
 
 ROBOT = load_agent("sim.robot:RobotAgent")

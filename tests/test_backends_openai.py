@@ -32,10 +32,11 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def server_url() -> Iterator[str]:
-    pytest.importorskip("sse_starlette")
-    pytest.importorskip("starlette_context")
-    pytest.importorskip("pydantic_settings")
+    # llama.cpp's server needs these (the dev extra installs them); missing, the test fails
     import httpx
+    import pydantic_settings  # noqa: F401
+    import sse_starlette  # noqa: F401
+    import starlette_context  # noqa: F401
 
     port = _free_port()
     cmd = [

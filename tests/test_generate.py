@@ -69,9 +69,10 @@ def test_free_generation_is_the_measured_baseline() -> None:
     )
     out = free.generate("fly to the moon and launch the rockets")
     assert not out.constrained and out.tokens_forced == 0
-    assert isinstance(out.valid, bool)
-    if not out.valid:
-        assert out.reason and out.report.issues
+    # the verdict is the validator's on the tree found in the free text, with a reason if not
+    found = extract_tree(out.text)
+    assert out.valid == (found is not None and validate(found, primitives=ROBOT).valid)
+    assert (out.reason is None) == out.valid == (not out.report.issues)
     data = out.to_dict()
     assert set(data) >= {"task", "tree", "valid", "issues", "tokens_generated", "seconds"}
 
@@ -102,7 +103,8 @@ def test_modular_prompt_format_on_a_chat_model() -> None:
         prompt_format="modular",
         params=SamplingParams(max_tokens=120),
     )
-    assert isinstance(gen.prompt("find parts"), str)
+    prompt = gen.prompt("find parts")
+    assert isinstance(prompt, str) and "find parts" in prompt and "pick_up_part" in prompt
     assert gen.generate("find parts").valid
 
 

@@ -149,7 +149,8 @@ def test_concurrent_clients_all_get_valid_trees(live: Live, checker: Validator) 
 
 
 def test_openai_client(live: Live, checker: Validator) -> None:
-    openai = pytest.importorskip("openai")
+    import openai  # the dev extra's
+
     client = openai.OpenAI(base_url=f"{live.url}/v1", api_key=KEY, max_retries=0, timeout=120)
     completion = client.chat.completions.create(
         model="minions", messages=[{"role": "user", "content": TASK}], temperature=0, max_tokens=384

@@ -8,7 +8,9 @@ from sim_test_trees import random_tree
 
 from minions import nodes
 from minions.execute import TreeRunner
+from minions.grammar import load_grammar
 from minions.primitives import primitives_of
+from minions.sampling import Sampler
 from minions.tree import Node, parse_xml
 from sim import make
 from sim.foraging import run_batch
@@ -46,17 +48,20 @@ def lockstep(tree: Node, seed: int, steps: int, **params: object) -> int:
 
 @pytest.mark.parametrize("seed", range(12))
 def test_random_trees_agree(seed: int) -> None:
+    # lockstep asserts every step; most random trees never pick a part up, and the trees
+    # below show pickups and drops agree too
     rng = np.random.default_rng(1000 + seed)
-    events = 0
     for k in range(5):
-        tree = random_tree(rng)
-        events += lockstep(tree, seed * 10 + k, 120, agents=8, parts=6)
-    assert events >= 0
+        lockstep(random_tree(rng), seed * 10 + k, 120, agents=8, parts=6)
+
+
+HANDLES_PARTS = {"clean", "find", "maintain"}  # "freeze" never moves a part
 
 
 @pytest.mark.parametrize("name", sorted(TREES))
 def test_hand_written_trees_agree(name: str) -> None:
-    lockstep(parse_xml(TREES[name]), 3, 300)
+    events = lockstep(parse_xml(TREES[name]), 3, 300)
+    assert (events > 0) == (name in HANDLES_PARTS), events  # pickups and drops were compared
 
 
 def test_crowded_contention_agrees() -> None:
@@ -148,8 +153,6 @@ def test_large_swarm_and_edge_sizes_agree() -> None:
 
 def test_grammar_sampled_trees_agree() -> None:
     """Trees from the paper's grammar (the dataset's trees) through both executors."""
-    sampling = pytest.importorskip("minions.sampling")
-    grammar = pytest.importorskip("minions.grammar")
-    sampler = sampling.Sampler(grammar.load_grammar(None), primitives=RobotAgent)
+    sampler = Sampler(load_grammar(None), primitives=RobotAgent)
     for k, sample in enumerate(sampler.sample_many(24, seed=7)):
         lockstep(sample.tree, k, 100, agents=6, parts=4)
