@@ -24,6 +24,7 @@ COMMANDS = (
     "experiment",
     "serve",
     "bench",
+    "dataset",
 )
 """Subcommand modules under :mod:`minions.commands`, in the order ``--help`` lists them."""
 

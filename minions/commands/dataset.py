@@ -1,0 +1,204 @@
+"""``minions dataset ...``: datasets of (task prompt, behavior tree) rows, simulator-verified.
+
+Subcommands (the work is in :mod:`trainers.datasets`, imported when a subcommand runs):
+
+* ``search --task TASK -n N -o FILE`` — simulator-guided search for N good trees for a task,
+  each paired with prompts in the three styles;
+* ``recipe default -o DIR`` — the trainer's training set: every task, split train/dev by task;
+* ``a`` / ``b`` — the paper's Method A and Method B, with the simulator filter;
+* ``enrich FILE --examples EXAMPLES.json -o FILE`` — user examples with generated prompts;
+* ``check FILE...`` — exit 1 when a row is invalid or prompts overlap (exact or near-duplicate,
+  across files and against the paper's nine evaluation prompts);
+* ``stats FILE`` — rows per task, style and method, tree sizes, primitives, scores; ``--plot``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from ..errors import ConfigError
+from ._common import DEFAULT_AGENT
+
+
+def register(sub: Any) -> None:
+    parser = sub.add_parser(
+        "dataset",
+        help="build, check and describe training datasets",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ds = parser.add_subparsers(dest="dataset", metavar="SUBCOMMAND")
+
+    p = ds.add_parser("search", help="search for good trees for a task and write rows")
+    p.add_argument("--task", required=True, help="task name or composition (find, good:storage)")
+    p.add_argument("-n", type=int, default=3, metavar="N", help="distinct trees to keep (3)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="JSONL file to write")
+    p.add_argument("--prompts", type=int, default=2, metavar="K", help="prompts per style per tree")
+    _search_args(p)
+    _common_args(p)
+    p.set_defaults(func=_search)
+
+    p = ds.add_parser("recipe", help="build a named dataset recipe (default: the training set)")
+    p.add_argument("name", choices=("default",), help="the recipe")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
+    p.add_argument("--trees", type=int, default=3, metavar="N", help="distinct trees per task")
+    p.add_argument("--prompts", type=int, default=2, metavar="K", help="prompts per style per tree")
+    p.add_argument("--dev", default=None, metavar="T,T", help="dev tasks (default: 2 drawn)")
+    p.add_argument("--exclude", default="", metavar="T,T", help="tasks left out entirely")
+    _search_args(p)
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
+    p.add_argument("--resume", action="store_true", help="continue a killed build")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_recipe)
+
+    p = ds.add_parser("check", help="check rows and prompt overlap; exit 1 on problems")
+    p.add_argument("files", nargs="+", metavar="FILE")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_check)
+
+    p = ds.add_parser("stats", help="describe a dataset (and draw histograms)")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--plot", metavar="OUT.png", default=None, help="write histograms as PNG")
+    p.add_argument("--json", action="store_true", help="print the statistics as JSON")
+    p.set_defaults(func=_stats)
+
+    parser.set_defaults(func=lambda args: _help(parser))
+
+
+def _help(parser: argparse.ArgumentParser) -> int:
+    parser.print_help()
+    return 2
+
+
+def _search_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--steps", type=int, default=500, metavar="N", help="simulation steps (500)")
+    p.add_argument("--initial", type=int, default=None, metavar="N", help="trees sampled first")
+    p.add_argument("--generations", type=int, default=None, metavar="N", help="generations")
+    p.add_argument("--children", type=int, default=None, metavar="N", help="mutants per task")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+
+
+def _common_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
+    p.add_argument("--agent", default=DEFAULT_AGENT, metavar="A", help="agent class")
+    p.add_argument("--grammar", default=None, metavar="G", help="grammar (JSON or module:attr)")
+    p.add_argument("--env", default="Foraging-v0", metavar="E", help="environment id")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _config(args: argparse.Namespace, base: Any) -> Any:
+    from dataclasses import replace
+
+    changes = {"steps": args.steps}
+    for name in ("initial", "generations", "children", "workers"):
+        value = getattr(args, name)
+        if value is not None:
+            changes[name] = value
+    return replace(base, **changes)
+
+
+def _search(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from trainers.datasets.io import JsonlWriter
+    from trainers.datasets.recipe import search_rows
+    from trainers.datasets.search import Search, SearchConfig, reference_scores
+
+    if args.n < 1:
+        raise ConfigError(f"-n must be >= 1, got {args.n}")
+    config = _config(args, SearchConfig(keep=args.n))
+    out = Path(args.output)
+    writer = JsonlWriter(out, resume=args.resume)  # refuses to overwrite before the search runs
+    try:
+        search = Search(
+            [args.task],
+            agent=args.agent,
+            grammar=args.grammar,
+            env=args.env,
+            config=config,
+            seed=args.seed,
+            cache=out.with_name(out.name + ".cache.jsonl"),
+            progress=not args.quiet,
+        )
+        result = search.run()
+        name = search.tasks[0].name
+        found = result.found[name]
+        rows = search_rows(
+            found,
+            name,
+            prompts_per_style=args.prompts,
+            seed=args.seed,
+            env=args.env,
+            steps=config.steps,
+            agent=args.agent,
+            grammar=args.grammar or "default",
+        )
+        done = writer.done_keys
+        writer.write_batch(r for r in rows if r["key"] not in done)
+    finally:
+        writer.close()
+    ref = reference_scores(name, config.final_seeds, steps=config.steps, env=args.env)
+    ref_text = f"{ref:.3f}" if ref is not None else "none"
+    best = found[0].score if found else 0.0
+    print(
+        f"{name}: best {best:.3f} (reference tree {ref_text}) on seeds "
+        f"{list(config.final_seeds)}; {len(found)} trees, {len(rows)} rows -> {out}; "
+        f"{result.evaluated} trees, {result.simulations} simulations, {result.seconds:.0f} s",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _recipe(args: argparse.Namespace) -> int:
+    from trainers.datasets.recipe import Recipe, build_default
+
+    base = Recipe()
+    recipe = Recipe(
+        seed=args.seed,
+        trees=args.trees,
+        prompts=args.prompts,
+        dev=tuple(x for x in args.dev.split(",") if x) if args.dev is not None else None,
+        exclude=tuple(x for x in args.exclude.split(",") if x),
+        search=_config(args, base.search),
+    )
+    summary = build_default(args.output, recipe, progress=not args.quiet, resume=args.resume)
+    print(f"{'task':34s} {'split':5s} {'best':>6s} {'ref':>6s}  trees")
+    for name, info in summary["tasks"].items():
+        ref = "" if info["reference"] is None else f"{info['reference']:.3f}"
+        best = "" if info["best"] is None else f"{info['best']:.3f}"
+        print(f"{name:34s} {info['split']:5s} {best:>6s} {ref:>6s}  {len(info['trees'])}")
+    print(
+        f"train {summary['train_rows']} rows, dev {summary['dev_rows']} rows in {args.output}; "
+        f"{summary['trees_evaluated']} trees, {summary['simulations']} simulations, "
+        f"{summary['search_seconds']} s"
+    )
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from trainers.datasets.check import check_files
+
+    report = check_files(args.files)
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(report.summary())
+    return 0 if report.ok else 1
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from trainers.datasets.stats import plot, stats, summary
+
+    data = stats(args.file)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print(summary(data))
+    if args.plot:
+        plot(args.file, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr)
+    return 0

@@ -1,0 +1,409 @@
+"""Datasets (issue 9): prompts, leakage, search, Method A, filters, rows, resume, check, stats."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import sim
+from minions import Validator, condition, default_grammar, parse_xml
+from minions.cli import main
+from minions.errors import ConfigError
+from sim.foraging import ForagingEnv
+from trainers.datasets import leakage, tasks
+from trainers.datasets.check import check_files
+from trainers.datasets.filters import Filter, Rule
+from trainers.datasets.hindsight import implies, labels
+from trainers.datasets.io import JsonlWriter, read_rows
+from trainers.datasets.method_a import method_a
+from trainers.datasets.recipe import Recipe, search_rows, split_tasks
+from trainers.datasets.rows import RowChecker
+from trainers.datasets.search import Search, SearchConfig
+from trainers.datasets.templates import STYLES, task_prompts
+
+TINY = SearchConfig(
+    steps=120, seeds=(0,), final_seeds=(1, 2), initial=40, generations=2, children=6, keep=2
+)
+
+
+class SortingRobot(sim.RobotAgent):
+    """A robot defined only here, with a primitive the library's robot lacks."""
+
+    @condition(
+        description="Checks whether the robot carries any part.",
+        technical="the agent is carrying a part",
+        spoonfed="If you are carrying a part",
+    )
+    def is_agent_holding_any_part(self) -> bool:
+        return self.is_agent_holding_good_part() or self.is_agent_holding_scrap_part()
+
+
+class SortingEnv(ForagingEnv):
+    """An environment defined only here: a small arena for the sorting robot."""
+
+    agent_class = SortingRobot
+
+
+class CrashyEnv(ForagingEnv):
+    """Fails every simulation with seed 13."""
+
+    def setup(self) -> None:
+        if self.seed == 13:
+            raise RuntimeError("boom")
+        super().setup()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _envs() -> Any:
+    sim.register("Sorting-v0", SortingEnv, replace=True, agents=5, parts=5)
+    sim.register("CrashyData-v0", CrashyEnv, replace=True, agents=4, parts=4)
+    yield
+    sim.registry.unregister("Sorting-v0")
+    sim.registry.unregister("CrashyData-v0")
+
+
+# -- prompts and leakage ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("style", STYLES)
+def test_every_task_gets_several_distinct_prompts_per_style(style: str) -> None:
+    for task in tasks.list_tasks():
+        prompts = task_prompts(tasks.goals_of(task), style, 6, seed=3)
+        assert len(set(prompts)) == 6, (task.name, style)
+        assert all(leakage.leaks(p) is None for p in prompts)
+        assert task_prompts(tasks.goals_of(task), style, 6, seed=3) == prompts  # seeded
+
+
+def test_prompts_name_what_the_task_asks() -> None:
+    for text in task_prompts((("good", "construction"),), "layman", 10, seed=0):
+        assert "construction" in text
+        assert "good" in text.lower() or "intact" in text
+    for text in task_prompts((("scrap", "waste"), ("good", "storage")), "spoonfed", 5, seed=1):
+        assert "storage" in text and ("waste" in text or "dump" in text)
+
+
+def test_leakage_catches_exact_and_near_copies_of_the_paper_prompts() -> None:
+    held = leakage.paper_prompts()
+    assert len(held) == 9
+    for item in held:
+        assert leakage.leaks(item.text) == item
+        assert leakage.leaks(item.text.upper().replace(".", " !")) is not None  # normalised
+    near = "Find as many scrap parts as you can and carry them to the waste."
+    assert leakage.leaks(near) is not None  # one word changed
+    assert leakage.leaks("Carry broken parts to the dump, as many as you can.") is None
+    assert leakage.similarity("a b c d e", "a b c d e") == 1.0
+    assert leakage.similarity("a b c d e", "v w x y z") == 0.0
+
+
+def test_templates_never_emit_a_near_copy_even_when_asked_to_avoid_a_text() -> None:
+    goals = tasks.goals_of(tasks.get_task("clean"))
+    avoid = task_prompts(goals, "layman", 3, seed=0)
+    fresh = task_prompts(goals, "layman", 20, seed=0, avoid=avoid)
+    assert fresh and not any(leakage.is_near(a, b) for a in avoid for b in fresh)
+
+
+def _row(prompt: str, task: str = "find", tree: str | None = None) -> dict[str, Any]:
+    xml = tree or (
+        "<BehaviorTree><Selector><Sequence><Condition>is_good_part_detected</Condition>"
+        "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
+        "<StateAction>state_random_walk</StateAction></Selector></BehaviorTree>"
+    )
+    return {
+        "tree": xml,
+        "task": task,
+        "style": "layman",
+        "prompt": prompt,
+        "method": "search",
+        "env": "Foraging-v0",
+        "steps": 10,
+        "seeds": [0],
+        "metrics": [{}],
+    }
+
+
+def _write(path: Path, rows: list[dict[str, Any]]) -> Path:
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8")
+    return path
+
+
+def test_check_catches_paper_prompts_exact_and_near_overlaps(tmp_path: Path) -> None:
+    a = _write(tmp_path / "a.jsonl", [_row("Grab every good piece you see.")])
+    b = _write(tmp_path / "b.jsonl", [_row("Grab every good piece you see.")])
+    c = _write(tmp_path / "c.jsonl", [_row("Grab every good piece you can see.")])
+    d = _write(tmp_path / "d.jsonl", [_row("Find a good part and pick it up.", task="clean")])
+    e = _write(tmp_path / "e.jsonl", [_row("Grab every good piece you can see.", task="scrap")])
+    assert check_files([a]).ok
+    report = check_files([a, b])
+    assert not report.ok and len(report.exact) == 1
+    report = check_files([a, c])
+    assert not report.ok and len(report.near) == 1 and not report.exact
+    assert check_files([a, e]).ok  # a near-duplicate of another task's prompt is no leak
+    report = check_files([d])
+    assert not report.ok and report.paper[0][2].task == "find"
+    assert main(["dataset", "check", str(a), str(b)]) == 1
+    assert main(["dataset", "check", str(a)]) == 0
+
+
+def test_check_reports_invalid_rows(tmp_path: Path) -> None:
+    bad_tree = _row(
+        "Bring the scrap home.", tree="<BehaviorTree><Selector></Selector></BehaviorTree>"
+    )
+    hallucinated = _row(
+        "Pick things.",
+        tree="<BehaviorTree><Sequence><Condition>is_cat</Condition>"
+        "<ActuatorAction>pick_up_part</ActuatorAction></Sequence></BehaviorTree>",
+    )
+    pretty = _row("Pick things up.", tree=parse_xml(_row("x")["tree"]).to_xml(pretty=True))
+    missing = {k: v for k, v in _row("No style here.").items() if k != "style"}
+    wrong = {**_row("Seeds and metrics disagree."), "seeds": [0, 1]}
+    path = _write(tmp_path / "bad.jsonl", [bad_tree, hallucinated, pretty, missing, wrong])
+    report = check_files([path])
+    assert len(report.invalid) == 5
+    text = report.summary()
+    assert "is_cat" in text and "compact" in text and "'style'" in text and "per seed" in text
+
+
+# -- filters and hindsight labels -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("rule", "metrics", "expected"),
+    [
+        ("good_parts_in_storage>0", [{"good_parts_in_storage": 1}], True),
+        ("good_parts_in_storage > 0", [{"good_parts_in_storage": 0}], False),
+        (
+            "good_parts_in_storage>0",
+            [{"good_parts_in_storage": 0}, {"good_parts_in_storage": 2}],
+            True,
+        ),
+        ("parts_dropped_in_waste[1] >= 2", [{"parts_dropped_in_waste": [5, 2]}], True),
+        ("parts_dropped_in_waste[1]>=2", [{"parts_dropped_in_waste": [5, 1]}], False),
+        ("task_score.maintain<=0.5", [{"task_score": {"maintain": 0.5}}], True),
+        ("any_agent_frozen==0", [{"any_agent_frozen": True}], False),
+        ("drop_events!=3", [{"drop_events": 3}], False),
+    ],
+)
+def test_rule_keeps_exactly_what_it_says(
+    rule: str, metrics: list[dict[str, Any]], expected: bool
+) -> None:
+    assert Filter.parse([rule]).accepts(metrics) is expected
+
+
+@pytest.mark.parametrize(
+    ("rule", "message"),
+    [
+        ("__import__('os').system('true')", "cannot parse"),
+        ("good_parts_in_storage >> 0", "cannot parse"),
+        ("good_parts_in_storage > zero", "cannot parse"),
+        ("score(nonsense) > 0", "unknown task"),
+    ],
+)
+def test_bad_rules_are_clear_errors(rule: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        Rule.parse(rule)
+
+
+def test_unknown_metric_lists_the_metrics() -> None:
+    with pytest.raises(ConfigError, match=r"no metric 'good_in_storage'; metrics: .*good_parts"):
+        Filter.parse(["good_in_storage>0"]).check([{"good_parts_in_storage": 1}])
+
+
+def test_hindsight_labels_the_most_specific_accomplished_task() -> None:
+    metrics = sim.simulate(sim.trees.CLEAN, steps=300, seed=0)
+    names = [name for name, _ in labels([metrics])]
+    assert "clean" in names and "scrap" not in names  # picking up is implied by delivering
+    assert implies(tasks.get_task("scrap"), tasks.get_task("clean"))
+    assert not implies(tasks.get_task("clean"), tasks.get_task("scrap"))
+    assert labels([sim.simulate(sim.trees.FREEZE, steps=50)]) == []
+
+
+# -- search ---------------------------------------------------------------------------------------
+
+
+def test_search_finds_trees_and_rows_round_trip(tmp_path: Path) -> None:
+    result = Search(["find", "clean"], config=TINY, seed=0, progress=False).run()
+    find = result.found["find"]
+    assert find and find[0].score > 0.5
+    assert len({f.xml for f in find}) == len(find)
+    rows = search_rows(find, "find", prompts_per_style=2, seed=0, steps=TINY.steps)
+    assert {r["style"] for r in rows} == set(STYLES)
+    assert len(rows) == len(find) * 3 * 2
+    assert len({r["prompt"] for r in rows}) == len(rows)
+    validator = Validator(default_grammar(), sim.RobotAgent)
+    checker = RowChecker()
+    for row in rows:
+        assert checker.issues(row) == []
+        assert validator.validate(parse_xml(row["tree"])).valid
+        assert row["seeds"] == [1, 2] and len(row["metrics"]) == 2
+        again = [sim.simulate(row["tree"], seed=s, steps=row["steps"]) for s in row["seeds"]]
+        assert [m["good_parts_picked_up"] for m in again] == [
+            m["good_parts_picked_up"] for m in row["metrics"]
+        ]
+    datasets = pytest.importorskip("datasets")
+    path = _write(tmp_path / "rows.jsonl", rows)
+    from trainers.datasets import to_dataset
+    from trainers.datasets.hf import chat_records
+
+    ds = to_dataset(path)
+    assert isinstance(ds, datasets.Dataset) and len(ds) == len(rows)
+    assert [ds[i]["tree"] for i in range(len(ds))] == [r["tree"] for r in rows]
+    assert (
+        ds[0]["metrics"][0]["good_parts_picked_up"] == rows[0]["metrics"][0]["good_parts_picked_up"]
+    )
+    chat = chat_records(rows)
+    assert chat[0]["messages"][-1] == {"role": "assistant", "content": rows[0]["tree"]}
+    assert rows[0]["prompt"] in chat[0]["messages"][-2]["content"]
+
+
+def test_search_on_an_agent_and_environment_defined_here(tmp_path: Path) -> None:
+    out = tmp_path / "sorting.jsonl"
+    argv = ["dataset", "search", "--task", "good", "-n", "2", "-o", str(out), "--quiet"]
+    argv += ["--env", "Sorting-v0", "--agent", "tests.test_datasets:SortingRobot"]
+    argv += ["--initial", "40", "--generations", "2", "--children", "6", "--steps", "120"]
+    assert main(argv) == 0
+    rows = read_rows(out)
+    assert rows and all(r["env"] == "Sorting-v0" for r in rows)
+    assert all(RowChecker().issues(r) == [] for r in rows)
+    assert main(["dataset", "check", str(out)]) == 0
+
+
+def test_search_is_seeded_and_resumes_from_its_cache(tmp_path: Path) -> None:
+    cache = tmp_path / "cache.jsonl"
+    first = Search(["clean"], config=TINY, seed=5, cache=cache, progress=False).run()
+    again = Search(["clean"], config=TINY, seed=5, cache=cache, progress=False)
+    second = again.run()
+    assert again.sims.simulated == 0  # every simulation came from the cache
+    assert [f.xml for f in first.found["clean"]] == [f.xml for f in second.found["clean"]]
+
+
+def test_default_recipe_splits_by_task() -> None:
+    names = [t.name for t in tasks.list_tasks()]
+    train, dev = split_tasks(names, Recipe(seed=1))
+    assert dev and not set(train) & set(dev) and {"find", "clean", "maintain"} <= set(train)
+    train, dev = split_tasks(names, Recipe(exclude=("find", "clean", "maintain")))
+    assert not {"find", "clean", "maintain"} & set(train + dev)
+    with pytest.raises(ConfigError, match="unknown task"):
+        split_tasks(names, Recipe(dev=("nonsense",)))
+
+
+# -- Method A -------------------------------------------------------------------------------------
+
+
+def _method_a(out: Path, n: int, **kw: Any) -> Any:
+    args: dict[str, Any] = dict(
+        seed=2, rules=["good_parts_picked_up>0"], steps=100, chunk=8, attempts=3, progress=False
+    )
+    args.update(kw)
+    return method_a(n, out, **args)
+
+
+def test_method_a_filter_keeps_exactly_what_the_rule_says(tmp_path: Path) -> None:
+    out = tmp_path / "a.jsonl"
+    stats = _method_a(out, 4)
+    rows = read_rows(out)
+    trees = {r["tree"] for r in rows if r["method"] == "a"}
+    assert len(trees) == 4 == stats.accepted
+    assert all(r["metrics"][0]["good_parts_picked_up"] > 0 for r in rows)
+    # every candidate the rule accepts, in the structures the run finished, was kept
+    cache = read_rows(out.with_name(out.name + ".cache.jsonl"))
+    passing = {c["xml"] for c in cache if c["metrics"] and c["metrics"]["good_parts_picked_up"] > 0}
+    assert trees <= passing
+    validator = Validator(default_grammar(), sim.RobotAgent)
+    assert all(validator.validate(parse_xml(t)).valid for t in trees)
+    assert {r["style"] for r in rows} >= {"technical", "spoonfed"}
+    assert stats.rule_passes["good_parts_picked_up>0"] >= 4
+
+
+def test_method_a_resume_after_a_kill_gives_the_same_file(tmp_path: Path) -> None:
+    whole = tmp_path / "whole.jsonl"
+    _method_a(whole, 6, hindsight=True)
+    lines = whole.read_bytes().splitlines(keepends=True)
+    first_chunk = [ln for ln in lines if json.loads(ln)["structure"] < 8]
+    assert 0 < len(first_chunk) < len(lines)
+    # a kill after the first chunk, in the middle of writing the second
+    cut = tmp_path / "cut.jsonl"
+    cut.write_bytes(b"".join(first_chunk) + lines[len(first_chunk)][:25])
+    with pytest.warns(UserWarning, match="torn"):
+        assert len(read_rows(cut)) == len(first_chunk)
+    with pytest.raises(ConfigError, match="--resume"):
+        _method_a(cut, 6, hindsight=True)
+    _method_a(cut, 6, hindsight=True, resume=True)
+    assert cut.read_bytes() == whole.read_bytes()
+
+
+def test_method_a_on_an_agent_and_environment_defined_here(tmp_path: Path) -> None:
+    out = tmp_path / "a.jsonl"
+    _method_a(out, 2, env="Sorting-v0", agent="tests.test_datasets:SortingRobot")
+    rows = read_rows(out)
+    assert rows and all(RowChecker().issues(r) == [] for r in rows)
+
+
+def test_one_failing_simulation_loses_nothing_else(tmp_path: Path) -> None:
+    out = tmp_path / "a.jsonl"
+    stats = _method_a(out, 2, env="CrashyData-v0", seeds=(13,), rules=[], chunk=4)
+    assert stats.accepted == 0 or read_rows(out) == []  # every seed-13 run fails, nothing kept
+    stats = _method_a(out.with_name("b.jsonl"), 2, env="CrashyData-v0", seeds=(0,), rules=[])
+    assert stats.accepted == 2
+
+
+def test_jsonl_writer_refuses_to_overwrite_and_drops_a_torn_line(tmp_path: Path) -> None:
+    path = tmp_path / "x.jsonl"
+    with JsonlWriter(path) as writer:
+        writer.write_batch([{"key": "1"}, {"key": "2"}])
+    with pytest.raises(ConfigError, match="exists"):
+        JsonlWriter(path)
+    with open(path, "ab") as handle:
+        handle.write(b'{"key": "3", "tr')
+    with JsonlWriter(path, resume=True) as writer:
+        assert writer.done_keys == {"1", "2"} and writer.dropped_bytes > 0
+        writer.write_batch([{"key": "3"}])
+    assert [r["key"] for r in read_rows(path)] == ["1", "2", "3"]
+    path.write_text('{"key": 1}\nnot json\n{"key": 2}\n', encoding="utf-8")
+    with pytest.raises(ConfigError, match="line 2"):
+        read_rows(path)
+
+
+# -- stats and the command line -------------------------------------------------------------------
+
+
+def test_stats_and_plot(tmp_path: Path) -> None:
+    rows = [{**_row(f"Prompt number {i}."), "score": i / 10, "success_rate": 1.0} for i in range(6)]
+    path = _write(tmp_path / "s.jsonl", rows)
+    out = tmp_path / "s.png"
+    assert main(["dataset", "stats", str(path), "--plot", str(out), "--json"]) == 0
+    from PIL import Image
+
+    assert Image.open(out).size[0] > 100
+    from trainers.datasets.stats import stats
+
+    data = stats(path)
+    assert data["rows"] == 6 and data["distinct_trees"] == 1 and data["per_task"] == {"find": 6}
+    assert data["primitive_usage"]["pick_up_part"] == 1 and data["score"]["max"] == 0.5
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["dataset", "search", "--task", "nonsense", "-n", "1", "-o", "{out}"],
+        ["dataset", "search", "--task", "find", "-n", "1", "-o", "{out}", "--env", "Nope-v0"],
+        ["dataset", "search", "--task", "find", "-n", "1", "-o", "{out}", "--agent", "no.such:X"],
+    ],
+)
+def test_bad_task_env_or_agent_is_a_clear_error(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "x.jsonl"
+    assert main([a.replace("{out}", str(out)) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and ("unknown" in err or "cannot" in err or "no module" in err.lower())
+
+
+def test_help(capsys: pytest.CaptureFixture[str]) -> None:
+    for sub in ("search", "recipe", "check", "stats"):
+        with pytest.raises(SystemExit) as exc:
+            main(["dataset", sub, "--help"])
+        assert exc.value.code == 0
+    assert "dataset" in capsys.readouterr().out

@@ -1,0 +1,49 @@
+"""Hindsight labels: the tasks a simulated tree actually accomplishes.
+
+A task is accomplished when it succeeds (the paper's rule) on every seed and scores at least
+``min_score`` on average. Of the accomplished tasks only the most specific are kept: a tree that
+delivers good parts to the storage accomplishes "pick up good parts" too, but is labelled with
+the delivery, since that is what it shows. A task ``A`` is implied by ``B`` when each goal of
+``A`` is met by a goal of ``B`` (same part, and the same area or none asked for).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from . import tasks as T
+
+
+def implies(general: Any, specific: Any) -> bool:
+    """Whether accomplishing ``specific`` accomplishes ``general`` too."""
+    goals = T.goals_of(specific)
+    return all(
+        any(p == part and (area is None or area == a) for p, a in goals)
+        for part, area in T.goals_of(general)
+    )
+
+
+def labels(
+    runs: Sequence[Mapping[str, Any]],
+    tasks: Sequence[Any] | None = None,
+    *,
+    min_score: float = 0.3,
+    env: str = "Foraging-v0",
+) -> list[tuple[str, float]]:
+    """``(task name, mean score)`` of the most specific tasks the runs accomplish, best first."""
+    if not runs:
+        return []
+    pool = [T.get_task(t) for t in tasks] if tasks is not None else T.list_tasks(env)
+    done = [
+        (t, T.mean_score(t, runs))
+        for t in pool
+        if T.success_rate(t, runs) == 1.0 and T.mean_score(t, runs) >= min_score
+    ]
+    kept = [
+        (t, s)
+        for t, s in done
+        if not any(o is not t and o.name != t.name and implies(t, o) for o, _ in done)
+    ]
+    kept.sort(key=lambda ts: (-ts[1], ts[0].name))
+    return [(t.name, round(s, 6)) for t, s in kept]

@@ -1,0 +1,179 @@
+"""Search results to rows, and the default dataset recipe (the trainer's training set).
+
+:func:`search_rows` pairs each tree a search found for a task with prompts for that task in all
+three styles (:mod:`trainers.datasets.templates`; distinct prompts across the task's trees).
+
+:func:`build_default` is ``minions dataset recipe default -o DIR``: one search over every
+registered task of the environment except the excluded ones, a few distinct good trees per task,
+several prompts per style, split into ``train.jsonl`` and ``dev.jsonl`` by task (dev tasks never
+appear in train), plus ``search.json`` (per task: best score, the hand-written reference tree's
+score on the same seeds, trees found) and ``cache.jsonl`` (every simulation, so a killed build
+resumes without simulating again and writes the same files).
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from minions.errors import ConfigError
+
+from . import tasks as T
+from .io import JsonlWriter
+from .rows import DEFAULT_AGENT, make_row, tree_id
+from .search import Found, Search, SearchConfig, reference_scores
+from .templates import STYLES, task_prompts
+
+
+def _task_seed(seed: int, name: str) -> int:
+    return (seed * 1_000_003 + zlib.crc32(name.encode("utf-8"))) % 2**31
+
+
+def search_rows(
+    found: Sequence[Found],
+    task: str,
+    *,
+    prompts_per_style: int = 2,
+    seed: int = 0,
+    env: str = "Foraging-v0",
+    steps: int = 500,
+    agent: str = DEFAULT_AGENT,
+    grammar: str = "default",
+    method: str = "search",
+) -> list[dict[str, Any]]:
+    """Rows for the trees ``found`` for ``task``: ``prompts_per_style`` prompts per style each,
+    different prompts for different trees."""
+    goals = T.goals_of(T.get_task(task))
+    rows = []
+    k = max(1, prompts_per_style)
+    for style in STYLES:
+        pool = task_prompts(goals, style, k * len(found), seed=_task_seed(seed, f"{task}/{style}"))
+        if not pool:
+            raise ConfigError(f"no {style} prompt for task {task!r} passes the leakage check")
+        for i, f in enumerate(found):
+            for j in range(k):
+                prompt = pool[(i * k + j) % len(pool)]
+                rows.append(
+                    make_row(
+                        tree=f.xml,
+                        task=task,
+                        style=style,
+                        prompt=prompt,
+                        method=method,
+                        env=env,
+                        steps=steps,
+                        seeds=f.seeds,
+                        metrics=f.metrics,
+                        key=f"{method}/{task}/{tree_id(f.xml)}/{style}/{j}",
+                        agent=agent,
+                        grammar=grammar,
+                    )
+                )
+    return rows
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """The default recipe's settings (``minions dataset recipe default``)."""
+
+    seed: int = 0
+    trees: int = 3
+    """distinct trees per task"""
+    prompts: int = 2
+    """prompts per style per tree"""
+    dev: tuple[str, ...] | None = None
+    """dev tasks (None: ``dev_count`` of the non-paper tasks, drawn with the seed)"""
+    dev_count: int = 2
+    exclude: tuple[str, ...] = ()
+    """task compositions left out entirely (neither train nor dev)"""
+    env: str = "Foraging-v0"
+    search: SearchConfig = field(
+        default_factory=lambda: SearchConfig(initial=600, generations=30, children=24, keep=3)
+    )
+
+
+def split_tasks(names: Sequence[str], recipe: Recipe) -> tuple[list[str], list[str]]:
+    """``(train, dev)`` task names."""
+    excluded = {T.get_task(e).name for e in recipe.exclude}
+    names = [n for n in names if n not in excluded]
+    if recipe.dev is not None:
+        dev = [T.get_task(d).name for d in recipe.dev]
+        missing = [d for d in dev if d not in names]
+        if missing:
+            raise ConfigError(f"dev task(s) {', '.join(missing)} not among the tasks")
+    else:
+        pool = [n for n in names if n not in ("find", "clean", "maintain")]
+        rng = np.random.default_rng(recipe.seed)
+        count = min(recipe.dev_count, max(0, len(pool) - 1))
+        dev = sorted(str(x) for x in rng.choice(pool, size=count, replace=False)) if count else []
+    train = [n for n in names if n not in dev]
+    if not train:
+        raise ConfigError("no task is left for training")
+    return train, dev
+
+
+def build_default(
+    out: str | Path,
+    recipe: Recipe | None = None,
+    *,
+    progress: bool = True,
+    resume: bool = False,
+) -> dict[str, Any]:
+    """Build the default dataset into ``out`` (see the module docstring); returns the summary."""
+    recipe = recipe or Recipe()
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    if not resume and any((folder / f).exists() for f in ("train.jsonl", "dev.jsonl")):
+        raise ConfigError(f"{folder} already holds a dataset; pass --resume or choose another")
+    names = [t.name for t in T.list_tasks(recipe.env)]
+    train, dev = split_tasks(names, recipe)
+    config = replace(recipe.search, keep=recipe.trees)
+    search = Search(
+        [*train, *dev],
+        env=recipe.env,
+        config=config,
+        seed=recipe.seed,
+        cache=folder / "cache.jsonl",
+        progress=progress,
+    )
+    result = search.run()
+    summary: dict[str, Any] = {
+        "recipe": {**asdict(recipe), "search": asdict(config)},
+        "train_tasks": train,
+        "dev_tasks": dev,
+        "trees_evaluated": result.evaluated,
+        "simulations": result.simulations,
+        "search_seconds": round(result.seconds, 1),
+        "tasks": {},
+    }
+    for split, names_ in (("train", train), ("dev", dev)):
+        rows: list[dict[str, Any]] = []
+        for name in names_:
+            found = result.found.get(name, [])
+            rows += search_rows(
+                found,
+                name,
+                prompts_per_style=recipe.prompts,
+                seed=recipe.seed,
+                env=recipe.env,
+                steps=config.steps,
+            )
+            ref = reference_scores(name, config.final_seeds, steps=config.steps, env=recipe.env)
+            summary["tasks"][name] = {
+                "split": split,
+                "best": found[0].score if found else None,
+                "reference": ref,
+                "trees": [{"score": f.score, "nodes": f.nodes, "tree": f.xml} for f in found],
+            }
+        with JsonlWriter(folder / f"{split}.jsonl", resume=True) as writer:
+            done = writer.done_keys
+            writer.write_batch(r for r in rows if r["key"] not in done)
+        summary[f"{split}_rows"] = len(rows)
+    (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
