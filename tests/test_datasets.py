@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 import sim
+import sim.trees
 from minions import Validator, condition, default_grammar, parse_xml
 from minions.cli import main
 from minions.errors import ConfigError
@@ -25,7 +26,7 @@ from trainers.datasets.search import Search, SearchConfig
 from trainers.datasets.templates import STYLES, task_prompts
 
 TINY = SearchConfig(
-    steps=120, seeds=(0,), final_seeds=(1, 2), initial=40, generations=2, children=6, keep=2
+    steps=250, seeds=(0,), final_seeds=(1, 2), initial=40, generations=2, children=6, keep=2
 )
 
 
@@ -48,18 +49,27 @@ class SortingEnv(ForagingEnv):
 
 
 class CrashyEnv(ForagingEnv):
-    """Fails every simulation with seed 13."""
+    """Every simulation of a tree that drops a part fails."""
 
-    def setup(self) -> None:
-        if self.seed == 13:
-            raise RuntimeError("boom")
-        super().setup()
+    @classmethod
+    def run_many(cls, jobs: Any, params: Any) -> list[Any]:
+        out = ForagingEnv.run_many.__func__(cls, jobs, params)  # type: ignore[attr-defined]
+        return [
+            RuntimeError("boom") if "drop_part" in str(tree) else result
+            for (tree, _), result in zip(jobs, out, strict=True)
+        ]
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _envs() -> Any:
+    from sim import tasks as sim_tasks
+
     sim.register("Sorting-v0", SortingEnv, replace=True, agents=5, parts=5)
     sim.register("CrashyData-v0", CrashyEnv, replace=True, agents=4, parts=4)
+    for env in ("Sorting-v0", "CrashyData-v0"):  # environments register their own tasks
+        sim_tasks.register_goals(env, parts=("good", "scrap"), areas=("storage", "waste"))
+        for name in ("find", "clean", "maintain"):
+            sim_tasks.register_task(sim_tasks.get_task(name), env=env, replace=True)
     yield
     sim.registry.unregister("Sorting-v0")
     sim.registry.unregister("CrashyData-v0")
@@ -262,7 +272,7 @@ def test_search_on_an_agent_and_environment_defined_here(tmp_path: Path) -> None
     out = tmp_path / "sorting.jsonl"
     argv = ["dataset", "search", "--task", "good", "-n", "2", "-o", str(out), "--quiet"]
     argv += ["--env", "Sorting-v0", "--agent", "tests.test_datasets:SortingRobot"]
-    argv += ["--initial", "40", "--generations", "2", "--children", "6", "--steps", "120"]
+    argv += ["--initial", "40", "--generations", "2", "--children", "6", "--steps", "250"]
     assert main(argv) == 0
     rows = read_rows(out)
     assert rows and all(r["env"] == "Sorting-v0" for r in rows)
@@ -294,7 +304,13 @@ def test_default_recipe_splits_by_task() -> None:
 
 def _method_a(out: Path, n: int, **kw: Any) -> Any:
     args: dict[str, Any] = dict(
-        seed=2, rules=["good_parts_picked_up>0"], steps=100, chunk=8, attempts=3, progress=False
+        seed=2,
+        rules=["good_parts_picked_up>0"],
+        steps=250,
+        chunk=8,
+        attempts=3,
+        progress=False,
+        max_structures=64,
     )
     args.update(kw)
     return method_a(n, out, **args)
@@ -321,7 +337,8 @@ def test_method_a_resume_after_a_kill_gives_the_same_file(tmp_path: Path) -> Non
     whole = tmp_path / "whole.jsonl"
     _method_a(whole, 6, hindsight=True)
     lines = whole.read_bytes().splitlines(keepends=True)
-    first_chunk = [ln for ln in lines if json.loads(ln)["structure"] < 8]
+    chunk = json.loads(lines[0])["structure"] // 8  # the first chunk that kept a tree
+    first_chunk = [ln for ln in lines if json.loads(ln)["structure"] // 8 == chunk]
     assert 0 < len(first_chunk) < len(lines)
     # a kill after the first chunk, in the middle of writing the second
     cut = tmp_path / "cut.jsonl"
@@ -343,10 +360,10 @@ def test_method_a_on_an_agent_and_environment_defined_here(tmp_path: Path) -> No
 
 def test_one_failing_simulation_loses_nothing_else(tmp_path: Path) -> None:
     out = tmp_path / "a.jsonl"
-    stats = _method_a(out, 2, env="CrashyData-v0", seeds=(13,), rules=[], chunk=4)
-    assert stats.accepted == 0 or read_rows(out) == []  # every seed-13 run fails, nothing kept
-    stats = _method_a(out.with_name("b.jsonl"), 2, env="CrashyData-v0", seeds=(0,), rules=[])
-    assert stats.accepted == 2
+    stats = _method_a(out, 6, env="CrashyData-v0", rules=[])
+    rows = read_rows(out)
+    assert stats.accepted == 6 and len({r["tree"] for r in rows}) == 6
+    assert not any("drop_part" in r["tree"] for r in rows)  # failed runs are dropped, alone
 
 
 def test_jsonl_writer_refuses_to_overwrite_and_drops_a_torn_line(tmp_path: Path) -> None:

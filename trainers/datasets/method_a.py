@@ -104,8 +104,13 @@ def method_a(
     resume: bool = False,
     progress: bool = True,
     workers: int | None = None,
+    max_structures: int | None = None,
 ) -> MethodAStats:
-    """Write rows for ``n`` accepted trees to ``out`` (see the module docstring)."""
+    """Write rows for ``n`` accepted trees to ``out`` (see the module docstring).
+
+    Stops after ``max_structures`` structures (default ``max(1000, 100 * n)``) even when fewer
+    trees passed the filter; ``stats.accepted`` says how many did.
+    """
     if n < 1:
         raise ConfigError(f"n must be >= 1, got {n}")
     if attempts < 1:
@@ -134,8 +139,9 @@ def method_a(
     start = time.perf_counter()
     checked = False
     try:
-        while stats.accepted < n:
-            batch = [next(stream) for _ in range(chunk)]
+        limit = max_structures if max_structures is not None else max(1000, 100 * n)
+        while stats.accepted < n and stats.structures < limit:
+            batch = [next(stream) for _ in range(min(chunk, limit - stats.structures))]
             stats.structures += len(batch)
             if any(str(s) in done_trees for s, _ in batch):
                 continue  # a chunk written before the interruption

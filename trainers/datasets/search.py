@@ -159,11 +159,10 @@ class Simulations:
 
     def _probe(self) -> Any:
         """Any task of the environment: score_trees needs one; the metrics serve every task."""
-        try:
-            listed = T.list_tasks(self.env)
-        except Exception:
-            listed = []
-        return listed[0] if listed else T.get_task("find")
+        listed = T.list_tasks(self.env)
+        if not listed:
+            raise ConfigError(f"environment {self.env!r} registers no tasks")
+        return listed[0]
 
     def close(self) -> None:
         if self._file is not None:
@@ -237,14 +236,14 @@ class Search:
         if not tasks:
             raise ConfigError("search needs at least one task")
         self.config = config or SearchConfig()
-        self.tasks = [T.get_task(t) for t in tasks]
+        self.tasks = [T.get_task(t, env) for t in tasks]
         names = [t.name for t in self.tasks]
         helpers: list[Any] = []
         for task in self.tasks:  # each goal of a composed task, as a task of its own
             goals = T.goals_of(task)
             if len(goals) > 1:
                 for part, area in goals:
-                    sub = T.get_task(part if area is None else f"{part}:{area}")
+                    sub = T.get_task(part if area is None else f"{part}:{area}", env)
                     if sub.name not in names and sub.name not in [h.name for h in helpers]:
                         helpers.append(sub)
         self.all_tasks = self.tasks + helpers

@@ -1,9 +1,8 @@
-"""The task interface the datasets use: ``sim.tasks`` (issue 8 §3), or a stand-in until it lands.
+"""The task interface the datasets use: ``sim.tasks`` (issue 8 §3), in one place.
 
-Everything here goes through :func:`api`, which returns the module that provides ``Goal``,
-``Task``, ``get_task``, ``list_tasks`` and ``score_trees``: ``sim.tasks`` when it has them,
-else :mod:`trainers.datasets._tasks` (the same names and rules, over the metrics the foraging
-environment reports today). Scores in rows always come from ``task.score(metrics)``.
+Tasks resolve against an environment's registered tasks (``Foraging-v0`` by default; an
+environment registers its own with ``sim.tasks.register_goals`` / ``register_task``). Scores in
+rows always come from ``task.score(metrics)``.
 """
 
 from __future__ import annotations
@@ -16,22 +15,20 @@ from minions.errors import ConfigError
 
 
 def api() -> ModuleType:
-    """The module holding the task interface."""
+    """The module holding the task interface (``sim.tasks``)."""
     import sim.tasks as tasks
 
-    if all(hasattr(tasks, n) for n in ("get_task", "list_tasks", "score_trees", "Goal")):
-        return tasks
-    from . import _tasks
-
-    return _tasks
+    return tasks
 
 
-def get_task(name: Any) -> Any:
+def get_task(name: Any, env: str = "Foraging-v0") -> Any:
     """A task by name or composition (``"find"``, ``"good:construction,scrap:waste"``)."""
     if not isinstance(name, str):
         return name
     try:
-        return api().get_task(name)
+        return api().get_task(name, env=env)
+    except ConfigError as exc:
+        raise ConfigError(f"unknown task {name!r}: {exc}") from None
     except (KeyError, ValueError) as exc:
         raise ConfigError(f"unknown task {name!r}: {exc}") from None
 
