@@ -10,6 +10,7 @@ from minions.generate import Generation, TreeGenerator, extract_tree
 from minions.primitives import load_agent, primitives_of
 from minions.prompts import STYLES
 from minions.validate import validate
+from tests.conftest import Scout
 from tests.llm_support import TASKS, Picker, llama_backend
 
 pytestmark = pytest.mark.slow
@@ -121,3 +122,14 @@ def test_modular_prompt_format_on_a_chat_model() -> None:
 )
 def test_extract_tree(text: str, found: str | None) -> None:
     assert extract_tree(text) == found
+
+
+def test_an_agent_without_state_actions_gets_trees_and_tags_of_its_own() -> None:
+    # the generator, like the sampler and the compiler, uses only what the agent can complete
+    gen = TreeGenerator(llama_backend(), agent=Scout, params=FAST)
+    assert gen.constraint.leaf_tags == ("ActuatorAction", "Condition")
+    assert gen.constraint.closing_leaf_tags == ("ActuatorAction",)
+    assert gen.constraint.nesting_tags == ("Selector", "Sequence")
+    out = gen.generate("Take a photo when the target is in view.")
+    assert out.valid and out.constrained, out.reason
+    assert "StateAction" not in out.xml
