@@ -1,7 +1,7 @@
 """The result plots as PNG (matplotlib, the ``plot`` extra): performance, validity, metrics.
 
 Each plot reads the records of the tables (:mod:`.tables`), so a figure never disagrees with a
-table. Our bars carry their 95% bootstrap intervals; the paper's bars (grey, hatched) have none.
+table. Our bars carry their 95% bootstrap intervals; the paper's bars (pale, hatched) have none.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from minions import MissingDependency
 from .tables import Table
 
 OURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
-PAPER = "#b0b0b0"
 
 
 def _pyplot() -> Any:
@@ -44,26 +43,30 @@ def _bars(
     n = max(1, len(measures))
     width = 0.8 / n
     for j, (key, name) in enumerate(measures):
-        xs: list[float] = []
-        heights: list[float] = []
-        errs: list[list[float]] = [[], []]
-        colors: list[str] = []
-        hatches: list[str] = []
-        for i, record in enumerate(records):
-            value = record.get(key)
-            if value is None:
+        for paper in (False, True):
+            xs: list[float] = []
+            heights: list[float] = []
+            errs: list[list[float]] = [[], []]
+            for i, record in enumerate(records):
+                value = record.get(key)
+                if value is None or (record.get("source") == "paper") != paper:
+                    continue
+                lo, hi = record.get(f"{key}_lo"), record.get(f"{key}_hi")
+                xs.append(i + (j - (n - 1) / 2) * width)
+                heights.append(value * scale)
+                errs[0].append(max(0.0, (value - lo) * scale) if lo is not None else 0.0)
+                errs[1].append(max(0.0, (hi - value) * scale) if hi is not None else 0.0)
+            if not xs:
                 continue
-            lo, hi = record.get(f"{key}_lo"), record.get(f"{key}_hi")
-            xs.append(i + (j - (n - 1) / 2) * width)
-            heights.append(value * scale)
-            errs[0].append(max(0.0, (value - lo) * scale) if lo is not None else 0.0)
-            errs[1].append(max(0.0, (hi - value) * scale) if hi is not None else 0.0)
-            paper = record.get("source") == "paper"
-            colors.append(PAPER if paper else OURS[j % len(OURS)])
-            hatches.append("//" if paper else "")
-        bars = ax.bar(xs, heights, width, color=colors, yerr=errs, capsize=2, label=name)
-        for bar, hatch in zip(bars, hatches, strict=True):
-            bar.set_hatch(hatch)
+            if paper:
+                ax.bar(
+                    xs, heights, width, color=OURS[j % len(OURS)], alpha=0.35, hatch="//",
+                    edgecolor="#404040",
+                )  # fmt: skip
+            else:
+                ax.bar(
+                    xs, heights, width, color=OURS[j % len(OURS)], yerr=errs, capsize=2, label=name
+                )
     ax.set_xticks(range(len(records)))
     ax.set_xticklabels([_label(r) for r in records], rotation=60, ha="right", fontsize=7)
     ax.grid(axis="y", alpha=0.3)
@@ -87,7 +90,7 @@ def write_plots(tables: Sequence[Table], directory: str | Path) -> list[Path]:
     _bars(ax, perf, [("performance", "performance (paper's rule)"), ("score", "task score")])
     ax.set_ylabel("% (score × 100)")
     ax.set_ylim(0, 100)
-    ax.set_title("Mean task performance by model and condition (paper: grey, hatched)")
+    ax.set_title("Mean task performance by model and condition (paper: pale, hatched)")
     ax.legend(fontsize=8)
     written.append(_save(fig, out / "performance.png"))
     plt.close(fig)
@@ -105,7 +108,7 @@ def write_plots(tables: Sequence[Table], directory: str | Path) -> list[Path]:
     )
     ax.set_ylabel("% of trials")
     ax.set_ylim(0, 105)
-    ax.set_title("Validity and hallucination (paper: grey, hatched)")
+    ax.set_title("Validity and hallucination (paper: pale, hatched)")
     ax.legend(fontsize=8)
     written.append(_save(fig, out / "validity.png"))
     plt.close(fig)

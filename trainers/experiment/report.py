@@ -24,6 +24,10 @@ def _pct(record: Mapping[str, Any], name: str) -> str:
     return f"{100 * value:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
+def _paper(value: float | None) -> str:
+    return "NA" if value is None else f"{100 * value:.1f}"
+
+
 def summary(
     rows: Sequence[Mapping[str, Any]], tables: Sequence[Table], run: Mapping[str, Any]
 ) -> str:
@@ -32,6 +36,9 @@ def summary(
     runs = run.get("runs", [])
     perf = {(r["model"], r["condition"]): r for r in tables[-1].records if r["source"] == "ours"}
     valid = {(r["model"], r["condition"]): r for r in tables[0].records if r["source"] == "ours"}
+    metrics = next(t for t in tables if t.name == "task_metrics").records
+    by_task = {(r["task"], r["model"], r["condition"]): r for r in metrics if r["source"] == "ours"}
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
     gen = sum(float(r.get("gen_seconds") or 0) for r in rows)
     sims = sum(float(r.get("sim_seconds") or 0) for r in rows)
     lines = [
@@ -50,23 +57,51 @@ def summary(
         f"Wall time of the runs: {_seconds(runs) / 60:.1f} min over {len(runs)} invocation(s) "
         f"(generation {gen / 60:.1f} min, simulation {sims / 60:.1f} min, summed over trials).",
         "",
-        "| model | condition | trials | syntactic validity % | validity % | performance % | "
-        "success % | score |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| source | model | condition | trials | syntactic validity % | validity % | "
+        "hallucination % | performance % | success % | score |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key, p in perf.items():
         v = valid.get(key, {})
-
         score = "NA" if p.get("score") is None else f"{p['score']:.3f}"
         lines.append(
-            f"| {key[0]} | {key[1]} | {p['trials']} | {_pct(v, 'syntactic_validity')} | "
-            f"{_pct(v, 'validity')} | {_pct(p, 'performance')} | {_pct(p, 'success')} | {score} |"
+            f"| ours | {key[0]} | {key[1]} | {p['trials']} | {_pct(v, 'syntactic_validity')} | "
+            f"{_pct(v, 'validity')} | {_pct(v, 'hallucination')} | {_pct(p, 'performance')} | "
+            f"{_pct(p, 'success')} | {score} |"
         )
+    paper_valid = {
+        (r["model"], r["condition"]): r for r in tables[0].records if r["source"] == "paper"
+    }
+    for r in tables[-1].records:
+        if r["source"] != "paper" or r["model"] == "Method mean":
+            continue
+        v = paper_valid.get((r["model"], r["condition"]), {})
+        lines.append(
+            f"| paper | {r['model']} | {r['condition']} | {r['trials']} | "
+            f"{_paper(v.get('syntactic_validity'))} | — | {_paper(v.get('hallucination'))} | "
+            f"{_paper(r.get('performance'))} | — | — |"
+        )
+    lines += [
+        "",
+        "Per task (ours): success % (every metric of the task above zero) and task score.",
+        "",
+        "| model | condition | " + " | ".join(f"{t} success % | {t} score" for t in tasks) + " |",
+        "| --- | --- |" + " --- | --- |" * len(tasks),
+    ]
+    for key in perf:
+        cells = []
+        for task in tasks:
+            r = by_task.get((task, *key), {})
+            score = "NA" if r.get("score") is None else f"{r['score']:.3f}"
+            cells += [_pct(r, "success"), score]
+        lines.append(f"| {key[0]} | {key[1]} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Brackets: 95% bootstrap intervals over trials (2000 resamples, seed 0). Performance is "
         "the paper's rule (share of trials with each task metric above zero, averaged over the "
-        "task-metric cells); the paper's own figures sit beside ours in `tables.md`.",
+        "task-metric cells); the paper's rows are Gemma 3 instruct models (QAT, 8-bit), "
+        "27 trials of one simulation each; its Baseline matches our `unconstrained` condition "
+        "of an untrained model. Full tables with the paper's per-task cells: `tables.md`.",
         "",
         "Files: `trials.jsonl` (one row per trial), `tables.md`, "
         + ", ".join(f"`{t.name}.csv`" for t in tables)
