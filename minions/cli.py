@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from .errors import MinionsError
+from .core.errors import MinionsError
 
 COMMANDS = (
     "validate",

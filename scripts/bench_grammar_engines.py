@@ -30,11 +30,11 @@ def main() -> None:
     import llguidance.hf
     import numpy as np
 
-    from minions.backends.hf import TransformersBackend
-    from minions.compile import compile_grammar
-    from minions.primitives import load_agent
-    from minions.sampling import sample_trees
-    from minions.tree import to_xml
+    from minions.core.compile import compile_grammar
+    from minions.core.primitives import load_agent
+    from minions.core.sampling import sample_trees
+    from minions.core.tree import to_xml
+    from minions.generation.backends.hf import TransformersBackend
 
     agent = load_agent("sim.robot:RobotAgent")
     backend = TransformersBackend(args.model, device="cpu")

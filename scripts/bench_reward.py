@@ -19,7 +19,7 @@ import sys
 import time
 
 from minions import Validator, default_grammar, sample_trees, to_xml
-from sim.robot import RobotAgent
+from sim.envs.foraging.robot import RobotAgent
 from sim.tasks import score_trees
 
 

@@ -237,12 +237,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     levels = [int(x) for x in args.levels.split(",")]
 
-    from minions.compile import compile_grammar
-    from minions.grammar import load_grammar
-    from minions.models import resolve_model
-    from minions.primitives import load_agent, primitives_of
-    from minions.prompts import PromptBuilder
-    from minions.validate import Validator
+    from minions.core.compile import compile_grammar
+    from minions.core.grammar import load_grammar
+    from minions.core.primitives import load_agent, primitives_of
+    from minions.core.validate import Validator
+    from minions.generation.models import resolve_model
+    from minions.generation.prompts import PromptBuilder
 
     agent = load_agent("sim.robot:RobotAgent")
     grammar = load_grammar(None)
@@ -360,8 +360,8 @@ def main(argv: list[str] | None = None) -> int:
             )
 
     # `minions generate` in process: warm generator, one tree at a time
-    from minions.backends import load_backend
-    from minions.generate import TreeGenerator
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
 
     options: dict[str, Any] = {} if args.threads is None else {"n_threads": args.threads}
     gen = TreeGenerator(load_backend("llama", args.model, **options))

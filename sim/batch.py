@@ -23,7 +23,7 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from minions.errors import ConfigError, MissingDependency
+from minions.core.errors import ConfigError, MissingDependency
 
 from .env import EnvSpec, registry
 

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from minions.errors import ConfigError
-from minions.primitives import PrimitiveSet
-from minions.tree import Node
+from minions.core.errors import ConfigError
+from minions.core.primitives import PrimitiveSet
+from minions.core.tree import Node
 
 from .env import Env, make
 

@@ -25,10 +25,10 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from minions.errors import ConfigError, ExecutionError
-from minions.execute import TreeRunner
-from minions.primitives import PrimitiveSet, load_agent, primitives_of
-from minions.tree import Node, parse_xml
+from minions.core.errors import ConfigError, ExecutionError
+from minions.core.execute import TreeRunner
+from minions.core.primitives import PrimitiveSet, load_agent, primitives_of
+from minions.core.tree import Node, parse_xml
 
 from .vectorized import NotVectorizable, Program, check_tree, compile_tree
 

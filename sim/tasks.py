@@ -8,7 +8,8 @@ which keep their names: ``find`` = ``good``, ``clean`` = ``scrap:waste``, ``main
 ``good:storage,scrap:waste``.
 
 Environments register what their tasks may name (:func:`register_goals`: part types, areas) and
-the tasks they offer (:func:`register_task`), e.g. ``Foraging-v0`` in :mod:`sim.foraging_tasks`.
+the tasks they offer (:func:`register_task`), e.g. ``Foraging-v0`` in
+:mod:`sim.envs.foraging.tasks`.
 An environment's metrics carry, for every part type ``P`` and area ``A`` its goals allow, the
 flat keys ``P_parts_picked_up``, ``P_parts_in_A``, ``P_progress_to_A`` (in [0, 1]) and
 ``n_P_parts``.
@@ -35,11 +36,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from minions.errors import ConfigError
-from minions.grammar import Grammar, default_grammar, load_grammar
-from minions.primitives import load_agent
-from minions.tree import to_xml
-from minions.validate import Validator
+from minions.core.errors import ConfigError
+from minions.core.grammar import Grammar, default_grammar, load_grammar
+from minions.core.primitives import load_agent
+from minions.core.tree import to_xml
+from minions.core.validate import Validator
 
 if TYPE_CHECKING:
     from .batch import Recipe, Result

@@ -3,7 +3,7 @@
 A compiled program is ``program(active) -> succeeded``: ``active`` is the set of agents (a bit
 mask, see :mod:`sim.masks`) that reach the node this tick, the result the subset for which the
 node returned True. Composites short-circuit per agent exactly as the per-agent reference
-interpreter (:class:`minions.execute.TreeRunner`) does:
+interpreter (:class:`minions.core.execute.TreeRunner`) does:
 
 * Sequence: ``active &= child(active)`` child after child (an agent stops at its first failure);
 * Selector: ``done |= r; active &= ~r`` child after child (an agent stops at its first success);
@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 
-from minions import nodes
-from minions.errors import ExecutionError
-from minions.primitives import PrimitiveSet
-from minions.tree import Node, child_paths
+from minions.core import nodes
+from minions.core.errors import ExecutionError
+from minions.core.primitives import PrimitiveSet
+from minions.core.tree import Node, child_paths
 
 Program = Callable[[int], int]
 """A compiled node: ``program(active_mask) -> success_mask`` (a subset of ``active_mask``)."""

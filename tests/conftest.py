@@ -6,10 +6,10 @@ from collections.abc import Callable, Sequence
 
 import pytest
 
-from minions import nodes
-from minions.grammar import Grammar
-from minions.primitives import actuator_action, condition, state_action
-from minions.tree import Node
+from minions.core import nodes
+from minions.core.grammar import Grammar
+from minions.core.primitives import actuator_action, condition, state_action
+from minions.core.tree import Node
 
 
 class Rover:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from minions.primitives import actuator_action, condition, state_action
+from minions.core.primitives import actuator_action, condition, state_action
 
 TASKS = (
     "Find good parts and pick them up.",
@@ -19,14 +19,14 @@ TASKS = (
 
 @functools.cache
 def llama_backend() -> Any:
-    from minions.backends import load_backend
+    from minions.generation.backends import load_backend
 
     return load_backend("llama", "default")
 
 
 @functools.cache
 def llama_gbnf_backend() -> Any:
-    from minions.backends import load_backend
+    from minions.generation.backends import load_backend
 
     return load_backend("llama", "default", engine="gbnf")
 

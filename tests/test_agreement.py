@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from minions.compile import compile_grammar
-from minions.grammar import Grammar, default_grammar
-from minions.primitives import primitives_of
-from minions.sampling import Sampler, SamplingParams
-from minions.tree import Node, parse_xml, to_xml
-from minions.validate import Validator
+from minions.core.compile import compile_grammar
+from minions.core.grammar import Grammar, default_grammar
+from minions.core.primitives import primitives_of
+from minions.core.sampling import Sampler, SamplingParams
+from minions.core.tree import Node, parse_xml, to_xml
+from minions.core.validate import Validator
 from tests.conftest import Rover, Scout, recursive_grammar
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -6,15 +6,15 @@ from collections.abc import Callable
 
 import pytest
 
-from minions import nodes
-from minions.analysis import analyze
-from minions.compile import compile_grammar, whitespace_bound
-from minions.errors import ConfigError, GrammarError
-from minions.grammar import Grammar, default_grammar
-from minions.primitives import primitives_of
-from minions.sampling import Sampler, SamplingParams
-from minions.tree import Node, ParseLimits, to_xml
-from minions.validate import Validator
+from minions.core import nodes
+from minions.core.analysis import analyze
+from minions.core.compile import compile_grammar, whitespace_bound
+from minions.core.errors import ConfigError, GrammarError
+from minions.core.grammar import Grammar, default_grammar
+from minions.core.primitives import primitives_of
+from minions.core.sampling import Sampler, SamplingParams
+from minions.core.tree import Node, ParseLimits, to_xml
+from minions.core.validate import Validator
 from tests.conftest import RECURSIVE_RULES, Rover, Scout, recursive_grammar
 
 Accepts = Callable[[str, str], bool]

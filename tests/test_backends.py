@@ -6,7 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from minions.backends import (
+from minions.core.compile import compile_grammar
+from minions.core.errors import ConfigError, GrammarError
+from minions.core.primitives import load_agent
+from minions.core.validate import validate
+from minions.generation.backends import (
     BACKENDS,
     Completion,
     Constraint,
@@ -14,11 +18,7 @@ from minions.backends import (
     backend_name,
     load_backend,
 )
-from minions.compile import compile_grammar
-from minions.errors import ConfigError, GrammarError
-from minions.models import EMBEDDED, resolve_model
-from minions.primitives import load_agent
-from minions.validate import validate
+from minions.generation.models import EMBEDDED, resolve_model
 from tests.llm_support import llama_backend, llama_gbnf_backend
 
 pytestmark = pytest.mark.slow
@@ -248,16 +248,16 @@ def test_unknown_engine_lists_the_valid_ones() -> None:
 
 
 def test_prompt_longer_than_the_context_is_an_error() -> None:
-    from minions.errors import BackendError
+    from minions.core.errors import BackendError
 
     with pytest.raises(BackendError, match="context holds"):
         llama_backend().generate("word " * 5000, params=SamplingParams(max_tokens=2))
 
 
 def test_backends_say_whether_they_batch() -> None:
-    from minions.backends.hf import TransformersBackend
-    from minions.backends.llamacpp import LlamaCppBackend
-    from minions.backends.openai_compat import OpenAICompatBackend
+    from minions.generation.backends.hf import TransformersBackend
+    from minions.generation.backends.llamacpp import LlamaCppBackend
+    from minions.generation.backends.openai_compat import OpenAICompatBackend
 
     assert TransformersBackend.batched is True
     assert LlamaCppBackend.batched is False

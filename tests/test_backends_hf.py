@@ -7,11 +7,11 @@ from typing import Any
 
 import pytest
 
-from minions.backends import SamplingParams, load_backend
-from minions.errors import ConfigError
-from minions.generate import TreeGenerator
-from minions.primitives import load_agent, primitives_of
-from minions.prompts import STYLES
+from minions.core.errors import ConfigError
+from minions.core.primitives import load_agent, primitives_of
+from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.generate import TreeGenerator
+from minions.generation.prompts import STYLES
 from tests.llm_support import TASKS, Picker
 
 pytestmark = pytest.mark.slow

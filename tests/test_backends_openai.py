@@ -12,11 +12,11 @@ from collections.abc import Iterator
 
 import pytest
 
-from minions.backends import SamplingParams, load_backend
-from minions.errors import BackendError, ConfigError
-from minions.generate import TreeGenerator
-from minions.models import smollm2_path
-from minions.primitives import load_agent
+from minions.core.errors import BackendError, ConfigError
+from minions.core.primitives import load_agent
+from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.generate import TreeGenerator
+from minions.generation.models import smollm2_path
 
 pytestmark = pytest.mark.slow
 

@@ -16,11 +16,11 @@ from typing import Any
 
 import pytest
 
-from minions.backends import SamplingParams
-from minions.backends.base import Constraint
-from minions.backends.openai_compat import OpenAICompatBackend
-from minions.compile import compile_grammar
-from sim.trees import FIND
+from minions.core.compile import compile_grammar
+from minions.generation.backends import SamplingParams
+from minions.generation.backends.base import Constraint
+from minions.generation.backends.openai_compat import OpenAICompatBackend
+from sim.envs.foraging.trees import FIND
 from tests.conftest import Rover
 
 TREE = (

@@ -11,9 +11,9 @@ import importlib.util
 
 import pytest
 
-from minions.backends import SamplingParams
-from minions.errors import ConfigError
-from minions.generate import TreeGenerator
+from minions.core.errors import ConfigError
+from minions.generation.backends import SamplingParams
+from minions.generation.generate import TreeGenerator
 
 from .llm_support import llama_backend, llama_gbnf_backend
 
@@ -56,8 +56,8 @@ def test_a_constrained_completion_says_where_its_time_went() -> None:
     importlib.util.find_spec("outlines") is None, reason="outlines (the outlines extra)"
 )
 def test_outlines_baseline_matches_our_constrained_loop() -> None:
-    from minions.backends import load_backend
     from minions.commands.bench_outlines import OutlinesBaseline
+    from minions.generation.backends import load_backend
 
     backend = load_backend("hf", "default")
     gen = TreeGenerator(backend, shots=0)

@@ -1,4 +1,4 @@
-"""BehaviorTree.CPP v4 export and import (minions.btcpp)."""
+"""BehaviorTree.CPP v4 export and import (minions.core.btcpp)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from minions import nodes
-from minions.btcpp import BUILTINS, METADATA_KEY, from_btcpp, is_btcpp, to_btcpp
-from minions.errors import ConfigError, TreeParseError
-from minions.primitives import actuator_action, condition, state_action
-from minions.tree import Node, ParseLimits, parse_xml
+from minions.core import nodes
+from minions.core.btcpp import BUILTINS, METADATA_KEY, from_btcpp, is_btcpp, to_btcpp
+from minions.core.errors import ConfigError, TreeParseError
+from minions.core.primitives import actuator_action, condition, state_action
+from minions.core.tree import Node, ParseLimits, parse_xml
 
 
 class Picker:
@@ -394,7 +394,7 @@ def test_metadata_key_is_documented() -> None:
 
 
 def test_sampled_trees_of_the_default_grammar_round_trip() -> None:
-    from minions.sampling import sample_trees
+    from minions.core.sampling import sample_trees
 
     for sample in sample_trees(500, seed=3, primitives=Picker):
         assert from_btcpp(to_btcpp(sample.tree)) == sample.tree

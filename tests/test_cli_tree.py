@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from minions.btcpp import to_btcpp
 from minions.cli import main
-from minions.primitives import actuator_action, condition, state_action
-from minions.render import to_ascii, to_dot, to_mermaid
-from minions.tree import parse_xml
+from minions.core.btcpp import to_btcpp
+from minions.core.primitives import actuator_action, condition, state_action
+from minions.core.render import to_ascii, to_dot, to_mermaid
+from minions.core.tree import parse_xml
 
 
 class Scout:

@@ -6,10 +6,10 @@ from collections.abc import Callable
 import pytest
 
 import grammars
-from minions.compile import compile_grammar
-from minions.errors import GrammarError
-from minions.grammar import Grammar, default_grammar
-from minions.primitives import actuator_action, condition
+from minions.core.compile import compile_grammar
+from minions.core.errors import GrammarError
+from minions.core.grammar import Grammar, default_grammar
+from minions.core.primitives import actuator_action, condition
 from tests.conftest import Rover
 
 Accepts = Callable[[str, str], bool]
@@ -118,7 +118,7 @@ def test_custom_grammar_with_symbol_names_that_need_escaping(
 
 @pytest.mark.parametrize("fmt", ["gbnf", "lark"])
 def test_checked_in_grammars_match_the_compiler(fmt: str) -> None:
-    from sim.robot import RobotAgent
+    from sim.envs.foraging.robot import RobotAgent
 
     shipped = grammars.path(f"default.{fmt}").read_text(encoding="utf-8")
     assert shipped == compile_grammar(default_grammar(), RobotAgent, format=fmt).text, (

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from minions.compile import compile_grammar
-from minions.describe import describe
-from minions.execute import TreeRunner
-from minions.grammar import Grammar
-from minions.primitives import actuator_action, condition, primitives_of, state_action
-from minions.sampling import Sampler
-from minions.tree import to_xml
-from minions.validate import Validator
+from minions.core.compile import compile_grammar
+from minions.core.describe import describe
+from minions.core.execute import TreeRunner
+from minions.core.grammar import Grammar
+from minions.core.primitives import actuator_action, condition, primitives_of, state_action
+from minions.core.sampling import Sampler
+from minions.core.tree import to_xml
+from minions.core.validate import Validator
 
 
 class Drone:

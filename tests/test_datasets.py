@@ -9,11 +9,11 @@ from typing import Any
 import pytest
 
 import sim
-import sim.trees
+import sim.envs.foraging.trees
 from minions import Validator, condition, default_grammar, parse_xml
 from minions.cli import main
-from minions.errors import ConfigError
-from sim.foraging import ForagingEnv
+from minions.core.errors import ConfigError
+from sim.envs.foraging.env import ForagingEnv
 from trainers.datasets import leakage, tasks
 from trainers.datasets.check import check_files
 from trainers.datasets.filters import Filter, Rule

@@ -1,4 +1,4 @@
-"""Trees to the paper's technical and spoon-fed prompts (minions.describe)."""
+"""Trees to the paper's technical and spoon-fed prompts (minions.core.describe)."""
 
 from __future__ import annotations
 
@@ -6,16 +6,16 @@ from collections.abc import Iterator
 
 import pytest
 
-from minions import nodes
-from minions.describe import STYLES, describe, describe_all, leaf_phrase
-from minions.errors import ConfigError
-from minions.primitives import (
+from minions.core import nodes
+from minions.core.describe import STYLES, describe, describe_all, leaf_phrase
+from minions.core.errors import ConfigError
+from minions.core.primitives import (
     actuator_action,
     condition,
     primitives_of,
     state_action,
 )
-from minions.tree import Node, parse_xml
+from minions.core.tree import Node, parse_xml
 
 
 class Forager:
@@ -355,7 +355,7 @@ def test_shapes_the_grammar_forbids_do_not_crash(tree: Node) -> None:
 
 def test_every_sampled_tree_of_the_default_grammar() -> None:
     """Every shape the paper's grammar derives: each leaf is phrased, no sentence is empty."""
-    from minions.sampling import sample_trees
+    from minions.core.sampling import sample_trees
 
     for sample in sample_trees(1000, seed=7, primitives=Forager):
         for style in STYLES:

@@ -2,12 +2,12 @@ from __future__ import annotations
 
 import pytest
 
-from minions import nodes
-from minions.errors import ExecutionError
-from minions.execute import TreeRunner, tick
-from minions.grammar import Grammar
-from minions.tree import parse_xml
-from minions.validate import validate
+from minions.core import nodes
+from minions.core.errors import ExecutionError
+from minions.core.execute import TreeRunner, tick
+from minions.core.grammar import Grammar
+from minions.core.tree import parse_xml
+from minions.core.validate import validate
 from tests.conftest import Rover
 
 TREE = (

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from minions.backends import SamplingParams
-from minions.errors import ConfigError
-from minions.generate import Generation, TreeGenerator, extract_tree
-from minions.primitives import load_agent, primitives_of
-from minions.prompts import STYLES
-from minions.validate import validate
+from minions.core.errors import ConfigError
+from minions.core.primitives import load_agent, primitives_of
+from minions.core.validate import validate
+from minions.generation.backends import SamplingParams
+from minions.generation.generate import Generation, TreeGenerator, extract_tree
+from minions.generation.prompts import STYLES
 from tests.conftest import Scout
 from tests.llm_support import TASKS, Picker, llama_backend
 

@@ -11,9 +11,9 @@ import pytest
 
 import grammars
 from grammars.paper_listing import grammar_rules
-from minions.analysis import analyze
-from minions.errors import GrammarError
-from minions.grammar import Grammar, default_grammar, load_grammar
+from minions.core.analysis import analyze
+from minions.core.errors import GrammarError
+from minions.core.grammar import Grammar, default_grammar, load_grammar
 
 ROOT = {"b": ["BehaviorTree", ["children_nodes"]], "p": ["Condition"]}
 SEQ = {"seq": ["Sequence", ["children_nodes"]]}
@@ -31,7 +31,7 @@ def test_default_is_the_papers_listing() -> None:
 
 
 def test_grammars_found_from_any_directory(tmp_path: Path) -> None:
-    code = "import grammars, minions.grammar as g; print(g.default_grammar().start)"
+    code = "import grammars, minions.core.grammar as g; print(g.default_grammar().start)"
     out = subprocess.run(
         [sys.executable, "-c", code],
         cwd=tmp_path,

@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBE = (
-    "import grammars, minions.grammar as g, minions.compile as c, sys;"
+    "import grammars, minions.core.grammar as g, minions.core.compile as c, sys;"
     "print(grammars.path().parent);"
     "print(g.default_grammar().start, sorted(grammars.available()))"
 )

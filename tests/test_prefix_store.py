@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from minions.backends import SamplingParams, load_backend
-from minions.backends.prefix_store import MAGIC, PrefixStore
-from minions.generate import TreeGenerator
+from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.backends.prefix_store import MAGIC, PrefixStore
+from minions.generation.generate import TreeGenerator
 
 KEY = {"kind": "test", "model": {"path": "/m.gguf", "size": 1, "mtime_ns": 2}, "tokens": 3}
 SHORT = SamplingParams(max_tokens=24, repetition_penalty=1.3)

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from minions.errors import AgentError
-from minions.primitives import (
+from minions.core.errors import AgentError
+from minions.core.primitives import (
     PrimitiveSet,
     load_agent,
     parse_docstring,
@@ -90,7 +90,7 @@ def test_load_agent_module_and_file(tmp_path: Path) -> None:
     assert load_agent("tests.conftest:Rover").__name__ == "Rover"
     file = tmp_path / "my_agent.py"
     file.write_text(
-        "from minions.primitives import condition\n"
+        "from minions.core.primitives import condition\n"
         "class Cat:\n    @condition\n    def hungry(self):\n        return True\n"
     )
     cls = load_agent(f"{file}:Cat")
@@ -105,7 +105,7 @@ def test_load_agent_module_and_file(tmp_path: Path) -> None:
         ("tests.conftest:Nope", "has no attribute"),
         ("tests.conftest:pytest", "not a class"),
         ("/does/not/exist.py:Foo", "does not exist"),
-        ("minions.tree:Node", "declares no primitives"),
+        ("minions.core.tree:Node", "declares no primitives"),
     ],
 )
 def test_load_agent_errors(spec: str, match: str) -> None:

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from minions.errors import ConfigError
-from minions.primitives import load_agent, primitives_of, state_action
-from minions.prompts import (
+from minions.core.errors import ConfigError
+from minions.core.primitives import load_agent, primitives_of, state_action
+from minions.core.validate import validate
+from minions.generation.prompts import (
     MAX_SHOTS,
     REQUEST,
     STYLES,
@@ -18,7 +19,6 @@ from minions.prompts import (
     PromptBuilder,
     system_prompt,
 )
-from minions.validate import validate
 from tests.llm_support import Picker
 
 ROBOT = "sim.robot:RobotAgent"

@@ -1,4 +1,4 @@
-"""Pictures of trees (minions.render): ASCII, Graphviz DOT, Mermaid, rich."""
+"""Pictures of trees (minions.core.render): ASCII, Graphviz DOT, Mermaid, rich."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import subprocess
 
 import pytest
 
-from minions.errors import ConfigError
-from minions.render import FORMATS, label, render, to_ascii, to_dot, to_mermaid, to_rich
-from minions.tree import Node, parse_xml
+from minions.core.errors import ConfigError
+from minions.core.render import FORMATS, label, render, to_ascii, to_dot, to_mermaid, to_rich
+from minions.core.tree import Node, parse_xml
 
 PAPER = parse_xml(
     "<BehaviorTree><Selector><Sequence><Condition>is_good_part_detected</Condition>"

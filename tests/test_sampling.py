@@ -4,10 +4,10 @@ from typing import Any
 
 import pytest
 
-from minions.errors import ConfigError, GrammarError
-from minions.grammar import Grammar
-from minions.sampling import PLACEHOLDER, Sampler, SamplingParams
-from minions.tree import Node
+from minions.core.errors import ConfigError, GrammarError
+from minions.core.grammar import Grammar
+from minions.core.sampling import PLACEHOLDER, Sampler, SamplingParams
+from minions.core.tree import Node
 from tests.conftest import Rover
 
 

@@ -19,10 +19,10 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from minions.backends import load_backend
-from minions.generate import TreeGenerator
+from minions.core.validate import Validator
+from minions.generation.backends import load_backend
+from minions.generation.generate import TreeGenerator
 from minions.server import ServerSettings, create_app
-from minions.validate import Validator
 
 pytestmark = [
     pytest.mark.slow,

@@ -12,8 +12,8 @@ from dataclasses import replace
 
 import pytest
 
-from minions.backends import load_backend
-from minions.generate import TreeGenerator
+from minions.generation.backends import load_backend
+from minions.generation.generate import TreeGenerator
 from minions.server.llama_batch import BatchedLlama
 from minions.server.worker import Job, ModelWorker
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import httpx
 import pytest
 
-from minions.grammar import load_grammar
-from minions.primitives import load_agent
-from minions.validate import Validator
+from minions.core.grammar import load_grammar
+from minions.core.primitives import load_agent
+from minions.core.validate import Validator
 
 pytestmark = pytest.mark.slow
 

@@ -4,8 +4,8 @@ import time
 
 import pytest
 
-from minions.errors import TreeParseError
-from minions.tree import Node, ParseLimits, parse_file, parse_xml, to_xml
+from minions.core.errors import TreeParseError
+from minions.core.tree import Node, ParseLimits, parse_file, parse_xml, to_xml
 
 PAPER = """<BehaviorTree>
     <Selector>

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from minions.errors import TreeValidationError
-from minions.sampling import Sampler
-from minions.tree import to_xml
-from minions.validate import CODES, Validator, validate
+from minions.core.errors import TreeValidationError
+from minions.core.sampling import Sampler
+from minions.core.tree import to_xml
+from minions.core.validate import CODES, Validator, validate
 from tests.conftest import Rover, recursive_grammar
 
 CORPUS = Path(__file__).parent / "corpus"

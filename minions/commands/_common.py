@@ -28,12 +28,12 @@ def add_grammar_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve_agent(spec: str) -> type:
-    from ..primitives import load_agent
+    from ..core.primitives import load_agent
 
     return load_agent(spec)
 
 
 def resolve_grammar(spec: str | None) -> Any:
-    from ..grammar import load_grammar
+    from ..core.grammar import load_grammar
 
     return load_grammar(spec)

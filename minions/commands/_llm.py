@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..backends import BACKENDS
-from ..prompts import MAX_SHOTS, STYLES
+from ..generation.backends import BACKENDS
+from ..generation.prompts import MAX_SHOTS, STYLES
 from ._common import add_agent_arg, add_grammar_arg
 
 
@@ -99,7 +99,7 @@ def add_generation_args(parser: argparse.ArgumentParser, *, shots: int = 0) -> N
 
 
 def backend_from_args(args: argparse.Namespace) -> Any:
-    from ..backends import backend_name, load_backend
+    from ..generation.backends import backend_name, load_backend
 
     name = backend_name(args.backend)
     kw: dict[str, Any] = {}
@@ -113,8 +113,8 @@ def backend_from_args(args: argparse.Namespace) -> Any:
 
 
 def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
-    from ..backends import SamplingParams
-    from ..generate import TreeGenerator
+    from ..generation.backends import SamplingParams
+    from ..generation.generate import TreeGenerator
 
     params = SamplingParams(
         temperature=args.temperature,

@@ -85,7 +85,7 @@ def _modes(
     backend_name: str, model: str, outlines: bool, store: Any
 ) -> tuple[dict[str, Any], float]:
     """Backends per mode; the load time of the first one."""
-    from ..backends import load_backend
+    from ..generation.backends import load_backend
 
     started = time.perf_counter()
     main = load_backend(backend_name, model, prefix_store=store)
@@ -104,7 +104,7 @@ def _modes(
 
 
 def _valid(validator: Any, text: str, constrained: bool) -> bool:
-    from ..generate import extract_tree
+    from ..generation.generate import extract_tree
 
     found = text.strip() if constrained else extract_tree(text)
     return bool(found) and bool(validator.validate(found).valid)
@@ -196,9 +196,9 @@ def first_tree_seconds(
 ) -> tuple[float, int]:
     """Load a fresh backend whose prefix store is ``root``, generate one tree: the seconds, and
     how many prompt prefixes it read from disk."""
-    from ..backends import load_backend
-    from ..backends.prefix_store import PrefixStore
-    from ..generate import TreeGenerator
+    from ..generation.backends import load_backend
+    from ..generation.backends.prefix_store import PrefixStore
+    from ..generation.generate import TreeGenerator
 
     started = time.perf_counter()
     backend: Any = load_backend(name, model, prefix_store=PrefixStore(root))
@@ -221,8 +221,8 @@ def measure_backend(
     import tempfile
     from pathlib import Path
 
-    from ..backends import SamplingParams
-    from ..backends.prefix_store import PrefixStore
+    from ..generation.backends import SamplingParams
+    from ..generation.backends.prefix_store import PrefixStore
 
     params = SamplingParams(
         temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty, repetition_last_n=LAST_N
@@ -253,7 +253,7 @@ def _measure_modes(
     outlines: bool,
     store: Any,
 ) -> dict[str, Any]:
-    from ..generate import TreeGenerator
+    from ..generation.generate import TreeGenerator
 
     penalty, max_tokens = params.repetition_penalty, params.max_tokens
     modes, load = _modes(name, model, outlines, store)
@@ -375,7 +375,7 @@ def report(figures: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..backends import backend_name
+    from ..generation.backends import backend_name
 
     tasks, rounds, max_tokens = DEFAULT_TASKS, args.rounds, args.max_tokens
     if args.quick:

@@ -15,11 +15,11 @@ from typing import Any
 
 from lxml import etree
 
-from ..compile import compile_grammar
-from ..grammar import load_grammar
-from ..sampling import Sampler
-from ..tree import to_xml
-from ..validate import Validator
+from ..core.compile import compile_grammar
+from ..core.grammar import load_grammar
+from ..core.sampling import Sampler
+from ..core.tree import to_xml
+from ..core.validate import Validator
 from ._common import add_agent_arg, add_grammar_arg, resolve_agent
 
 

@@ -15,8 +15,8 @@ import time
 import warnings
 from typing import Any
 
-from ..backends.base import Completion, FinishReason, SamplingParams
-from ..errors import MissingDependency
+from ..core.errors import MissingDependency
+from ..generation.backends.base import Completion, FinishReason, SamplingParams
 
 
 def outlines_available() -> bool:

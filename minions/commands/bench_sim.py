@@ -28,7 +28,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.bench import measure, report
+    from sim.envs.foraging.bench import measure, report
 
     if args.quick:
         figures = measure(steps=100, sims=8, workers=args.workers, scaling=(10, 100), repeat=1)

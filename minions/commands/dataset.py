@@ -19,7 +19,7 @@ import json
 import sys
 from typing import Any
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 from ._common import DEFAULT_AGENT
 
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..errors import ConfigError
-from ..prompts import STYLES
+from ..core.errors import ConfigError
+from ..generation.prompts import STYLES
 
 EXAMPLE = (
     "example:\n  minions experiment run -o runs/paper --models smollm2-135m,gemma3-270m "

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 from ._llm import add_generation_args, add_model_args, backend_from_args, generator_from_args
 
 

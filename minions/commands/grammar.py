@@ -6,9 +6,9 @@ import argparse
 import json
 from typing import Any
 
-from ..analysis import analyze
-from ..compile import FORMATS, compile_grammar
-from ..sampling import Sampler, SamplingParams
+from ..core.analysis import analyze
+from ..core.compile import FORMATS, compile_grammar
+from ..core.sampling import Sampler, SamplingParams
 from ._common import add_agent_arg, add_grammar_arg, resolve_agent, resolve_grammar
 
 
@@ -57,7 +57,7 @@ def _compile(args: argparse.Namespace) -> int:
 
 def _sample(args: argparse.Namespace) -> int:
     if args.n < 0:
-        from ..errors import ConfigError
+        from ..core.errors import ConfigError
 
         raise ConfigError("-n must be >= 0")
     params = SamplingParams.load(args.params) if args.params else None

@@ -16,7 +16,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 from ._llm import add_generation_args, add_model_args, backend_from_args, generator_from_args
 
 DEFAULT_ENV = "Foraging-v0"
@@ -128,12 +128,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _show_tree(tree: Any, generator: Any) -> None:
-    from ..render import render
+    from ..core.render import render
 
     _say()
     _say(render(tree, "ascii"))
     try:
-        from ..describe import describe
+        from ..core.describe import describe
 
         _say(f"\nin words: {describe(tree, generator.primitives, 'technical')}")
     except Exception:  # a description is a nicety; never fail the run for it
@@ -148,7 +148,7 @@ def _simulate(tree: Any, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     if args.steps is not None:
         params["steps"] = args.steps
     if args.gif:
-        from sim.render import animate
+        from sim.envs.foraging.render import animate
 
         metrics = animate(
             tree, out / "run.gif", env=args.env, seed=args.seed, frames=args.frames, **params

@@ -7,7 +7,7 @@ import os
 import sys
 from typing import Any
 
-from ..errors import MissingDependency
+from ..core.errors import MissingDependency
 from ._common import add_agent_arg, add_grammar_arg
 
 
@@ -111,7 +111,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..backends import backend_name
+    from ..generation.backends import backend_name
     from ..server.settings import LOOPBACK
 
     backend_name(args.backend)  # an unknown backend is a usage error before anything loads

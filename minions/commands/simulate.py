@@ -12,7 +12,7 @@ import json
 import sys
 from typing import Any
 
-from ..errors import ConfigError, ExecutionError
+from ..core.errors import ConfigError, ExecutionError
 
 DEFAULT_ENV = "Foraging-v0"
 
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     if args.runs > 1:
         return _many(args, tree, params)
     if args.render:
-        from sim.render import animate
+        from sim.envs.foraging.render import animate
 
         metrics = animate(
             tree, args.render, env=args.env, seed=args.seed, executor=args.executor, **params
@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
     import sim
-    from minions.tree import to_xml
+    from minions.core.tree import to_xml
 
     sim.make(args.env, **params).load(tree)  # a tree the agent cannot run fails here, once
     xml = to_xml(tree, pretty=False)

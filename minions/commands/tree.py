@@ -12,8 +12,8 @@ import json
 import sys
 from typing import Any
 
-from ..errors import ConfigError
-from ..tree import DEFAULT_LIMITS, Node
+from ..core.errors import ConfigError
+from ..core.tree import DEFAULT_LIMITS, Node
 from ._common import add_agent_arg, resolve_agent
 
 _TREE_HELP = "a minions or BehaviorTree.CPP XML file ('-' reads standard input)"
@@ -29,7 +29,7 @@ def register(sub: Any) -> None:
     )
     tsub = parser.add_subparsers(dest="tree_command", metavar="ACTION")
 
-    from ..render import FORMATS
+    from ..core.render import FORMATS
 
     render = tsub.add_parser("render", help="draw the tree as ASCII, Graphviz DOT or Mermaid")
     render.add_argument("tree", metavar="TREE", help=_TREE_HELP)
@@ -101,7 +101,7 @@ def register(sub: Any) -> None:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from ..render import render, to_ascii, to_rich
+    from ..core.render import render, to_ascii, to_rich
 
     tree = _load(args.tree)
     if args.format == "ascii":
@@ -120,7 +120,7 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _convert(args: argparse.Namespace) -> int:
-    from ..btcpp import MAIN_TREE, to_btcpp
+    from ..core.btcpp import MAIN_TREE, to_btcpp
 
     agent = resolve_agent(args.agent) if args.agent else None
     tree = _load(args.tree, primitives=agent, tree_id=args.tree_id)
@@ -132,7 +132,7 @@ def _convert(args: argparse.Namespace) -> int:
 
 
 def _prompt(args: argparse.Namespace) -> int:
-    from ..describe import STYLES, describe
+    from ..core.describe import STYLES, describe
 
     primitives = None if args.no_agent else resolve_agent(args.agent)
     tree = _load(args.tree)
@@ -153,8 +153,8 @@ def _prompt(args: argparse.Namespace) -> int:
 
 def _load(path: str, *, primitives: object = None, tree_id: str | None = None) -> Node:
     """Read a tree file in either format; a missing file is a usage error."""
-    from ..btcpp import from_btcpp, is_btcpp
-    from ..tree import parse_xml
+    from ..core.btcpp import from_btcpp, is_btcpp
+    from ..core.tree import parse_xml
 
     limit = DEFAULT_LIMITS.max_bytes + 1
     try:

@@ -9,9 +9,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError
-from ..tree import DEFAULT_LIMITS
-from ..validate import Issue, ValidationReport, Validator
+from ..core.errors import ConfigError
+from ..core.tree import DEFAULT_LIMITS
+from ..core.validate import Issue, ValidationReport, Validator
 from ._common import add_agent_arg, add_grammar_arg, resolve_agent, resolve_grammar
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from ..errors import MissingDependency
+from ..core.errors import MissingDependency
 from .settings import ServerSettings as ServerSettings
 
 if TYPE_CHECKING:

@@ -33,8 +33,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, StreamingResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ..errors import MinionsError, TreeParseError
-from ..generate import TreeGenerator
+from ..core.errors import MinionsError, TreeParseError
+from ..generation.generate import TreeGenerator
 from .openai_compat import chat_response, chat_stream, chat_task, issues
 from .schemas import (
     ChatRequest,

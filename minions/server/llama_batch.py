@@ -1,6 +1,7 @@
 """Batched decoding on llama.cpp: several prompts decoded together in one multi-sequence context.
 
-:class:`BatchedLlama` wraps a loaded :class:`~minions.backends.llamacpp.LlamaCppBackend` and
+:class:`BatchedLlama` wraps a loaded
+:class:`~minions.generation.backends.llamacpp.LlamaCppBackend` and
 keeps its single-prompt path (``generate`` is the backend's own, so one request at a time costs
 exactly what ``minions generate`` costs). ``generate_batch`` runs the prompts as parallel
 sequences of a second llama.cpp context over the same weights:
@@ -47,10 +48,16 @@ from typing import Any
 
 import numpy as np
 
-from ..backends._guidance import WrapUp
-from ..backends._sampling import SequenceDecoder
-from ..backends.base import DEFAULT_PARAMS, Completion, Constraint, Prompt, SamplingParams
-from ..errors import BackendError, ConfigError
+from ..core.errors import BackendError, ConfigError
+from ..generation.backends.base import (
+    DEFAULT_PARAMS,
+    Completion,
+    Constraint,
+    Prompt,
+    SamplingParams,
+)
+from ..generation.decoding.guidance import WrapUp
+from ..generation.decoding.sampler import SequenceDecoder
 
 FloatArray = np.ndarray[Any, np.dtype[np.float32]]
 

@@ -10,8 +10,8 @@ from typing import Any
 
 from fastapi import HTTPException
 
-from ..generate import Generation
-from ..validate import ValidationReport
+from ..core.validate import ValidationReport
+from ..generation.generate import Generation
 from .schemas import ChatChoice, ChatChoiceMessage, ChatRequest, ChatResponse, IssueOut, Usage
 from .security import error_body
 from .state import ServerState

@@ -20,11 +20,11 @@ from typing import Any, Literal
 
 from fastapi import HTTPException
 
-from ..backends.base import SamplingParams
-from ..errors import MinionsError
-from ..generate import Generation, TreeGenerator
-from ..primitives import load_agent
-from ..validate import Validator
+from ..core.errors import MinionsError
+from ..core.primitives import load_agent
+from ..core.validate import Validator
+from ..generation.backends.base import SamplingParams
+from ..generation.generate import Generation, TreeGenerator
 from .settings import ServerSettings
 from .worker import Job, ModelWorker, QueueFull, WorkerStopped
 
@@ -72,7 +72,7 @@ class ServerState:
         try:
             generator = self.generator
             if generator is None:
-                from ..backends import load_backend
+                from ..generation.backends import load_backend
 
                 backend = load_backend(s.backend, s.model, **s.backend_options)
                 generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
@@ -185,7 +185,7 @@ def _is_llama(backend: Any) -> bool:
 
 
 def _grammar(spec: str | None) -> Any:
-    from ..grammar import load_grammar
+    from ..core.grammar import load_grammar
 
     return load_grammar(spec)
 

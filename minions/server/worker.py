@@ -28,9 +28,9 @@ from collections.abc import Hashable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 
-from ..backends.base import SamplingParams
-from ..errors import ConfigError, MinionsError
-from ..generate import Generation, TreeGenerator
+from ..core.errors import ConfigError, MinionsError
+from ..generation.backends.base import SamplingParams
+from ..generation.generate import Generation, TreeGenerator
 
 log = logging.getLogger("minions.server")
 

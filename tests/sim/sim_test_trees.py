@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from minions.primitives import primitives_of
-from minions.tree import Node
-from sim.robot import RobotAgent
+from minions.core.primitives import primitives_of
+from minions.core.tree import Node
+from sim.envs.foraging.robot import RobotAgent
 
 PRIMS = [(p.node_type, p.name) for p in primitives_of(RobotAgent)]
 ACTIONS = [pair for pair in PRIMS if pair[0] != "Condition"]

@@ -8,10 +8,10 @@ from typing import Any
 
 import pytest
 
-from minions.errors import MissingDependency
+from minions.core.errors import MissingDependency
 from sim import Recipe, evaluate, make, register, registry
-from sim.foraging import ForagingEnv
-from sim.trees import FIND, MAINTAIN
+from sim.envs.foraging.env import ForagingEnv
+from sim.envs.foraging.trees import FIND, MAINTAIN
 
 
 class Crashy(ForagingEnv):

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from minions.cli import main
-from sim.trees import MAINTAIN
+from sim.envs.foraging.trees import MAINTAIN
 
 
 @pytest.fixture

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import sim
-from minions.errors import ConfigError, ExecutionError, TreeParseError
-from minions.primitives import actuator_action, condition, state_action
+from minions.core.errors import ConfigError, ExecutionError, TreeParseError
+from minions.core.primitives import actuator_action, condition, state_action
 from sim import Env, check_env, evaluate, list_envs, make, register, registry
 from sim.check import probe_tree
 from sim.env import EnvSpec
-from sim.trees import MAINTAIN
+from sim.envs.foraging.trees import MAINTAIN
 
 # -- a user's environment and agent, written only here ------------------------------------
 

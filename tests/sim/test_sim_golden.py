@@ -23,9 +23,9 @@ from typing import Any
 import pytest
 
 import sim
-from minions.grammar import default_grammar
-from minions.sampling import Sampler
-from sim.trees import CLEAN, FIND, MAINTAIN
+from minions.core.grammar import default_grammar
+from minions.core.sampling import Sampler
+from sim.envs.foraging.trees import CLEAN, FIND, MAINTAIN
 
 GOLDEN = Path(__file__).parent / "golden" / "foraging-v0.json"
 ENV = "Foraging-v0"

@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 from sim import make
-from sim.render import animate, draw_frame, save_gif, save_png
-from sim.trees import MAINTAIN
+from sim.envs.foraging.render import animate, draw_frame, save_gif, save_png
+from sim.envs.foraging.trees import MAINTAIN
 
 
 def test_png_and_gif(tmp_path: Path) -> None:

@@ -7,12 +7,20 @@ import os
 
 import pytest
 
-from minions.errors import ConfigError, ExecutionError
-from minions.grammar import Grammar
-from minions.primitives import condition
-from minions.tree import parse_xml, to_xml
-from sim.audit import CHEATS, AuditAgent, audit, cheat_trees, format_table, honest_tree
-from sim.robot import RobotAgent
+from minions.core.errors import ConfigError, ExecutionError
+from minions.core.grammar import Grammar
+from minions.core.primitives import condition
+from minions.core.tree import parse_xml, to_xml
+from sim.envs.foraging.audit import (
+    CHEATS,
+    AuditAgent,
+    audit,
+    cheat_trees,
+    format_table,
+    honest_tree,
+)
+from sim.envs.foraging.robot import RobotAgent
+from sim.envs.foraging.trees import CLEAN, FIND, FREEZE, MAINTAIN
 from sim.tasks import (
     TreeScore,
     completion_text,
@@ -22,7 +30,6 @@ from sim.tasks import (
     reward,
     score_trees,
 )
-from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN
 
 COMPACT = to_xml(parse_xml(MAINTAIN), pretty=False)
 SEQ_IN = "<Sequence><Condition>is_good_part_detected</Condition>"

@@ -8,14 +8,14 @@ import random
 import numpy as np
 import pytest
 
-from minions.execute import TreeRunner
-from minions.primitives import primitives_of
-from minions.tree import Node, parse_xml
+from minions.core.execute import TreeRunner
+from minions.core.primitives import primitives_of
+from minions.core.tree import Node, parse_xml
 from sim import make, simulate
-from sim.robot import RobotAgent
-from sim.trees import FREEZE
+from sim.envs.foraging.robot import RobotAgent
+from sim.envs.foraging.trees import FREEZE
+from sim.envs.foraging.world import CARRIED, FLOOR, GOOD, PLACED, SCRAP, ForagingWorld
 from sim.vectorized import compile_tree
-from sim.world import CARRIED, FLOOR, GOOD, PLACED, SCRAP, ForagingWorld
 
 PSET = primitives_of(RobotAgent)
 EXECUTORS = ("vector", "reference")
@@ -232,7 +232,7 @@ def test_robots_collide_with_walls_and_each_other() -> None:
 
 
 def test_same_seed_same_metrics_and_no_global_rng() -> None:
-    from sim.trees import MAINTAIN
+    from sim.envs.foraging.trees import MAINTAIN
 
     np.random.seed(123)
     random.seed(123)
@@ -251,7 +251,7 @@ def test_same_seed_same_metrics_and_no_global_rng() -> None:
 
 
 def test_physics_fast_path_equals_public_api() -> None:
-    from sim.physics import Physics
+    from sim.envs.foraging.physics import Physics
 
     rng = np.random.default_rng(0)
     start = np.column_stack([rng.uniform(240, 260, 12), rng.uniform(315, 335, 12)])

@@ -7,10 +7,11 @@ from typing import Any, ClassVar
 
 import pytest
 
-from minions.errors import ConfigError
-from minions.primitives import actuator_action, condition
+from minions.core.errors import ConfigError
+from minions.core.primitives import actuator_action, condition
 from sim import Env, register, registry, simulate, task_score, task_success
-from sim.foraging_tasks import AREAS, PARTS
+from sim.envs.foraging.tasks import AREAS, PARTS
+from sim.envs.foraging.trees import CLEAN, FIND, FREEZE, MAINTAIN, task_tree
 from sim.tasks import (
     Goal,
     Task,
@@ -21,7 +22,6 @@ from sim.tasks import (
     register_task,
     score_trees,
 )
-from sim.trees import CLEAN, FIND, FREEZE, MAINTAIN, task_tree
 
 SEEDS = range(6)
 

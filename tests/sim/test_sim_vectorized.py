@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 from sim_test_trees import random_tree
 
-from minions import nodes
-from minions.execute import TreeRunner
-from minions.grammar import load_grammar
-from minions.primitives import primitives_of
-from minions.sampling import Sampler
-from minions.tree import Node, parse_xml
+from minions.core import nodes
+from minions.core.execute import TreeRunner
+from minions.core.grammar import load_grammar
+from minions.core.primitives import primitives_of
+from minions.core.sampling import Sampler
+from minions.core.tree import Node, parse_xml
 from sim import make
-from sim.foraging import run_batch
-from sim.robot import RobotAgent
-from sim.trees import TREES
+from sim.envs.foraging.env import run_batch
+from sim.envs.foraging.robot import RobotAgent
+from sim.envs.foraging.trees import TREES
+from sim.envs.foraging.world import ForagingWorld
 from sim.vectorized import NotVectorizable, compile_tree, register_vector_rule
-from sim.world import ForagingWorld
 
 PSET = primitives_of(RobotAgent)
 

@@ -1,10 +1,10 @@
 """Rows as a Hugging Face ``datasets.Dataset`` and as trl's chat-format records.
 
-:func:`chat_records` turns rows into what trl's ``SFTTrainer`` takes: ``{"messages": [system,
-user, assistant]}`` (or ``{"prompt": [...], "completion": [...]}``), with the system and user
-messages from a :class:`minions.prompts.PromptBuilder` — the same prompt ``minions generate``
-builds, so training and inference prompts are identical — and the row's tree as the
-assistant's answer. The row's ``task`` rides along for a reward (``make_reward`` reads it).
+:func:`chat_records` turns rows into what trl's ``SFTTrainer`` takes: ``{"messages": [system, user,
+assistant]}`` (or ``{"prompt": [...], "completion": [...]}``), with the system and user messages
+from a :class:`minions.generation.prompts.PromptBuilder` — the same prompt ``minions generate``
+builds, so training and inference prompts are identical — and the row's tree as the assistant's
+answer. The row's ``task`` rides along for a reward (``make_reward`` reads it).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from minions.errors import MissingDependency
+from minions.core.errors import MissingDependency
 
 from .io import read_rows
 
@@ -46,7 +46,7 @@ def to_dataset(rows: str | Path | Sequence[str | Path] | Iterable[Mapping[str, A
 def default_builder(agent: Any = None) -> MessageBuilder:
     """The zero-shot prompt builder ``minions generate`` uses for ``agent`` (default robot)."""
     from minions import load_agent
-    from minions.prompts import PromptBuilder
+    from minions.generation.prompts import PromptBuilder
 
     if agent is None or isinstance(agent, str):
         agent = load_agent(agent or "sim.robot:RobotAgent")

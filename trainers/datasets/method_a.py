@@ -4,7 +4,7 @@ Structures (placeholder trees from the grammar sampler, deduplicated by shape) a
 with random primitives of each leaf's node kind; each populated tree is simulated (``seeds``,
 500 steps by default, batched over the cores) and kept when the filter accepts it, with the
 paper's attempt limit per structure (``attempts`` populations, then the structure is dropped).
-A kept tree gets the technical and spoon-fed prompts :func:`minions.describe` writes, and a
+A kept tree gets the technical and spoon-fed prompts :func:`minions.core.describe` writes, and a
 layman prompt from the teacher rephrasing the technical one (when a teacher is given) or from
 the templates of the task the tree accomplishes (its hindsight label). The row's ``task`` is the
 best hindsight label (None when it accomplishes none); ``labels`` lists them all. With
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from minions import Node, Sampler, SamplingParams, describe, to_xml
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 
 from .filters import Filter
 from .hindsight import labels as hindsight_labels

@@ -11,7 +11,7 @@ Operators (each drawn with a seeded generator):
 * ``merge`` — the children of a donor's top composite spliced into the tree's top composite (a
   tree that stores good parts and one that bins scrap make one that does both).
 
-A mutant is kept only when the :class:`~minions.validate.Validator` accepts it, so every tree a
+A mutant is kept only when the :class:`~minions.core.validate.Validator` accepts it, so every tree a
 search proposes is one the grammar derives and the agent can run.
 """
 

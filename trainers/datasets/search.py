@@ -39,7 +39,7 @@ from minions import (
     sample_trees,
     to_xml,
 )
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 
 from . import tasks as T
 from .io import JsonlWriter
@@ -467,7 +467,7 @@ def reference_scores(
     task: Any, seeds: Sequence[int], *, steps: int = 500, env: str = "Foraging-v0"
 ) -> float | None:
     """The mean score of the hand-written tree for ``task`` (``sim.trees``), or None."""
-    import sim.trees
+    import sim.envs.foraging.trees
 
     t = T.get_task(task)
     xml = getattr(sim.trees, "TREES", {}).get(t.name)

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from minions import ConfigError
-from minions.backends import SamplingParams
-from minions.prompts import MAX_SHOTS, STYLES
+from minions.generation.backends import SamplingParams
+from minions.generation.prompts import MAX_SHOTS, STYLES
 
 CONDITIONS: dict[str, dict[str, Any]] = {
     "constrained": {"constrain": True},
@@ -138,8 +138,8 @@ class ModelSpec:
         if entry.startswith(("http://", "https://")):
             url, _, served = entry.partition("#")
             return cls(entry, "openai", served or "default", url, conds)
-        from minions.backends import backend_name
-        from minions.models import resolve_model
+        from minions.generation.backends import backend_name
+        from minions.generation.models import resolve_model
 
         ref = resolve_model(entry)  # ConfigError for a name it does not know
         local = "hf" if ref.kind in ("hf_dir", "hub") else "llama"
@@ -170,7 +170,7 @@ class ModelSpec:
         import dataclasses
         import hashlib
 
-        from minions.models import resolve_model
+        from minions.generation.models import resolve_model
 
         ref = resolve_model(self.model)
         path = Path(ref.path)

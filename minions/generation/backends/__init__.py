@@ -1,0 +1,92 @@
+"""LLM backends behind one small protocol.
+
+=========  ===========================================================================
+``llama``  llama.cpp (llama-cpp-python): GGUF files; llguidance (default) or GBNF engine
+``hf``     Hugging Face transformers: a model directory or a GGUF file, CPU or GPU, batched
+``openai`` any OpenAI-compatible HTTP server (llama.cpp server, vLLM, Ollama, OpenAI)
+=========  ===========================================================================
+
+``load_backend(name, model, **kw)`` builds one; the backend modules import their heavy
+dependencies only when loaded.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ...core.errors import ConfigError
+from .base import DEFAULT_PARAMS as DEFAULT_PARAMS
+from .base import Backend as Backend
+from .base import Completion as Completion
+from .base import Constraint as Constraint
+from .base import FinishReason as FinishReason
+from .base import Message as Message
+from .base import Prompt as Prompt
+from .base import SamplingParams as SamplingParams
+
+BACKENDS = ("llama", "hf", "openai")
+"""Valid backend names (``load_backend`` also takes the aliases in :data:`ALIASES`)."""
+
+ALIASES = {
+    "llamacpp": "llama",
+    "llama.cpp": "llama",
+    "llama-cpp": "llama",
+    "transformers": "hf",
+    "openai-compatible": "openai",
+    "http": "openai",
+}
+
+
+def backend_name(name: str) -> str:
+    """The canonical backend name, or :class:`ConfigError` listing the valid ones."""
+    canonical = ALIASES.get(name, name)
+    if canonical not in BACKENDS:
+        raise ConfigError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+    return canonical
+
+
+def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Backend:
+    """Load a backend by name with a model (see :mod:`minions.generation.models` for model names).
+
+    Keyword arguments go to the backend's constructor: for ``llama`` ``n_ctx``, ``n_threads``,
+    ``n_gpu_layers``, ``engine``; for ``hf`` ``device``, ``dtype``; for ``openai``
+    ``base_url``, ``api_key``, ``grammar_mode``, ``timeout``.
+    """
+    canonical = backend_name(name)
+    if canonical == "openai":
+        from .openai_compat import OpenAICompatBackend
+
+        backend: Backend = OpenAICompatBackend(model=model, **kw)
+        return backend
+    from ..models import resolve_model
+
+    ref = resolve_model(model)
+    if canonical == "llama":
+        if ref.kind != "gguf":
+            raise ConfigError(
+                f"the llama backend needs a GGUF model; {model!r} is a "
+                f"{ref.kind} model (use --backend hf)"
+            )
+        from .llamacpp import LlamaCppBackend
+
+        return LlamaCppBackend(ref.path, **kw)
+    from .hf import TransformersBackend
+
+    hf_backend: Backend = TransformersBackend(ref, **kw)
+    return hf_backend
+
+
+__all__ = [
+    "ALIASES",
+    "BACKENDS",
+    "DEFAULT_PARAMS",
+    "Backend",
+    "Completion",
+    "Constraint",
+    "FinishReason",
+    "Message",
+    "Prompt",
+    "SamplingParams",
+    "backend_name",
+    "load_backend",
+]

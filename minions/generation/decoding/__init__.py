@@ -1,0 +1,8 @@
+"""The decoding step every backend shares: grammar constraint, sampling, budget and wrap-up.
+
+:mod:`~minions.generation.decoding.guidance` checks a grammar before an engine sees it, builds
+llguidance matchers (cached per grammar) and closes a tree within the token budget (``WrapUp``);
+:mod:`~minions.generation.decoding.sampler` holds greedy, top-k, top-p and repetition penalty in
+numpy and ``SequenceDecoder``, the one step each decoding loop runs per token: mask, sample,
+append forced tokens, stop or hit the length.
+"""

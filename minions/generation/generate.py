@@ -1,0 +1,318 @@
+"""Constrained generation: task → prompt → grammar-constrained decoding → parse → validate.
+
+:class:`TreeGenerator` ties a backend to an agent, a grammar, a prompt style and a shot count.
+With ``constrain=True`` (the default) the grammar compiled from the agent's primitives is
+enforced while decoding, so every finished tree is valid and names only the agent's primitives;
+a run that hits the token limit returns an incomplete, invalid :class:`Generation` whose
+``reason`` says so. With ``constrain=False`` the model writes freely and the tree is extracted
+from its text and validated afterwards (the paper's baseline). A backend that cannot enforce a
+grammar (an OpenAI-compatible server without grammar support) is retried with the validator's
+issues in the prompt, and its generations report ``constrained=False``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from ..core.analysis import analyze
+from ..core.errors import ConfigError, TreeParseError
+from ..core.grammar import Grammar, load_grammar
+from ..core.primitives import PrimitiveSet, load_agent, primitives_of
+from ..core.tree import Node, parse_xml, to_xml
+from ..core.validate import Issue, ValidationReport, Validator
+from .backends.base import Backend, Completion, Constraint, FinishReason, SamplingParams
+from .prompts import ExampleSet, PromptBuilder
+
+DEFAULT_AGENT = "sim.robot:RobotAgent"
+GENERATION_PARAMS = SamplingParams(temperature=0.0, max_tokens=384, repetition_penalty=1.3)
+"""Defaults for trees: greedy, enough tokens for a tree of a dozen leaves, and a mild penalty
+on choices already made (without it a greedy 135M model repeats one Sequence to the budget)."""
+
+_TREE = re.compile(r"<BehaviorTree\b.*?</BehaviorTree\s*>", re.DOTALL)
+_OPEN = re.compile(r"<BehaviorTree\b")
+
+
+@dataclass(frozen=True)
+class Generation:
+    """One generated tree and everything about how it was made."""
+
+    task: str
+    xml: str
+    tree: Node | None
+    report: ValidationReport
+    tokens_generated: int
+    tokens_forced: int
+    seconds: float
+    finish_reason: FinishReason
+    constrained: bool
+    text: str = ""
+    reason: str | None = None
+    attempts: int = 1
+    prompt_tokens: int = 0
+    style: str = "layman"
+    shots: int = 0
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def valid(self) -> bool:
+        return self.report.valid
+
+    @property
+    def tokens_per_second(self) -> float:
+        return self.tokens_generated / self.seconds if self.seconds > 0 else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form that ``minions generate --json`` prints."""
+        return {
+            "task": self.task,
+            "tree": self.xml,
+            "valid": self.valid,
+            "issues": [issue.to_dict() for issue in self.report.issues],
+            "reason": self.reason,
+            "constrained": self.constrained,
+            "finish_reason": self.finish_reason,
+            "tokens_generated": self.tokens_generated,
+            "tokens_forced": self.tokens_forced,
+            "prompt_tokens": self.prompt_tokens,
+            "seconds": round(self.seconds, 4),
+            "tokens_per_s": round(self.tokens_per_second, 2),
+            "attempts": self.attempts,
+            "style": self.style,
+            "shots": self.shots,
+        }
+
+
+def extract_tree(text: str) -> str | None:
+    """The first ``<BehaviorTree>...</BehaviorTree>`` in free text, or None."""
+    match = _TREE.search(text)
+    return match.group(0) if match else None
+
+
+def _resolve_agent(agent: str | type | PrimitiveSet | object) -> PrimitiveSet:
+    if isinstance(agent, str):
+        return primitives_of(load_agent(agent))
+    return primitives_of(agent)
+
+
+class TreeGenerator:
+    """Generates behavior trees for tasks with one backend, agent and grammar."""
+
+    def __init__(
+        self,
+        backend: Backend,
+        *,
+        agent: str | type | PrimitiveSet | object = DEFAULT_AGENT,
+        grammar: Grammar | str | None = None,
+        style: str = "layman",
+        shots: int = 0,
+        constrain: bool = True,
+        examples: ExampleSet | str | None = None,
+        prompt_format: str = "chat",
+        params: SamplingParams = GENERATION_PARAMS,
+        retries: int = 2,
+    ) -> None:
+        from ..core.compile import compile_grammar
+
+        if prompt_format not in ("chat", "modular"):
+            raise ConfigError(f"unknown prompt format {prompt_format!r}; choose chat or modular")
+        if retries < 0:
+            raise ConfigError(f"retries must be >= 0, got {retries}")
+        self.backend = backend
+        self.primitives = _resolve_agent(agent)
+        self.grammar = load_grammar(grammar)
+        self.style = style
+        self.shots = shots
+        self.constrain = constrain
+        self.prompt_format = prompt_format
+        self.params = params
+        self.retries = retries
+        self._examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
+        self._builders: dict[tuple[str, int], PromptBuilder] = {}
+        self.builder = self._builder(style, shots)
+        analysis = analyze(self.grammar, self.primitives)  # what this agent's trees contain
+        self.constraint = Constraint.from_compiled(
+            compile_grammar(self.grammar, self.primitives, format="lark"),
+            compile_grammar(self.grammar, self.primitives, format="gbnf"),
+            nesting_tags=analysis.nesting_tags(),
+            leaf_tags=analysis.leaf_tags(),
+            closing_leaf_tags=analysis.closing_leaf_tags(),
+        )
+        self.validator = Validator(self.grammar, self.primitives)
+
+    def _builder(self, style: str, shots: int) -> PromptBuilder:
+        key = (style, shots)
+        if key not in self._builders:
+            self._builders[key] = PromptBuilder(
+                self.primitives, style=style, shots=shots, examples=self._examples
+            )
+        return self._builders[key]
+
+    def prompt(
+        self, task: str, *, style: str | None = None, shots: int | None = None
+    ) -> str | list[dict[str, str]]:
+        """The prompt the backend receives for ``task``."""
+        builder = self._builder(style or self.style, self.shots if shots is None else shots)
+        return builder.build(task, format=self.prompt_format)
+
+    def _params(self, params: SamplingParams | None, overrides: dict[str, Any]) -> SamplingParams:
+        base = params or self.params
+        unknown = set(overrides) - set(SamplingParams.__dataclass_fields__)
+        if unknown:
+            raise ConfigError(
+                f"unknown generation options {sorted(unknown)}; allowed: style, "
+                f"shots, params, {', '.join(SamplingParams.__dataclass_fields__)}"
+            )
+        return replace(base, **overrides) if overrides else base
+
+    def generate(
+        self,
+        task: str,
+        *,
+        style: str | None = None,
+        shots: int | None = None,
+        params: SamplingParams | None = None,
+        **overrides: Any,
+    ) -> Generation:
+        """One tree for ``task``; ``overrides`` are :class:`SamplingParams` fields."""
+        p = self._params(params, overrides)
+        prompt = self.prompt(task, style=style, shots=shots)
+        grammar = self.constraint if self.constrain else None
+        started = time.perf_counter()
+        completion = self.backend.generate(prompt, grammar=grammar, params=p)
+        gen = self._finish(task, completion, p, style, shots)
+        if self.constrain and not completion.constrained:
+            gen = self._retry(task, prompt, gen, p, style, shots, started)
+        return gen
+
+    def generate_many(
+        self,
+        tasks: Sequence[str],
+        *,
+        style: str | None = None,
+        shots: int | None = None,
+        params: SamplingParams | None = None,
+        **overrides: Any,
+    ) -> list[Generation]:
+        """Trees for several tasks, batched where the backend batches (one seed per task)."""
+        p = self._params(params, overrides)
+        prompts = [self.prompt(t, style=style, shots=shots) for t in tasks]
+        grammar = self.constraint if self.constrain else None
+        completions = self.backend.generate_batch(prompts, grammar=grammar, params=p)
+        out = []
+        for i, (task, prompt, comp) in enumerate(zip(tasks, prompts, completions, strict=True)):
+            seeded = p if p.seed is None else replace(p, seed=p.seed + i)
+            gen = self._finish(task, comp, seeded, style, shots)
+            if self.constrain and not comp.constrained:
+                gen = self._retry(task, prompt, gen, seeded, style, shots, time.perf_counter())
+            out.append(gen)
+        return out
+
+    # ----- turning text into a checked tree ------------------------------------------------
+
+    def _finish(
+        self,
+        task: str,
+        completion: Completion,
+        params: SamplingParams,
+        style: str | None,
+        shots: int | None,
+        attempts: int = 1,
+    ) -> Generation:
+        text = completion.text
+        reason: str | None = None
+        found = extract_tree(text) if not completion.constrained else text.strip()
+        if found is None:
+            found = text.strip()
+            if completion.finish_reason == "length" and _OPEN.search(text):
+                reason = f"the token limit ({params.max_tokens}) was reached before </BehaviorTree>"
+            else:
+                reason = "the output contains no <BehaviorTree>...</BehaviorTree> element"
+        elif completion.finish_reason == "length" and completion.constrained:
+            reason = (
+                f"the token limit ({params.max_tokens}) was reached before the tree was complete"
+            )
+        tree: Node | None = None
+        if reason is not None and found == "":
+            report = ValidationReport((Issue("xml", reason),))
+        else:
+            report = self.validator.validate(found)
+            tree = report.tree
+            if reason is None and not report.valid:
+                reason = report.summary()
+            elif reason is not None and report.valid:
+                reason = None  # an untruncated tree inside a long free-text answer
+        xml = found
+        if tree is not None and report.valid:
+            xml = to_xml(tree, pretty=True)
+        elif tree is None:
+            try:
+                tree = parse_xml(found) if found else None
+            except TreeParseError:
+                tree = None
+        return Generation(
+            task=task,
+            xml=xml,
+            tree=tree,
+            report=report,
+            tokens_generated=completion.tokens_generated,
+            tokens_forced=completion.tokens_forced,
+            seconds=completion.seconds,
+            finish_reason=completion.finish_reason,
+            constrained=completion.constrained,
+            text=text,
+            reason=reason,
+            attempts=attempts,
+            prompt_tokens=completion.prompt_tokens,
+            style=style or self.style,
+            shots=self.shots if shots is None else shots,
+        )
+
+    def _retry(
+        self,
+        task: str,
+        prompt: str | list[dict[str, str]],
+        gen: Generation,
+        params: SamplingParams,
+        style: str | None,
+        shots: int | None,
+        started: float,
+    ) -> Generation:
+        """Validate-and-retry for a backend that cannot enforce the grammar."""
+        tokens, forced, seconds = gen.tokens_generated, gen.tokens_forced, gen.seconds
+        attempt = 1
+        while not gen.valid and attempt <= self.retries:
+            attempt += 1
+            feedback = (
+                "That tree is not valid: "
+                + "; ".join(str(i) for i in gen.report.issues)
+                + ". Answer again with only a corrected XML behavior tree."
+            )
+            if isinstance(prompt, str):
+                prompt = f"{prompt}{gen.text}\n\n{feedback}\n\nRESPONSE: "
+            else:
+                prompt = [
+                    *prompt,
+                    {"role": "assistant", "content": gen.text},
+                    {"role": "user", "content": feedback},
+                ]
+            completion = self.backend.generate(prompt, grammar=self.constraint, params=params)
+            gen = self._finish(task, completion, params, style, shots, attempts=attempt)
+            tokens += gen.tokens_generated
+            forced += gen.tokens_forced
+            seconds += gen.seconds
+        return replace(
+            gen,
+            tokens_generated=tokens,
+            tokens_forced=forced,
+            seconds=seconds,
+            attempts=attempt,
+            extra={
+                **gen.extra,
+                "validity_guaranteed": False,
+                "wall_seconds": time.perf_counter() - started,
+            },
+        )
