@@ -200,10 +200,6 @@ def test_cycle_finder_finds_a_cycle() -> None:
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="sim.envs.foraging.world <-> swarm / metrics through deferred imports (being removed)",
-)
 def test_no_import_cycles_between_files() -> None:
     edges: dict[str, set[str]] = {module: set() for module in MODULES}
     for imp in IMPORTS:

@@ -12,9 +12,10 @@ from minions.core.execute import TreeRunner
 from minions.core.primitives import primitives_of
 from minions.core.tree import Node, parse_xml
 from sim import make, simulate
+from sim.envs.foraging.parts import CARRIED, FLOOR, GOOD, PLACED, SCRAP
 from sim.envs.foraging.robot import RobotAgent
 from sim.envs.foraging.trees import FREEZE
-from sim.envs.foraging.world import CARRIED, FLOOR, GOOD, PLACED, SCRAP, ForagingWorld
+from sim.envs.foraging.world import ForagingWorld
 from sim.vectorized import compile_tree
 
 PSET = primitives_of(RobotAgent)

@@ -69,6 +69,8 @@ AREAS: dict[str, Rect] = {
     "source": SOURCE,
     "waste": WASTE,
 }
+AREA_NAMES = tuple(AREAS)
+"""Area condition order: base, storage, construction, source, waste."""
 """The named areas; a robot can be in several at once (base and storage)."""
 
 PLACE_AREAS = ("storage", "construction", "source", "waste")

@@ -17,6 +17,7 @@ import numpy.typing as npt
 
 from .geometry import AREAS, PLACE_AREAS, Rect
 from .motion import Mode
+from .parts import CARRIED, GOOD, PART_TYPES, PLACED, SCRAP
 
 if TYPE_CHECKING:
     from .world import ForagingWorld
@@ -26,8 +27,6 @@ FloatArray = npt.NDArray[np.float64]
 
 def world_metrics(w: ForagingWorld, s: int = 0) -> dict[str, Any]:
     """The metrics of simulation ``s`` of ``w`` (JSON-able)."""
-    from .world import CARRIED, GOOD, PART_TYPES, PLACED, SCRAP
-
     rs, ps = w.sim_slice(s)
     types = w.part_type[ps]
     state = w.part_state[ps]

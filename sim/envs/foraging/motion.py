@@ -46,6 +46,18 @@ class Mode(IntEnum):
     WALK = 6
 
 
+STATE_MODES: dict[str, Mode] = {
+    "state_seek_base_area": Mode.BASE,
+    "state_seek_storage_area": Mode.STORAGE,
+    "state_seek_construction_area": Mode.CONSTRUCTION,
+    "state_seek_source_area": Mode.SOURCE,
+    "state_seek_waste_area": Mode.WASTE,
+    "state_random_walk": Mode.WALK,
+    "state_movement_freeze": Mode.FREEZE,
+}
+"""StateAction primitive → the motion mode it sets."""
+
+
 N_MODES = len(Mode)
 _TARGET = np.zeros(N_MODES, dtype=np.complex128)
 for _mode, (_x, _y) in (

@@ -21,7 +21,8 @@ from minions.core.errors import ConfigError
 
 from ...env import Env, TreeLike, make
 from .geometry import AREAS, INTERIOR, LIGHT, WALLS
-from .world import CARRIED, PLACED, Frame
+from .parts import CARRIED, PLACED
+from .world import Frame
 
 BACKGROUND = (245, 245, 240)
 WALL = (60, 60, 60)

@@ -20,6 +20,7 @@ from minions.core.errors import ExecutionError
 from minions.core.primitives import actuator_action, condition, state_action
 
 from .motion import Mode
+from .parts import FLOOR
 
 if TYPE_CHECKING:
     from .world import ForagingWorld
@@ -59,8 +60,6 @@ class RobotAgent:
     def _scan(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
         """Distances to the parts of this robot's simulation, which are in range on the floor,
         and their types."""
-        from .world import FLOOR
-
         w, g = self.world, self.index
         s = g // w.agents
         sl = slice(s * w.P, (s + 1) * w.P)

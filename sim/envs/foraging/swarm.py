@@ -14,7 +14,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from ...vectorized import Program
-from .motion import N_MODES
+from .geometry import AREA_NAMES
+from .motion import N_MODES, STATE_MODES
 
 if TYPE_CHECKING:
     from .world import ForagingWorld
@@ -22,8 +23,6 @@ if TYPE_CHECKING:
 
 def vector_primitives(world: ForagingWorld) -> dict[str, Program]:
     """The 18 primitives of :class:`~sim.robot.RobotAgent` as programs over ``world``."""
-    from .world import AREA_NAMES, STATE_MODES
-
     w = world
     prims: dict[str, Program] = {}
 

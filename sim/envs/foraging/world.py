@@ -38,19 +38,22 @@ import numpy.typing as npt
 
 from ...masks import BitPacker, range_mask
 from ...vectorized import Program
-from .geometry import AREAS, PLACE_AREAS, ROBOT_SPAWN_CENTRE, ROBOT_SPAWN_HALF, Rect
+from .geometry import (
+    AREA_NAMES,
+    AREAS,
+    PLACE_AREAS,
+    ROBOT_SPAWN_CENTRE,
+    ROBOT_SPAWN_HALF,
+    Rect,
+)
 from .geometry import GOOD_SPAWN as _GOOD
 from .geometry import INTERIOR as _INTERIOR
 from .geometry import SCRAP_SPAWN as _SCRAP
 from .motion import N_MODES, Mode, Motion, NoiseTables
+from .parts import CARRIED, FLOOR, GOOD, PLACED, SCRAP
 from .physics import Physics
 
 FloatArray = npt.NDArray[np.float64]
-GOOD, SCRAP = 0, 1
-PART_TYPES = ("good", "scrap")
-FLOOR, CARRIED, PLACED = 0, 1, 2
-AREA_NAMES = tuple(AREAS)
-"""Area condition order: base, storage, construction, source, waste."""
 
 
 def _area_grid() -> npt.NDArray[np.uint8]:
@@ -451,13 +454,4 @@ class ForagingWorld:
         return world_metrics(self, s)
 
 
-STATE_MODES: dict[str, int] = {
-    "state_seek_base_area": Mode.BASE,
-    "state_seek_storage_area": Mode.STORAGE,
-    "state_seek_construction_area": Mode.CONSTRUCTION,
-    "state_seek_source_area": Mode.SOURCE,
-    "state_seek_waste_area": Mode.WASTE,
-    "state_random_walk": Mode.WALK,
-    "state_movement_freeze": Mode.FREEZE,
-}
 """Each StateAction's motion mode."""
