@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 import sim
@@ -252,7 +253,8 @@ def test_search_finds_trees_and_rows_round_trip(tmp_path: Path) -> None:
         assert [m["good_parts_picked_up"] for m in again] == [
             m["good_parts_picked_up"] for m in row["metrics"]
         ]
-    datasets = pytest.importorskip("datasets")
+    import datasets
+
     path = _write(tmp_path / "rows.jsonl", rows)
     from trainers.datasets import to_dataset
     from trainers.datasets.hf import chat_records
@@ -424,3 +426,96 @@ def test_help(capsys: pytest.CaptureFixture[str]) -> None:
             main(["dataset", sub, "--help"])
         assert exc.value.code == 0
     assert "dataset" in capsys.readouterr().out
+
+
+# -- Method B, the teacher and enrichment ----------------------------------------------------------
+
+
+def _structures(n: int, seed: int, max_nodes: int = 24) -> list[Any]:
+    from minions import Sampler, SamplingParams
+    from trainers.datasets.method_a import structures
+
+    stream = structures(Sampler(default_grammar(), SamplingParams(max_nodes=max_nodes)), seed)
+    return [shape for _, shape in (next(stream) for _ in range(n))]
+
+
+def test_method_b_grammar_only_frees_the_leaf_names(lark_accepts: Any) -> None:
+    """Property: over many structures, the structure's grammar accepts every population of it
+    and nothing of another shape (a child more or less, another kind, whitespace, a primitive of
+    the wrong kind or none)."""
+    from minions import primitives_of, to_xml
+    from trainers.datasets.method_a import populate
+    from trainers.datasets.method_b import same_shape
+    from trainers.datasets.mutate import Mutator
+    from trainers.datasets.teacher import structure_grammar
+
+    prims = primitives_of(sim.RobotAgent)
+    mutator = Mutator(default_grammar(), prims)
+    rng = np.random.default_rng(0)
+    for shape in _structures(60, seed=11):
+        lark = structure_grammar(shape, prims)
+        head = "TASK: Sort the parts into their areas.\nTREE: "
+        for _ in range(3):
+            tree = populate(shape, prims, rng)
+            assert lark_accepts(lark, head + to_xml(tree, pretty=False))
+        assert not lark_accepts(lark, head + to_xml(tree, pretty=True))
+        assert not lark_accepts(lark, "TASK: \nTREE: " + to_xml(tree, pretty=False))
+        for _ in range(4):
+            other = mutator.propose(tree, rng, [tree])
+            if not same_shape(other, tree):
+                assert not lark_accepts(lark, head + to_xml(other, pretty=False))
+        leaf = next(n for n in tree.walk() if not n.children)
+        wrong = to_xml(tree, pretty=False).replace(
+            f"<{leaf.kind}>{leaf.text}</{leaf.kind}>", f"<{leaf.kind}>pick_up_cat</{leaf.kind}>", 1
+        )
+        assert not lark_accepts(lark, head + wrong)
+
+
+@pytest.mark.slow
+def test_method_b_with_the_embedded_teacher_keeps_every_structure(tmp_path: Path) -> None:
+    from trainers.datasets.method_b import method_b, same_shape
+    from trainers.datasets.teacher import Teacher
+
+    out = tmp_path / "b.jsonl"
+    stats = method_b(
+        2, out, Teacher("smollm2-135m"), seed=1, steps=50, attempts=1, max_structures=3,
+        progress=False,
+    )  # fmt: skip
+    assert stats.calls >= 2 and stats.changed_structure == 0
+    rows = read_rows(out)
+    assert stats.accepted == len({r["structure"] for r in rows}) >= 1
+    shapes = dict(enumerate(_structures(3, seed=1, max_nodes=16)))  # method_b's sampling
+    for row in rows:
+        assert same_shape(parse_xml(row["tree"]), shapes[row["structure"]])
+        assert RowChecker().issues(row) == []
+    layman = [r["prompt"] for r in rows if r["style"] == "layman"]
+    assert layman and all(12 <= len(t) <= 221 for t in layman)
+
+
+def test_enrich_appends_examples_with_generated_prompts(tmp_path: Path) -> None:
+    base = _write(tmp_path / "base.jsonl", [_row("Grab every good piece you see.")])
+    examples = tmp_path / "examples.json"
+    tree = sim.trees.CLEAN
+    examples.write_text(
+        json.dumps(
+            {"examples": [{"task": "Tidy the arena: scrap goes to the dump.", "tree": tree}]}
+        ),
+        encoding="utf-8",
+    )
+    out = tmp_path / "enriched.jsonl"
+    argv = ["dataset", "enrich", str(base), "--examples", str(examples), "-o", str(out)]
+    assert main([*argv, "--steps", "250"]) == 0
+    rows = read_rows(out)
+    assert len(rows) == 4 and rows[0]["prompt"] == "Grab every good piece you see."
+    added = rows[1:]
+    assert {r["style"] for r in added} == set(STYLES) and {r["method"] for r in added} == {"enrich"}
+    assert all(RowChecker().issues(r) == [] for r in added)
+    leaky = tmp_path / "leaky.json"
+    leaky.write_text(
+        json.dumps({"examples": [{"task": "Find a good part and pick it up.", "tree": tree}]}),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError, match="evaluation prompt"):
+        from trainers.datasets.enrich import enrich
+
+        enrich(base, leaky, tmp_path / "x.jsonl", steps=10)

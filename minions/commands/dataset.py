@@ -54,6 +54,53 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_recipe)
 
+    p = ds.add_parser("a", help="the paper's Method A with the simulator filter")
+    p.add_argument("-n", type=int, required=True, metavar="N", help="accepted trees to write")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="JSONL file to write")
+    p.add_argument(
+        "--filter",
+        action="append",
+        default=[],
+        metavar="RULE",
+        help="keep trees whose metrics meet RULE (repeatable), e.g. 'good_parts_in_storage>0'",
+    )
+    p.add_argument(
+        "--attempts", type=int, default=10, metavar="K", help="populations per structure"
+    )
+    p.add_argument("--steps", type=int, default=500, metavar="N", help="simulation steps (500)")
+    p.add_argument("--seeds", default="0", metavar="S,S", help="simulation seeds (0)")
+    p.add_argument("--hindsight", action="store_true", help="add rows for the tasks each tree does")
+    p.add_argument("--teacher", default=None, metavar="MODEL", help="model rephrasing layman")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    _common_args(p)
+    p.set_defaults(func=_method_a)
+
+    p = ds.add_parser("b", help="the paper's Method B: a teacher fills placeholder structures")
+    p.add_argument("-n", type=int, required=True, metavar="N", help="accepted trees to write")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="JSONL file to write")
+    p.add_argument("--teacher", default="smollm2-135m", metavar="MODEL", help="teacher model")
+    p.add_argument("--filter", action="append", default=[], metavar="RULE", help="as for a")
+    p.add_argument(
+        "--attempts", type=int, default=3, metavar="K", help="teacher calls per structure"
+    )
+    p.add_argument("--max-structures", type=int, default=None, metavar="N", help="stop after N")
+    p.add_argument("--steps", type=int, default=500, metavar="N", help="simulation steps (500)")
+    p.add_argument("--seeds", default="0", metavar="S,S", help="simulation seeds (0)")
+    _common_args(p)
+    p.set_defaults(func=_method_b)
+
+    p = ds.add_parser("enrich", help="append user examples with generated prompts")
+    p.add_argument("file", metavar="FILE", help="the dataset to enrich")
+    p.add_argument("--examples", required=True, metavar="EXAMPLES.json", help="task/tree pairs")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="JSONL file to write")
+    p.add_argument("--steps", type=int, default=500, metavar="N", help="simulation steps (500)")
+    p.add_argument("--seeds", default="0", metavar="S,S", help="simulation seeds (0)")
+    p.add_argument("--agent", default=DEFAULT_AGENT, metavar="A", help="agent class")
+    p.add_argument("--grammar", default=None, metavar="G", help="grammar (JSON or module:attr)")
+    p.add_argument("--env", default="Foraging-v0", metavar="E", help="environment id")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    p.set_defaults(func=_enrich)
+
     p = ds.add_parser("check", help="check rows and prompt overlap; exit 1 on problems")
     p.add_argument("files", nargs="+", metavar="FILE")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -150,6 +197,101 @@ def _search(args: argparse.Namespace) -> int:
         f"{result.evaluated} trees, {result.simulations} simulations, {result.seconds:.0f} s",
         file=sys.stderr,
     )
+    return 0
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--seeds must be integers separated by commas, got {text!r}") from None
+    if not seeds:
+        raise ConfigError("--seeds needs at least one seed")
+    return seeds
+
+
+def _method_a(args: argparse.Namespace) -> int:
+    from trainers.datasets.method_a import method_a
+
+    rephrase = None
+    if args.teacher:
+        from trainers.datasets.teacher import Teacher
+
+        rephrase = Teacher(args.teacher).rephrase
+    stats = method_a(
+        args.n,
+        args.output,
+        seed=args.seed,
+        rules=args.filter,
+        agent=args.agent,
+        grammar=args.grammar,
+        env=args.env,
+        steps=args.steps,
+        seeds=_seeds(args.seeds),
+        attempts=args.attempts,
+        rephrase=rephrase,
+        hindsight=args.hindsight,
+        resume=args.resume,
+        progress=not args.quiet,
+        workers=args.workers,
+    )
+    rules = ", ".join(
+        f"{rule}: {passes / max(1, stats.candidates):.1%}"
+        for rule, passes in stats.rule_passes.items()
+    )
+    print(
+        f"{stats.accepted} trees accepted of {stats.candidates} candidates from "
+        f"{stats.structures} structures ({stats.rate:.0f} candidates/s); {stats.rows} rows -> "
+        f"{args.output}" + (f"; acceptance per rule: {rules}" if rules else ""),
+        file=sys.stderr,
+    )
+    return 0 if stats.accepted >= args.n else 1
+
+
+def _method_b(args: argparse.Namespace) -> int:
+    from trainers.datasets.method_b import method_b
+    from trainers.datasets.teacher import Teacher
+
+    stats = method_b(
+        args.n,
+        args.output,
+        Teacher(args.teacher, seed=args.seed),
+        seed=args.seed,
+        rules=args.filter,
+        agent=args.agent,
+        grammar=args.grammar,
+        env=args.env,
+        steps=args.steps,
+        seeds=_seeds(args.seeds),
+        attempts=args.attempts,
+        resume=args.resume,
+        progress=not args.quiet,
+        max_structures=args.max_structures,
+    )
+    print(
+        f"{stats.accepted} trees accepted from {stats.structures} structures; "
+        f"{stats.calls} teacher calls ({stats.failed_calls} failed, {stats.changed_structure} "
+        f"changed the structure); {stats.rows} rows -> {args.output}",
+        file=sys.stderr,
+    )
+    return 0 if stats.accepted >= args.n else 1
+
+
+def _enrich(args: argparse.Namespace) -> int:
+    from trainers.datasets.enrich import enrich
+
+    added = enrich(
+        args.file,
+        args.examples,
+        args.output,
+        agent=args.agent,
+        grammar=args.grammar,
+        env=args.env,
+        steps=args.steps,
+        seeds=_seeds(args.seeds),
+        resume=args.resume,
+    )
+    print(f"{added} rows added -> {args.output}", file=sys.stderr)
     return 0
 
 

@@ -63,7 +63,7 @@ class SearchConfig:
     keep: int = 3
     """distinct trees returned per task"""
     max_nodes: int = 40
-    prune_rounds: int = 3
+    prune_rounds: int = 2
     workers: int | None = None
 
     def __post_init__(self) -> None:
@@ -391,7 +391,7 @@ class Search:
         """Prune each task's best candidates (all tasks in one batch a round), then simulate
         them on the final seeds (one batch) and keep the best ``keep`` distinct per task."""
         cfg = self.config
-        current = {t.name: list(self.elites[t.name][: 2 * cfg.keep]) for t in self.tasks}
+        current = {t.name: list(self.elites[t.name][: cfg.keep + 1]) for t in self.tasks}
         by_name = {t.name: t for t in self.tasks}
         for _ in range(cfg.prune_rounds):
             jobs: list[tuple[str, int, Node]] = []
