@@ -11,9 +11,8 @@ import pytest
 
 import sim
 import sim.envs.foraging.trees
-from minions import Validator, condition, default_grammar, parse_xml
+from minions import ConfigError, Validator, condition, default_grammar, parse_xml
 from minions.cli import main
-from minions.core.errors import ConfigError
 from sim.envs.foraging.env import ForagingEnv
 from trainers.datasets import leakage, tasks
 from trainers.datasets.check import check_files

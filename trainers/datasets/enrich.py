@@ -14,9 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from minions import Validator, describe, parse_xml, to_xml
-from minions.errors import ConfigError
-from minions.prompts import ExampleSet
+from minions import ConfigError, Validator, describe, parse_xml, to_xml
+from minions.generation.prompts import ExampleSet
 
 from . import leakage
 from .hindsight import labels as hindsight_labels

@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from minions.core.errors import ConfigError
+from minions import ConfigError
 
 from . import tasks as T
 

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from minions.core.errors import MissingDependency
+from minions import MissingDependency
 
 from .io import read_rows
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from minions.core.errors import ConfigError
+from minions import ConfigError
 
 
 def _line(data: bytes, pos: int) -> int:

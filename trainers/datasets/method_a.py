@@ -28,8 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from minions import Node, Sampler, SamplingParams, describe, to_xml
-from minions.core.errors import ConfigError
+from minions import ConfigError, Node, Sampler, SamplingParams, describe, to_xml
 
 from .filters import Filter
 from .hindsight import labels as hindsight_labels

@@ -20,9 +20,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from minions import Node, Sampler, SamplingParams, Validator, describe, parse_xml, to_xml
-from minions.errors import ConfigError
-from minions.prompts import DEFAULT_ENVIRONMENT, system_prompt
+from minions import (
+    ConfigError,
+    Node,
+    Sampler,
+    SamplingParams,
+    Validator,
+    describe,
+    parse_xml,
+    to_xml,
+)
+from minions.generation.prompts import DEFAULT_ENVIRONMENT, system_prompt
 
 from .filters import Filter
 from .hindsight import labels as hindsight_labels

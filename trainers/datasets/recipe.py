@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from minions.core.errors import ConfigError
+from minions import ConfigError
 
 from . import tasks as T
 from .io import JsonlWriter

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from minions import (
+    ConfigError,
     Grammar,
     Node,
     PrimitiveSet,
@@ -39,7 +40,6 @@ from minions import (
     sample_trees,
     to_xml,
 )
-from minions.core.errors import ConfigError
 
 from . import tasks as T
 from .io import JsonlWriter

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from types import ModuleType
 from typing import Any
 
-from minions.core.errors import ConfigError
+from minions import ConfigError
 
 
 def api() -> ModuleType:

@@ -16,10 +16,8 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from minions import Node, PrimitiveSet, to_xml
-from minions.backends import load_backend
-from minions.backends.base import Constraint, SamplingParams
-from minions.errors import ConfigError
+from minions import ConfigError, Node, PrimitiveSet, load_backend, to_xml
+from minions.generation.backends.base import Constraint, SamplingParams
 
 from . import leakage
 

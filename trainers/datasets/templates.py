@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from minions.core.errors import ConfigError
+from minions import ConfigError
 
 from . import leakage
 
