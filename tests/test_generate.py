@@ -6,12 +6,12 @@ import pytest
 
 from minions.core.errors import ConfigError
 from minions.core.primitives import load_agent, primitives_of
-from minions.core.validate import validate
+from minions.core.validate import Validator, validate
 from minions.generation.backends import SamplingParams
 from minions.generation.generate import Generation, TreeGenerator, extract_tree
 from minions.generation.prompts import STYLES
-from tests.conftest import Scout
-from tests.llm_support import TASKS, Picker, llama_backend
+from tests.conftest import Rover, Scout, recursive_grammar
+from tests.llm_support import TASKS, Picker, llama_backend, llama_gbnf_backend
 
 pytestmark = pytest.mark.slow
 
@@ -133,3 +133,14 @@ def test_an_agent_without_state_actions_gets_trees_and_tags_of_its_own() -> None
     out = gen.generate("Take a photo when the target is in view.")
     assert out.valid and out.constrained, out.reason
     assert "StateAction" not in out.xml
+
+
+@pytest.mark.parametrize("engine", ["llguidance", "gbnf"])
+def test_a_recursive_grammar_decodes_to_valid_trees(engine: str) -> None:
+    # its whitespace bound comes from the parse limits; both engines take the grammar
+    backend = llama_backend() if engine == "llguidance" else llama_gbnf_backend()
+    params = SamplingParams(temperature=0.8, top_k=40, seed=3, max_tokens=160)
+    gen = TreeGenerator(backend, agent=Rover, grammar=recursive_grammar(), params=params)
+    out = gen.generate("Drill rocks unless the battery is low.", seed=1)
+    assert out.valid and out.constrained and out.finish_reason == "stop", out.reason
+    assert Validator(recursive_grammar(), Rover).validate(out.xml).valid
