@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from minions.generation.backends import SamplingParams, load_backend
-from minions.generation.backends.prefix_store import MAGIC, PrefixStore
+from minions.generation.decoding.prefix_store import MAGIC, PrefixStore
 from minions.generation.generate import TreeGenerator
 
 KEY = {"kind": "test", "model": {"path": "/m.gguf", "size": 1, "mtime_ns": 2}, "tokens": 3}

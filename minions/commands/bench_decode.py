@@ -197,7 +197,7 @@ def first_tree_seconds(
     """Load a fresh backend whose prefix store is ``root``, generate one tree: the seconds, and
     how many prompt prefixes it read from disk."""
     from ..generation.backends import load_backend
-    from ..generation.backends.prefix_store import PrefixStore
+    from ..generation.decoding.prefix_store import PrefixStore
     from ..generation.generate import TreeGenerator
 
     started = time.perf_counter()
@@ -222,7 +222,7 @@ def measure_backend(
     from pathlib import Path
 
     from ..generation.backends import SamplingParams
-    from ..generation.backends.prefix_store import PrefixStore
+    from ..generation.decoding.prefix_store import PrefixStore
 
     params = SamplingParams(
         temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty, repetition_last_n=LAST_N

@@ -9,7 +9,7 @@ samples from (``generate_batch`` with K prompts gives K trees in one batched loo
 A GGUF file is dequantised by transformers on first use (tens of seconds) and saved as a
 transformers directory under :func:`minions.generation.models.cache_dir`, so later loads take
 seconds. The KV cache of the prompt's stable part (the system prompt and the shots) is kept in
-memory and on disk (:class:`~minions.generation.backends.prefix_store.PrefixStore`), so a new
+memory and on disk (:class:`~minions.generation.decoding.prefix_store.PrefixStore`), so a new
 process evaluates only the task.
 """
 
@@ -25,6 +25,7 @@ from typing import Any
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.guidance import GuidanceCache, WrapUp
+from ..decoding.prefix_store import PrefixStore, dir_identity, file_identity
 from ..decoding.sampler import SequenceDecoder
 from ..models import ModelRef, cache_dir, resolve_model
 from .base import (
@@ -36,7 +37,6 @@ from .base import (
     check_messages,
     is_messages,
 )
-from .prefix_store import PrefixStore, dir_identity, file_identity
 
 
 def _import_torch() -> tuple[Any, Any]:

@@ -10,7 +10,7 @@ grammar engines.
 
 The context is reused between calls: a prompt that shares a prefix with the previous one (the
 system prompt and the shots) only evaluates its new tokens. That prefix's evaluated state (the
-KV cells of the sequence) is also kept on disk (:class:`~minions.generation.backends.prefix_store.
+KV cells of the sequence) is also kept on disk (:class:`~minions.generation.decoding.prefix_store.
 PrefixStore`), so a new process reads it back instead of evaluating ~700 prompt tokens again.
 One call runs at a time (a lock), so a server can share one backend between threads.
 """
@@ -29,6 +29,7 @@ import numpy as np
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
+from ..decoding.prefix_store import PrefixStore, file_identity
 from ..decoding.sampler import SequenceDecoder
 from .base import (
     DEFAULT_PARAMS,
@@ -39,7 +40,6 @@ from .base import (
     check_messages,
     is_messages,
 )
-from .prefix_store import PrefixStore, file_identity
 
 Engine = Literal["llguidance", "gbnf"]
 ENGINES: tuple[Engine, ...] = ("llguidance", "gbnf")

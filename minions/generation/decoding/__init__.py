@@ -4,5 +4,7 @@
 llguidance matchers (cached per grammar) and closes a tree within the token budget (``WrapUp``);
 :mod:`~minions.generation.decoding.sampler` holds greedy, top-k, top-p and repetition penalty in
 numpy and ``SequenceDecoder``, the one step each decoding loop runs per token: mask, sample,
-append forced tokens, stop or hit the length.
+append forced tokens, stop or hit the length; :mod:`~minions.generation.decoding.prefix_store`
+keeps the evaluated prompt prefix (the system prompt and the shots) on disk, checked, for the
+llama.cpp and transformers backends.
 """
