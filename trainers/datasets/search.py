@@ -53,8 +53,10 @@ class SearchConfig:
     steps: int = 500
     seeds: tuple[int, ...] = (0,)
     """seeds every candidate is simulated on during the search"""
+    select_seeds: tuple[int, ...] = (1, 2)
+    """seeds the whole elite is re-simulated on to pick the trees kept (less luck of seed 0)"""
     final_seeds: tuple[int, ...] = (100, 101, 102, 103)
-    """fresh seeds the final trees are re-simulated on (their rows' seeds)"""
+    """fresh seeds the kept trees are re-simulated on (their rows' seeds and reported scores)"""
     initial: int = 800
     generations: int = 24
     children: int = 32
@@ -415,9 +417,26 @@ class Search:
             current = best
             if not changed:
                 break
-        unique = {
-            name: list({e.xml: e for e in entries}.values()) for name, entries in current.items()
-        }
+        # the whole elite (pruned where pruning helped) on the selection seeds, then keep the
+        # best ``keep`` by their mean over search and selection seeds, then size
+        pool: dict[str, dict[str, _Entry]] = {}
+        for name, entries in current.items():
+            rest = self.elites[name][len(entries) :]
+            pool[name] = {e.xml: e for e in [*entries, *rest]}
+        xmls = sorted({x for members in pool.values() for x in members})
+        picked = dict(zip(xmls, self.sims.run(xmls, cfg.select_seeds), strict=True))
+        unique: dict[str, list[_Entry]] = {}
+        for name, members in pool.items():
+            ranked = []
+            for entry in members.values():
+                chosen = picked[entry.xml]
+                if chosen is None:
+                    continue
+                extra = [T.score(by_name[name], m) for m in chosen]
+                mean = (entry.score * len(cfg.seeds) + sum(extra)) / (len(cfg.seeds) + len(extra))
+                ranked.append((-round(mean, 6), entry.node.size, entry.xml, entry))
+            ranked.sort(key=lambda r: r[:3])
+            unique[name] = [r[3] for r in ranked[: cfg.keep]]
         all_xmls = sorted({e.xml for entries in unique.values() for e in entries})
         final = dict(zip(all_xmls, self.sims.run(all_xmls, cfg.final_seeds), strict=True))
         out: dict[str, list[Found]] = {}
