@@ -126,6 +126,9 @@ def _search_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generations", type=int, default=None, metavar="N", help="generations")
     p.add_argument("--children", type=int, default=None, metavar="N", help="mutants per task")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    p.add_argument(
+        "--search-seeds", default=None, metavar="S,S", help="seeds every candidate runs on (0)"
+    )
 
 
 def _common_args(p: argparse.ArgumentParser) -> None:
@@ -145,6 +148,8 @@ def _config(args: argparse.Namespace, base: Any) -> Any:
         value = getattr(args, name)
         if value is not None:
             changes[name] = value
+    if args.search_seeds is not None:
+        changes["seeds"] = _seeds(args.search_seeds)
     return replace(base, **changes)
 
 

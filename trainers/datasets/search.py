@@ -268,6 +268,7 @@ class Search:
         self.elites: dict[str, list[_Entry]] = {t.name: [] for t in self.all_tasks}
         self.seen: set[str] = set()
         self.evaluated = 0
+        self._bar: Any = None
 
     # -- the loop -----------------------------------------------------------------------------
 
@@ -330,7 +331,8 @@ class Search:
             primitives=self.primitives,
         )
         xmls, nodes = self._new([s.tree for s in samples])
-        bar = _bar(cfg.generations + 1, self.progress)
+        bar = _bar(cfg.generations + 1 + cfg.prune_rounds + 2, self.progress)
+        self._bar = bar
         history: dict[str, list[float]] = {t.name: [] for t in self.tasks}
         try:
             self._score(xmls, nodes)
@@ -395,7 +397,10 @@ class Search:
         cfg = self.config
         current = {t.name: list(self.elites[t.name][: cfg.keep + 1]) for t in self.tasks}
         by_name = {t.name: t for t in self.tasks}
-        for _ in range(cfg.prune_rounds):
+        bar = self._bar
+        for round_ in range(cfg.prune_rounds):
+            bar.set_description_str(f"prune {round_ + 1}/{cfg.prune_rounds}", refresh=False)
+            bar.update(1)
             jobs: list[tuple[str, int, Node]] = []
             for name, entries in current.items():
                 for k, entry in enumerate(entries):
@@ -424,6 +429,8 @@ class Search:
             rest = self.elites[name][len(entries) :]
             pool[name] = {e.xml: e for e in [*entries, *rest]}
         xmls = sorted({x for members in pool.values() for x in members})
+        bar.set_description_str(f"select ({len(xmls)} trees)", refresh=False)
+        bar.update(1)
         picked = dict(zip(xmls, self.sims.run(xmls, cfg.select_seeds), strict=True))
         unique: dict[str, list[_Entry]] = {}
         for name, members in pool.items():
@@ -438,6 +445,8 @@ class Search:
             ranked.sort(key=lambda r: r[:3])
             unique[name] = [r[3] for r in ranked[: cfg.keep]]
         all_xmls = sorted({e.xml for entries in unique.values() for e in entries})
+        bar.set_description_str(f"final seeds ({len(all_xmls)} trees)", refresh=False)
+        bar.update(1)
         final = dict(zip(all_xmls, self.sims.run(all_xmls, cfg.final_seeds), strict=True))
         out: dict[str, list[Found]] = {}
         for name, entries in unique.items():
