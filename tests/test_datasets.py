@@ -491,6 +491,20 @@ def test_method_b_with_the_embedded_teacher_keeps_every_structure(tmp_path: Path
     assert layman and all(12 <= len(t) <= 221 for t in layman)
 
 
+@pytest.mark.slow
+def test_method_a_layman_prompts_from_the_embedded_teacher(tmp_path: Path) -> None:
+    out = tmp_path / "a.jsonl"
+    argv = ["dataset", "a", "-n", "1", "-o", str(out), "--teacher", "--steps", "250", "--quiet"]
+    assert main([*argv, "--filter", "good_parts_picked_up>0", "--seed", "2"]) == 0
+    rows = read_rows(out)
+    layman = [r for r in rows if r["style"] == "layman"]
+    technical = [r for r in rows if r["style"] == "technical"]
+    assert len(layman) == 1 == len(technical)
+    assert (
+        layman[0]["prompt"] != technical[0]["prompt"] and leakage.leaks(layman[0]["prompt"]) is None
+    )
+
+
 def test_enrich_appends_examples_with_generated_prompts(tmp_path: Path) -> None:
     base = _write(tmp_path / "base.jsonl", [_row("Grab every good piece you see.")])
     examples = tmp_path / "examples.json"

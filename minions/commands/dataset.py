@@ -70,7 +70,16 @@ def register(sub: Any) -> None:
     p.add_argument("--steps", type=int, default=500, metavar="N", help="simulation steps (500)")
     p.add_argument("--seeds", default="0", metavar="S,S", help="simulation seeds (0)")
     p.add_argument("--hindsight", action="store_true", help="add rows for the tasks each tree does")
-    p.add_argument("--teacher", default=None, metavar="MODEL", help="model rephrasing layman")
+    p.add_argument(
+        "--teacher",
+        nargs="?",
+        const="smollm2-135m",
+        default=None,
+        metavar="MODEL",
+        help="a model rephrases each technical prompt as the layman one (bare --teacher: the "
+        "embedded smollm2-135m, offline); without it, layman prompts come from the templates "
+        "of the task each tree accomplishes",
+    )
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
     _common_args(p)
     p.set_defaults(func=_method_a)
