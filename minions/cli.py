@@ -22,6 +22,7 @@ COMMANDS = (
     "generate",
     "run",
     "experiment",
+    "train",
     "serve",
     "bench",
     "dataset",

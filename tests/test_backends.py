@@ -262,3 +262,16 @@ def test_backends_say_whether_they_batch() -> None:
     assert TransformersBackend.batched is True
     assert LlamaCppBackend.batched is False
     assert OpenAICompatBackend.batched is False
+
+
+def test_a_trained_adapter_directory_resolves_over_its_base(tmp_path: Path) -> None:
+    from minions.models import resolve_model, smollm2_path
+
+    (tmp_path / "minions.json").write_text('{"base": "smollm2-135m", "prompt_format": "compact"}')
+    ref = resolve_model(str(tmp_path))
+    assert ref.adapter == str(tmp_path) and ref.prompt_format == "compact"
+    assert ref.path == str(smollm2_path()) and ref.kind == "gguf"
+    (tmp_path / "minions.json").write_text('{"prompt_format": "compact"}')
+    with pytest.raises(ConfigError, match="needs a 'base'"):
+        resolve_model(str(tmp_path))
+    assert resolve_model("smollm2-135m").adapter is None

@@ -187,3 +187,21 @@ def test_custom_examples_file(tmp_path: Path) -> None:
 def test_bad_examples(data: dict[str, object], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         ExampleSet.from_dict(data)
+
+
+@pytest.mark.parametrize("shots", [0, 1, 2])
+def test_compact_format_is_short_and_keeps_the_shots(shots: int) -> None:
+    builder = PromptBuilder(load_agent(ROBOT), shots=shots)
+    messages = builder.build("take scrap to the waste", format="compact")
+    assert isinstance(messages, list)
+    assert [m["role"] for m in messages] == ["system"] + ["user", "assistant"] * shots + ["user"]
+    assert messages[-1]["content"] == "take scrap to the waste"  # the task only, no request text
+    for tag in ("BehaviorTree", "Selector", "Sequence", "Condition", "ActuatorAction"):
+        assert tag in messages[0]["content"]
+    assert len(messages[0]["content"]) < len(builder.system) / 10
+    assert [m["content"] for m in messages[2:-1:2]] == [t for _, t in builder.shot_examples]
+
+
+def test_unknown_prompt_format_lists_the_formats() -> None:
+    with pytest.raises(ConfigError, match="chat, modular, compact"):
+        PromptBuilder(load_agent(ROBOT)).build("x", format="long")

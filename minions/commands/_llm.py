@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from ..generation.backends import BACKENDS
-from ..generation.prompts import MAX_SHOTS, STYLES
+from ..generation.prompts import FORMATS, MAX_SHOTS, STYLES
 from ._common import add_agent_arg, add_grammar_arg
 
 
@@ -16,9 +16,10 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
         "--model",
         default="default",
         metavar="M",
-        help="default (embedded SmolLM2-135M), gemma3-270m, a .gguf file, a "
-        "transformers directory, hf:owner/name (downloads), or the served "
-        "model name for --backend openai (default: default)",
+        help="default (the shipped trained model: SmolLM2-135M + foraging adapter), "
+        "smollm2-135m (untrained), gemma3-270m, a .gguf file, a transformers or trained "
+        "adapter directory, hf:owner/name (downloads), or the served model name for "
+        "--backend openai (default: default)",
     )
     parser.add_argument(
         "--backend",
@@ -72,10 +73,11 @@ def add_generation_args(parser: argparse.ArgumentParser, *, shots: int = 0) -> N
     )
     parser.add_argument(
         "--prompt-format",
-        default="chat",
-        choices=("chat", "modular"),
-        help="chat messages through the model's template, or the paper's "
-        "modular text (default: chat)",
+        default=None,
+        choices=FORMATS,
+        help="chat messages through the model's template, the paper's modular text, or the "
+        "compact chat form of trained models (default: the model's own: compact for a "
+        "trained model such as default, else chat)",
     )
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: 0)")
     parser.add_argument("--temperature", type=float, default=0.0, help="0 is greedy (default: 0)")

@@ -111,14 +111,19 @@ class TreeGenerator:
         shots: int = 0,
         constrain: bool = True,
         examples: ExampleSet | str | None = None,
-        prompt_format: str = "chat",
+        prompt_format: str | None = None,
         params: SamplingParams = GENERATION_PARAMS,
         retries: int = 2,
     ) -> None:
         from ..core.compile import compile_grammar
+        from .prompts import FORMATS
 
-        if prompt_format not in ("chat", "modular"):
-            raise ConfigError(f"unknown prompt format {prompt_format!r}; choose chat or modular")
+        if prompt_format is None:  # the format the model was trained on, else chat
+            prompt_format = getattr(backend, "prompt_format", None) or "chat"
+        if prompt_format not in FORMATS:
+            raise ConfigError(
+                f"unknown prompt format {prompt_format!r}; choose one of: {', '.join(FORMATS)}"
+            )
         if retries < 0:
             raise ConfigError(f"retries must be >= 0, got {retries}")
         self.backend = backend

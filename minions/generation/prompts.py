@@ -18,6 +18,14 @@ models and completion endpoints::
 
     RESPONSE:
 
+``format="compact"`` is the short form for trained models (the shipped adapter was trained on
+it, byte for byte): chat messages whose system prompt names only the node kinds (0-shot: 40
+tokens instead of 700 for SmolLM2), each shot a user turn holding only the task and an
+assistant turn holding the compact tree::
+
+    Write one XML behavior tree for a robot swarm. Root: BehaviorTree (one child).
+    Composites: Selector, Sequence. Leaves: Condition, ActuatorAction, StateAction.
+
 The style (``layman``, ``technical``, ``spoonfed``) is how the examples' tasks are phrased:
 layman is the example's own text; technical and spoon-fed are written from the example's tree
 by :func:`minions.core.describe.describe` unless the examples file gives them. Examples that name a
@@ -38,6 +46,8 @@ from ..core.primitives import PrimitiveSet, primitives_of
 from ..core.tree import Node, parse_xml, to_xml
 
 STYLES = ("layman", "technical", "spoonfed")
+FORMATS = ("chat", "modular", "compact")
+"""Prompt formats: chat messages, the paper's modular text, the compact chat form."""
 MAX_SHOTS = 5
 REQUEST = (
     'Generate behavior tree to "{task}". Output only the XML behavior tree without extra '
@@ -163,6 +173,23 @@ def system_prompt(
     return "\n".join(lines)
 
 
+def compact_system_prompt(registry: nodes.NodeRegistry | None = None) -> str:
+    """The compact system prompt: the node kinds in two lines, no primitives, no prose.
+
+    The primitives are left out on purpose: listing the robot's 18 takes 160 of its 190 tokens,
+    a model trained on the format learned them from its trees, and the grammar allows exactly
+    the agent's primitives anyway. At CPU training speed (16-60 tokens/s) that is most of a row.
+    """
+    reg = registry or nodes.registry
+    composites = [k.name for k in reg if not k.is_leaf]
+    leaves = [k.name for k in reg if k.is_leaf]
+    root = composites[0] if composites else "BehaviorTree"
+    return (
+        f"Write one XML behavior tree for a robot swarm. Root: {root} (one child).\n"
+        f"Composites: {', '.join(composites[1:])}. Leaves: {', '.join(leaves)}."
+    )
+
+
 class PromptBuilder:
     """Builds the prompts for one agent, style, shot count and examples file."""
 
@@ -187,6 +214,7 @@ class PromptBuilder:
         self.system = system_prompt(
             self.primitives, environment=self.environment, registry=registry
         )
+        self.compact_system = compact_system_prompt(registry)
         self.shot_examples = self._pick(shots)
 
     def _pick(self, shots: int) -> list[tuple[str, str]]:
@@ -216,6 +244,16 @@ class PromptBuilder:
         out.append({"role": "user", "content": REQUEST.format(task=task)})
         return out
 
+    def compact(self, task: str) -> list[dict[str, str]]:
+        """The compact chat form: short system prompt, each turn only the task or the tree."""
+        task = _check_task(task)
+        out = [{"role": "system", "content": self.compact_system}]
+        for shot_task, tree in self.shot_examples:
+            out.append({"role": "user", "content": shot_task})
+            out.append({"role": "assistant", "content": tree})
+        out.append({"role": "user", "content": task})
+        return out
+
     def text(self, task: str) -> str:
         """The paper's modular prompt as one text, ending with ``RESPONSE: ``."""
         task = _check_task(task)
@@ -226,12 +264,15 @@ class PromptBuilder:
         return "\n\n".join(parts)
 
     def build(self, task: str, *, format: str = "chat") -> str | list[dict[str, str]]:
-        """``messages(task)`` for ``format="chat"``, ``text(task)`` for ``"modular"``."""
+        """``messages(task)`` for ``format="chat"``, ``text(task)`` for ``"modular"``,
+        ``compact(task)`` for ``"compact"``."""
         if format == "chat":
             return self.messages(task)
         if format == "modular":
             return self.text(task)
-        raise ConfigError(f"unknown prompt format {format!r}; choose chat or modular")
+        if format == "compact":
+            return self.compact(task)
+        raise ConfigError(f"unknown prompt format {format!r}; choose one of: {', '.join(FORMATS)}")
 
 
 def _check_task(task: str) -> str:

@@ -69,6 +69,9 @@ def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Back
             )
         from .llamacpp import LlamaCppBackend
 
+        if ref.adapter is not None:
+            kw.setdefault("lora_path", ref.lora_gguf)
+        kw.setdefault("prompt_format", ref.prompt_format)
         return LlamaCppBackend(ref.path, **kw)
     from .hf import TransformersBackend
 

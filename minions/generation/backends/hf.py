@@ -54,6 +54,107 @@ def _converted_dir(gguf: Path) -> Path:
     return cache_dir() / "hf" / f"{gguf.stem}-{key.hexdigest()[:12]}"
 
 
+def _load(ref: ModelRef, transformers: Any, dtype: Any, cache: bool) -> tuple[Any, Any]:
+    tok, lm = _load_base(ref, transformers, dtype, cache)
+    if ref.adapter is not None:
+        lm = _apply_adapter(lm, Path(ref.adapter))
+    return tok, lm
+
+
+def _apply_adapter(lm: Any, directory: Path) -> Any:
+    """The base with a trained LoRA adapter merged in (peft files, or the adapter's GGUF)."""
+    try:
+        import peft
+    except ImportError as exc:
+        raise MissingDependency("peft", "train") from exc
+    if (directory / "adapter_model.safetensors").is_file():
+        return peft.PeftModel.from_pretrained(lm, str(directory)).merge_and_unload()
+    import json
+
+    from .lora import GGUF_FILE, read_lora_gguf
+
+    config = json.loads((directory / "adapter_config.json").read_text())
+    n_head = int(lm.config.num_attention_heads)
+    n_kv = int(getattr(lm.config, "num_key_value_heads", None) or n_head)
+    state, _alpha = read_lora_gguf(directory / GGUF_FILE, n_head=n_head, n_head_kv=n_kv)
+    model = peft.get_peft_model(lm, peft.LoraConfig(**_lora_kwargs(config)))
+    torch = __import__("torch")
+    tensors = {k: torch.from_numpy(v).to(lm.dtype) for k, v in state.items()}
+    missing = peft.set_peft_model_state_dict(model, tensors)
+    if getattr(missing, "unexpected_keys", None):
+        raise BackendError(f"{directory}: adapter weights do not fit the base model")
+    return model.merge_and_unload()
+
+
+def _lora_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    keys = ("r", "lora_alpha", "target_modules", "lora_dropout", "bias", "task_type")
+    return {k: config[k] for k in keys if k in config}
+
+
+def _load_base(ref: ModelRef, transformers: Any, dtype: Any, cache: bool) -> tuple[Any, Any]:
+    auto_tok, auto_lm = transformers.AutoTokenizer, transformers.AutoModelForCausalLM
+    try:
+        if ref.kind == "gguf":
+            gguf = Path(ref.path)
+            converted = _converted_dir(gguf)
+            if cache and (converted / "config.json").is_file():
+                return (
+                    auto_tok.from_pretrained(converted, local_files_only=True),
+                    auto_lm.from_pretrained(converted, local_files_only=True, dtype=dtype),
+                )
+            tok = auto_tok.from_pretrained(gguf.parent, gguf_file=gguf.name, local_files_only=True)
+            lm = auto_lm.from_pretrained(
+                gguf.parent, gguf_file=gguf.name, local_files_only=True, dtype=dtype
+            )
+            if cache:
+                _save_converted(tok, lm, converted)
+            return tok, lm
+        local = ref.kind == "hf_dir"  # a hub model was asked for by name: it may download
+        return (
+            auto_tok.from_pretrained(ref.path, local_files_only=local),
+            auto_lm.from_pretrained(ref.path, local_files_only=local, dtype=dtype),
+        )
+    except ImportError as exc:
+        raise MissingDependency(getattr(exc, "name", None) or "accelerate", "hf") from exc
+    except (OSError, ValueError) as exc:
+        raise BackendError(f"transformers could not load {ref.path}: {exc}") from exc
+
+
+def _save_converted(tok: Any, lm: Any, target: Path) -> None:
+    """Save the dequantised weights as a plain transformers directory (best effort)."""
+    import shutil
+
+    partial = target.with_name(target.name + ".part")
+    quantizer = getattr(lm, "hf_quantizer", None)
+    try:
+        # the weights are dequantised floats; only the GGUF marker forbids saving them
+        lm.hf_quantizer = None
+        if hasattr(lm.config, "quantization_config"):
+            del lm.config.quantization_config
+        lm.save_pretrained(partial)
+        tok.save_pretrained(partial)
+        if not target.exists():
+            partial.replace(target)
+    except (OSError, ValueError, AttributeError):
+        pass  # loading from the GGUF file again next time is slower, not wrong
+    finally:
+        lm.hf_quantizer = quantizer
+        shutil.rmtree(partial, ignore_errors=True)
+
+
+def load_pretrained(
+    model: ModelRef | str = "smollm2-135m", *, dtype: Any = None, cache: bool = True
+) -> tuple[Any, Any]:
+    """``(tokenizer, model)`` in transformers for a model name or reference, nothing on a device.
+
+    A GGUF file is dequantised (and cached as a transformers directory), so a model trained on
+    it sees exactly the weights llama.cpp runs. ``dtype`` defaults to float32.
+    """
+    torch, transformers = _import_torch()
+    ref = model if isinstance(model, ModelRef) else resolve_model(model)
+    return _load(ref, transformers, dtype or torch.float32, cache)
+
+
 class TransformersBackend:
     """A causal LM on transformers, CPU or GPU."""
 
@@ -79,6 +180,7 @@ class TransformersBackend:
         self._torch = torch
         ref = model if isinstance(model, ModelRef) else resolve_model(model)
         self.model = ref.path
+        self.prompt_format = ref.prompt_format
         if device in (None, "auto"):
             device = "cuda" if torch.cuda.is_available() else "cpu"
         if device not in ("cpu", "cuda", "mps") and not str(device).startswith("cuda:"):
@@ -96,7 +198,7 @@ class TransformersBackend:
             else (torch.float32 if self.device == "cpu" else torch.bfloat16)
         )
         started = time.perf_counter()
-        self.tokenizer, self.lm = self._load(ref, transformers, torch_dtype, cache)
+        self.tokenizer, self.lm = _load(ref, transformers, torch_dtype, cache)
         self.lm.to(self.device)
         self.lm.eval()
         self.load_seconds = time.perf_counter() - started
@@ -146,58 +248,6 @@ class TransformersBackend:
         if new_cache is None:
             new_cache = out.past_key_values
         return out.logits, new_cache
-
-    def _load(self, ref: ModelRef, transformers: Any, dtype: Any, cache: bool) -> tuple[Any, Any]:
-        auto_tok, auto_lm = transformers.AutoTokenizer, transformers.AutoModelForCausalLM
-        try:
-            if ref.kind == "gguf":
-                gguf = Path(ref.path)
-                converted = _converted_dir(gguf)
-                if cache and (converted / "config.json").is_file():
-                    return (
-                        auto_tok.from_pretrained(converted, local_files_only=True),
-                        auto_lm.from_pretrained(converted, local_files_only=True, dtype=dtype),
-                    )
-                tok = auto_tok.from_pretrained(
-                    gguf.parent, gguf_file=gguf.name, local_files_only=True
-                )
-                lm = auto_lm.from_pretrained(
-                    gguf.parent, gguf_file=gguf.name, local_files_only=True, dtype=dtype
-                )
-                if cache:
-                    self._save_converted(tok, lm, converted)
-                return tok, lm
-            local = ref.kind == "hf_dir"  # a hub model was asked for by name: it may download
-            return (
-                auto_tok.from_pretrained(ref.path, local_files_only=local),
-                auto_lm.from_pretrained(ref.path, local_files_only=local, dtype=dtype),
-            )
-        except ImportError as exc:
-            raise MissingDependency(getattr(exc, "name", None) or "accelerate", "hf") from exc
-        except (OSError, ValueError) as exc:
-            raise BackendError(f"transformers could not load {ref.path}: {exc}") from exc
-
-    @staticmethod
-    def _save_converted(tok: Any, lm: Any, target: Path) -> None:
-        """Save the dequantised weights as a plain transformers directory (best effort)."""
-        import shutil
-
-        partial = target.with_name(target.name + ".part")
-        quantizer = getattr(lm, "hf_quantizer", None)
-        try:
-            # the weights are dequantised floats; only the GGUF marker forbids saving them
-            lm.hf_quantizer = None
-            if hasattr(lm.config, "quantization_config"):
-                del lm.config.quantization_config
-            lm.save_pretrained(partial)
-            tok.save_pretrained(partial)
-            if not target.exists():
-                partial.replace(target)
-        except (OSError, ValueError, AttributeError):
-            pass  # loading from the GGUF file again next time is slower, not wrong
-        finally:
-            lm.hf_quantizer = quantizer
-            shutil.rmtree(partial, ignore_errors=True)
 
     def _end_tokens(self) -> set[int]:
         ends: set[int] = set()

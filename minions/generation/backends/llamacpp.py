@@ -69,6 +69,8 @@ class LlamaCppBackend:
         n_gpu_layers: int = 0,
         engine: Engine = "llguidance",
         n_batch: int = 512,
+        lora_path: str | None = None,
+        prompt_format: str | None = None,
         verbose: bool = False,
         prefix_store: PrefixStore | None = None,
         persist_prefix: bool = True,
@@ -83,6 +85,9 @@ class LlamaCppBackend:
         llama_cpp = _import_llama_cpp()
         self._lc = llama_cpp
         self.model = str(model_path)
+        self.lora_path = lora_path
+        self.prompt_format = prompt_format
+        """The prompt format the model was trained on (a trained adapter's), else None."""
         self.engine: Engine = engine
         # Decoding (one sampled token plus the forced ones) runs on half the cores: llama.cpp's
         # default gives batches every core, and when other processes share the machine its
@@ -104,6 +109,7 @@ class LlamaCppBackend:
                 n_gpu_layers=n_gpu_layers,
                 verbose=verbose,
                 seed=0,
+                **({"lora_path": lora_path} if lora_path else {}),
             )
         except (ValueError, RuntimeError) as exc:
             raise BackendError(f"llama.cpp could not load {self.model}: {exc}") from exc

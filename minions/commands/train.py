@@ -1,0 +1,115 @@
+"""``minions train sft|rft|export``: LoRA fine-tuning, the rejection-sampling loop, export.
+
+Every option of ``sft`` and ``rft`` is a field of :class:`trainers.config.SFTConfig` /
+:class:`trainers.config.RFTConfig`; ``--config FILE`` reads the same keys from TOML, and
+options given on the command line override the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    from trainers.config import RFTConfig, SFTConfig, add_config_args
+
+    parser = sub.add_parser(
+        "train",
+        help="fine-tune a model on trees (SFT, rejection sampling) and export it",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    tsub = parser.add_subparsers(dest="train_command", metavar="STEP")
+
+    sft = tsub.add_parser(
+        "sft",
+        help="LoRA SFT on a dataset (loss on the tree only)",
+        description="Supervised LoRA fine-tuning on a dataset of (task, tree) rows. Writes "
+        "the adapter (peft + GGUF), checkpoints, loss.png, history.json and dev.json into "
+        "DIR; --model DIR then serves it.",
+    )
+    sft.add_argument("--data", required=False, metavar="FILE", help="JSONL dataset")
+    sft.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
+    sft.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
+    sft.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    sft.add_argument("--no-eval", dest="evaluate", action="store_false", help="skip dev trees")
+    add_config_args(sft, SFTConfig, skip=("data", "output_dir"))
+    sft.set_defaults(func=run_sft)
+
+    rft = tsub.add_parser(
+        "rft",
+        help="rejection-sampling fine-tuning with the simulator as reward",
+        description="Each iteration: sample K trees per training prompt under the grammar, "
+        "simulate every tree, keep the best per prompt above the threshold and the prompt's "
+        "mean, merge with earlier iterations' rows, fine-tune, evaluate. Writes "
+        "iterations.json, iterations.md and iterations.png into DIR.",
+    )
+    rft.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
+    rft.add_argument("-k", dest="k", default=None, metavar="K", help="samples per prompt")
+    rft.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
+    rft.add_argument("--resume", action="store_true", help="continue after the last iteration")
+    add_config_args(rft, RFTConfig, skip=("output_dir", "k"))
+    rft.set_defaults(func=run_rft)
+
+    export = tsub.add_parser(
+        "export",
+        help="export a trained model (LoRA GGUF, merged transformers dir)",
+        description="lora-gguf: the adapter as llama.cpp's LoRA GGUF (runs over the shipped "
+        "quantised base); hf: base and adapter merged into a transformers directory. "
+        "--model accepts either.",
+    )
+    export.add_argument("dir", metavar="DIR", help="a trained model directory")
+    export.add_argument("-o", "--out", required=True, metavar="OUT")
+    export.add_argument("--format", default="lora-gguf", choices=("lora-gguf", "hf"))
+    export.set_defaults(func=run_export)
+    parser.set_defaults(func=lambda args: _usage(parser))
+
+
+def _usage(parser: argparse.ArgumentParser) -> int:
+    parser.print_help()
+    return 2
+
+
+def run_sft(args: argparse.Namespace) -> int:
+    from trainers.config import SFTConfig, config_from_args
+    from trainers.sft import train_sft
+
+    cfg = config_from_args(SFTConfig, args, data=args.data, output_dir=args.output_dir)
+    result = train_sft(cfg, resume=args.resume, evaluate=args.evaluate)
+    print(
+        json.dumps(
+            {
+                "output_dir": str(result.output_dir),
+                "rows": result.rows,
+                "tokens_per_epoch": result.tokens,
+                "steps": result.steps,
+                "train_seconds": round(result.train_seconds, 1),
+                "train_tokens_per_second": round(result.tokens_per_second, 1),
+                "first_loss": result.first_loss,
+                "last_loss": result.last_loss,
+                "dev": {k: v for k, v in (result.dev or {}).items() if k != "rows"} or None,
+            },
+            indent=2,
+        )
+    )
+    return 0
+
+
+def run_rft(args: argparse.Namespace) -> int:
+    from trainers.config import RFTConfig, config_from_args
+    from trainers.rft import run_rft as loop
+
+    cfg = config_from_args(RFTConfig, args, output_dir=args.output_dir, k=args.k)
+    table = loop(cfg, resume=args.resume)
+    print(json.dumps(table, indent=2))
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from trainers.export import export
+
+    out = export(args.dir, args.out, format=args.format)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,372 @@
+"""Training: config, rows, LoRA SFT (loss, kill + resume, reload), LoRA GGUF export, RFT."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from minions.errors import ConfigError
+from trainers.config import RFTConfig, SFTConfig, dump_toml, load_toml, make_config
+from trainers.data import Row, check_not_evaluation, read_rows, row_from_dict, split_dev
+
+FIND = (
+    "<BehaviorTree><Selector><Sequence><Condition>is_good_part_detected</Condition>"
+    "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
+    "<StateAction>state_seek_source_area</StateAction></Selector></BehaviorTree>"
+)
+SCRAP = FIND.replace("is_good_part_detected", "is_scrap_part_detected").replace(
+    "state_seek_source_area", "state_random_walk"
+)
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# ----- config ----------------------------------------------------------------------------------
+
+
+def test_config_round_trips_through_toml(tmp_path: Path) -> None:
+    cfg = SFTConfig(data="d.jsonl", output_dir="out", shots=(0, 2), learning_rate=5e-4)
+    path = tmp_path / "c.toml"
+    path.write_text(dump_toml(cfg))
+    assert make_config(SFTConfig, load_toml(path)) == cfg
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"lora_rank": 8}, "unknown keys \\['lora_rank'\\]"),
+        ({"lora_r": "eight"}, "config key 'lora_r': expected int"),
+        ({"lora_r": 0}, "lora_r must be >= 1"),
+        ({"shots": [7]}, "shots must be"),
+        ({"prompt_format": "long"}, "prompt_format must be one of"),
+        ({"device": "tpu"}, "device must be one of"),
+        ({"qlora": "maybe"}, "config key 'qlora': expected bool"),
+    ],
+)
+def test_bad_config_is_a_clear_error(values: dict[str, Any], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        make_config(SFTConfig, values)
+
+
+def test_rft_config_checks_its_own_fields() -> None:
+    with pytest.raises(ConfigError, match="k must be >= 1"):
+        make_config(RFTConfig, {"k": 0})
+    with pytest.raises(ConfigError, match="threshold"):
+        make_config(RFTConfig, {"threshold": 2})
+
+
+def test_broken_toml_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("lora_r = [\n")
+    with pytest.raises(ConfigError, match="bad.toml"):
+        load_toml(path)
+
+
+# ----- rows ------------------------------------------------------------------------------------
+
+
+def test_rows_read_and_refuse_bad_lines(tmp_path: Path) -> None:
+    good = tmp_path / "rows.jsonl"
+    good.write_text(json.dumps({"prompt": "grab a good part", "tree": FIND, "task": "good"}) + "\n")
+    (row,) = read_rows(good)
+    assert row.tree == FIND and row.style == "layman"
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(good.read_text() + '{"prompt": "x", "tree": "<BehaviorTree>"}\n')
+    with pytest.raises(ConfigError, match="line 2"):
+        read_rows(bad)
+    with pytest.raises(ConfigError, match="non-empty 'tree'"):
+        row_from_dict({"prompt": "x"})
+
+
+def test_evaluation_prompts_are_never_training_rows() -> None:
+    rows = [Row(prompt="Find a good part and pick it up.", tree=FIND)]
+    with pytest.raises(ConfigError, match="evaluation prompts"):
+        check_not_evaluation(rows)
+    check_not_evaluation([Row(prompt="Grab a good part, please.", tree=FIND)])
+
+
+def test_dev_split_is_by_prompt() -> None:
+    rows = [Row(prompt=f"task {i % 5}", tree=FIND) for i in range(20)]
+    train, dev = split_dev(rows, 0.2, seed=0)
+    assert {r.prompt for r in train}.isdisjoint({r.prompt for r in dev}) and dev
+
+
+def test_bootstrap_trees_do_their_composition() -> None:
+    from trainers.bootstrap import Composition, best_tree, near_evaluation
+    from trainers.data import evaluation_prompts
+
+    found = best_tree(Composition(None, "waste"), seeds=(0,), steps=600)
+    assert found is not None and "is_agent_in_waste_area" in found[0]
+    held = sorted(evaluation_prompts())
+    assert near_evaluation("Find a good part and pick it up!", held)
+    assert not near_evaluation("Sort the parts by colour and stack them.", held)
+
+
+# ----- model: SFT, kill + resume, reload, GGUF export -------------------------------------------
+
+pytest_train = pytest.mark.slow
+
+
+def _tiny_rows(path: Path) -> Path:
+    rows = [
+        {"prompt": "Grab the good parts you see.", "tree": FIND, "task": "good"},
+        {"prompt": "Grab the scrap parts you see.", "tree": SCRAP, "task": "scrap"},
+    ]
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return path
+
+
+def _tiny_args(data: Path, out: Path, steps: int) -> list[str]:
+    return [
+        "train",
+        "sft",
+        "--data",
+        str(data),
+        "-o",
+        str(out),
+        "--max-steps",
+        str(steps),
+        "--batch-size",
+        "2",
+        "--shots",
+        "0",
+        "--dev-fraction",
+        "0",
+        "--save-steps",
+        "1",
+        "--logging-steps",
+        "1",
+        "--learning-rate",
+        "2e-3",
+        "--no-eval",
+    ]
+
+
+def _losses(model: str, rows: list[Row]) -> float:
+    import torch
+
+    from minions.backends.hf import load_pretrained
+    from trainers.data import RowEncoder
+
+    tok, lm = load_pretrained(model)
+    enc = RowEncoder(tok)
+    total = 0.0
+    for row in rows:
+        e = enc.encode(row, 0)
+        ids = torch.tensor([e["input_ids"]])
+        labels = ids.clone()
+        labels[0, torch.tensor(e["completion_mask"]) == 0] = -100
+        with torch.no_grad():
+            total += float(lm(input_ids=ids, labels=labels).loss)
+    return total / len(rows)
+
+
+@pytest.mark.slow
+def test_sft_kill_resume_lowers_loss_reloads_and_serves(tmp_path: Path) -> None:
+    pytest.importorskip("peft")
+    pytest.importorskip("trl")
+    from minions.cli import main
+
+    data = _tiny_rows(tmp_path / "rows.jsonl")
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "minions.cli", *_tiny_args(data, out, 3)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = out / "checkpoints" / "checkpoint-1" / "trainer_state.json"
+    deadline = time.monotonic() + 600
+    while not first.is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(1.0)  # let the checkpoint finish writing
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert first.is_file(), "the run never wrote its first checkpoint"
+    assert not (out / "minions.json").exists()  # killed before the end
+
+    assert main([*_tiny_args(data, out, 3), "--resume"]) == 0
+    history = json.loads((out / "history.json").read_text())
+    steps = [h["step"] for h in history["log"] if "loss" in h]
+    assert steps[-1] == 3 and 1 not in steps[1:]  # continued, did not start over
+    assert (out / "loss.png").is_file() and (out / "adapter.gguf").is_file()
+    meta = json.loads((out / "minions.json").read_text())
+    assert meta["base"] == "smollm2-135m" and meta["prompt_format"] == "compact"
+
+    rows = read_rows(data)
+    assert _losses(str(out), rows) < _losses("smollm2-135m", rows)  # reloads, learned
+
+    # the adapter's GGUF loads over the quantised base in llama.cpp and writes valid trees
+    from minions.backends import load_backend
+    from minions.generate import TreeGenerator
+
+    backend = load_backend("llama", str(out))
+    assert backend.lora_path and backend.prompt_format == "compact"  # type: ignore[attr-defined]
+    gen = TreeGenerator(backend).generate("Grab the good parts you see.")
+    assert gen.valid, gen.reason
+
+    exported = tmp_path / "exported.gguf"
+    assert main(["train", "export", str(out), "-o", str(exported)]) == 0
+    assert exported.read_bytes() == (out / "adapter.gguf").read_bytes()
+
+
+@pytest.mark.slow
+def test_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
+    """A random Q/K/V/MLP adapter gives llama.cpp the logits transformers + peft give (up to the
+    base's own quantisation noise) only with Q/K rows permuted as llama.cpp's conversion does."""
+    peft = pytest.importorskip("peft")
+    import numpy as np
+    import torch
+
+    import minions.backends.lora as lora
+    from minions.backends.hf import load_pretrained
+    from minions.backends.llamacpp import LlamaCppBackend
+    from minions.models import smollm2_path
+
+    tok, lm = load_pretrained("smollm2-135m")
+    config = peft.LoraConfig(
+        r=4,
+        lora_alpha=8,
+        target_modules=["q_proj", "k_proj", "v_proj", "up_proj"],
+        init_lora_weights=False,
+    )
+    torch.manual_seed(0)
+    model = peft.get_peft_model(lm, config)
+    with torch.no_grad():
+        for name, param in model.named_parameters():
+            if "lora_" in name:
+                param.normal_(0, 0.08)
+    text = "<|im_start|>user\nTake the scrap to the waste.<|im_end|>\n<|im_start|>assistant\n<"
+    ids = tok(text, add_special_tokens=False)["input_ids"]
+    with torch.no_grad():
+        adapted = model(torch.tensor([ids])).logits[0, -1].numpy()
+        with model.disable_adapter():
+            base = model(torch.tensor([ids])).logits[0, -1].numpy()
+    state = peft.get_peft_model_state_dict(model)
+
+    def llama_logits(path: str | None) -> Any:
+        b = LlamaCppBackend(str(smollm2_path()), lora_path=path)
+        b.llm.reset()
+        b.llm.eval(ids)
+        return np.array(b._logits()).copy()
+
+    good = lora.write_lora_gguf(state, tmp_path / "a.gguf", alpha=8, n_head=9, n_head_kv=3)
+    wrong = tmp_path / "unpermuted.gguf"
+    saved = lora._permute
+    lora._permute = lambda rows, n: rows  # type: ignore[assignment]
+    try:
+        lora.write_lora_gguf(state, wrong, alpha=8, n_head=9, n_head_kv=3)
+    finally:
+        lora._permute = saved  # type: ignore[assignment]
+    noise = np.abs(base - llama_logits(None)).max()  # Q4_1 in llama.cpp vs dequantised floats
+    effect = np.abs(adapted - base).max()
+    ok = np.abs(adapted - llama_logits(str(good))).max()
+    bad = np.abs(adapted - llama_logits(str(wrong))).max()
+    assert effect > 3 * noise  # the adapter matters
+    assert ok < 1.5 * noise < bad
+
+    # and the GGUF reads back to the same peft weights
+    back, alpha = lora.read_lora_gguf(good, n_head=9, n_head_kv=3)
+    assert alpha == 8.0
+    for key, value in state.items():
+        np.testing.assert_allclose(back[key], value.numpy(), atol=1e-3)
+
+
+@pytest.mark.slow
+def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
+    pytest.importorskip("trl")
+    from trainers.rft import run_rft
+
+    prompts = tmp_path / "prompts.jsonl"
+    prompts.write_text(
+        "".join(
+            json.dumps(r) + "\n"
+            for r in [
+                {"prompt": "Grab the good parts you see.", "task": "good"},
+                {"prompt": "Grab the scrap parts you see.", "task": "scrap"},
+            ]
+        )
+    )
+    cfg = RFTConfig(
+        output_dir=str(tmp_path / "rft"),
+        prompts=str(prompts),
+        iterations=1,
+        k=2,
+        max_tokens=160,
+        steps=200,
+        seeds=(0,),
+        threshold=0.0,
+        max_steps=1,
+        batch_size=2,
+        shots=(0,),
+        dev_trees=1,
+        dev_steps=200,
+    )
+    table = run_rft(cfg, progress=False)
+    (row,) = table["rows"]
+    assert row["samples"] == 4 and row["validity"] == 1.0
+    for name in ("iterations.json", "iterations.md", "iterations.png"):
+        assert (tmp_path / "rft" / name).is_file()
+    for name in ("samples.jsonl", "scored.jsonl", "kept.jsonl"):
+        assert (tmp_path / "rft" / "iter-1" / name).is_file()
+    assert set(row["seconds"]) == {"sample", "simulate", "train", "evaluate"}
+    # a finished run resumes to the same table without redoing anything
+    assert run_rft(cfg, resume=True, progress=False)["rows"] == table["rows"]
+    with pytest.raises(ConfigError, match="not empty"):
+        run_rft(cfg, progress=False)
+
+
+@pytest.mark.gpu
+def test_qlora_on_a_gpu(tmp_path: Path) -> None:
+    torch = pytest.importorskip("torch")
+    if not torch.cuda.is_available():
+        pytest.skip("needs a GPU (bitsandbytes 4-bit QLoRA)")
+    pytest.importorskip("bitsandbytes")
+    from trainers.sft import train_sft
+
+    data = _tiny_rows(tmp_path / "rows.jsonl")
+    cfg = SFTConfig(
+        data=str(data),
+        output_dir=str(tmp_path / "q"),
+        max_steps=2,
+        batch_size=2,
+        shots=(0,),
+        dev_fraction=0.0,
+        device="cuda",
+        qlora=True,
+    )
+    result = train_sft(cfg, evaluate=False, progress=False)
+    assert result.steps == 2 and (tmp_path / "q" / "adapter.gguf").is_file()
+
+
+def test_qlora_needs_a_gpu(tmp_path: Path) -> None:
+    pytest.importorskip("trl")
+    from trainers.sft import train_sft
+
+    data = _tiny_rows(tmp_path / "rows.jsonl")
+    cfg = SFTConfig(
+        data=str(data), output_dir=str(tmp_path / "q"), qlora=True, device="cpu", max_steps=1
+    )
+    with pytest.raises(ConfigError, match="qlora needs a GPU"):
+        train_sft(cfg, evaluate=False, progress=False)
+
+
+@pytest.mark.parametrize("step", ["sft", "rft", "export"])
+def test_train_help(step: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from minions.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["train", step, "--help"])
+    assert exc.value.code == 0
+    assert "usage: minions train" in capsys.readouterr().out
+
+
+def test_export_refuses_a_directory_that_is_not_trained(tmp_path: Path) -> None:
+    from trainers.export import export
+
+    with pytest.raises(ConfigError, match="not a trained model directory"):
+        export(tmp_path, tmp_path / "a.gguf")

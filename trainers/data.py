@@ -1,0 +1,170 @@
+"""Training rows: dataset JSONL → the exact prompt ``minions generate`` builds → token ids.
+
+A row (issue 9) has at least ``prompt`` (the task text) and ``tree`` (XML); ``style`` and
+``task`` are used when present. The prompt is :class:`minions.prompts.PromptBuilder`'s, in the
+configured format, rendered with the tokenizer's chat template exactly as the backends render it
+(``add_generation_prompt=True``); the completion is the tree in compact XML followed by the
+end-of-turn token, and only the completion carries loss. The paper's nine evaluation prompts
+are refused as training rows.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from minions.errors import ConfigError
+from minions.prompts import STYLES, ExampleSet, PromptBuilder
+from minions.tree import parse_xml, to_xml
+
+DEFAULT_AGENT = "sim.robot:RobotAgent"
+
+
+def _norm(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", " ", text.lower()).strip()
+
+
+def evaluation_prompts() -> set[str]:
+    """The paper's nine evaluation prompts, normalised (lowercase words)."""
+    import minions
+
+    path = Path(minions.__file__).parent / "data" / "paper_prompts.json"
+    data = json.loads(path.read_text(encoding="utf-8"))
+    return {_norm(p) for task in data["tasks"].values() for p in task["prompts"].values()}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One training example: task text, style, the tree (compact XML) and the task name."""
+
+    prompt: str
+    tree: str
+    style: str = "layman"
+    task: str = ""
+
+    def __post_init__(self) -> None:
+        if self.style not in STYLES:
+            raise ConfigError(f"row style {self.style!r}; allowed: {', '.join(STYLES)}")
+
+
+def read_rows(path: str | Path) -> list[Row]:
+    """Rows of a JSONL dataset; a bad line is a :class:`ConfigError` with its number."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise ConfigError(f"cannot read dataset {str(path)!r}: {exc}") from None
+    rows = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            item = json.loads(line)
+            if not isinstance(item, Mapping):
+                raise ValueError("not a JSON object")
+            rows.append(row_from_dict(item))
+        except (ValueError, KeyError) as exc:
+            raise ConfigError(f"dataset {path}: line {n}: {exc}") from None
+    if not rows:
+        raise ConfigError(f"dataset {path} has no rows")
+    return rows
+
+
+def row_from_dict(item: Mapping[str, Any]) -> Row:
+    for key in ("prompt", "tree"):
+        if not isinstance(item.get(key), str) or not item[key].strip():
+            raise ConfigError(f"a row needs a non-empty {key!r}")
+    tree = to_xml(parse_xml(item["tree"]), pretty=False)
+    return Row(
+        prompt=" ".join(item["prompt"].split()),
+        tree=tree,
+        style=str(item.get("style") or "layman"),
+        task=str(item.get("task") or ""),
+    )
+
+
+def check_not_evaluation(rows: Iterable[Row]) -> None:
+    """Refuse the paper's evaluation prompts as training data."""
+    held = evaluation_prompts()
+    bad = [r.prompt for r in rows if _norm(r.prompt) in held]
+    if bad:
+        raise ConfigError(
+            f"{len(bad)} rows are the paper's evaluation prompts (never train on them), "
+            f"e.g. {bad[0]!r}"
+        )
+
+
+def split_dev(rows: Sequence[Row], fraction: float, seed: int) -> tuple[list[Row], list[Row]]:
+    """A dev split by task text: no dev prompt is also a training prompt."""
+    prompts = sorted({r.prompt for r in rows})
+    random.Random(seed).shuffle(prompts)
+    n_dev = round(len(prompts) * fraction) if fraction > 0 else 0
+    if fraction > 0 and len(prompts) > 1:
+        n_dev = max(1, n_dev)
+    dev = set(prompts[:n_dev])
+    return [r for r in rows if r.prompt not in dev], [r for r in rows if r.prompt in dev]
+
+
+class RowEncoder:
+    """Encodes rows as ``input_ids`` + ``completion_mask`` with one tokenizer and prompt format."""
+
+    def __init__(
+        self,
+        tokenizer: Any,
+        *,
+        prompt_format: str = "compact",
+        agent: str = DEFAULT_AGENT,
+        examples: ExampleSet | None = None,
+    ) -> None:
+        from minions.primitives import load_agent
+
+        self.tokenizer = tokenizer
+        self.prompt_format = prompt_format
+        self.agent = load_agent(agent)
+        self.examples = examples or ExampleSet.load()
+        self._builders: dict[tuple[str, int], PromptBuilder] = {}
+        end = tokenizer.convert_tokens_to_ids("<|im_end|>")
+        if not isinstance(end, int) or end == tokenizer.unk_token_id:
+            end = tokenizer.eos_token_id
+        self.end_id = int(end)
+
+    def builder(self, style: str, shots: int) -> PromptBuilder:
+        key = (style, shots)
+        if key not in self._builders:
+            self._builders[key] = PromptBuilder(
+                self.agent, style=style, shots=shots, examples=self.examples
+            )
+        return self._builders[key]
+
+    def prompt(self, task: str, style: str, shots: int) -> Any:
+        return self.builder(style, shots).build(task, format=self.prompt_format)
+
+    def prompt_ids(self, task: str, style: str, shots: int) -> list[int]:
+        """Token ids of the prompt, as the backends tokenize it."""
+        prompt = self.prompt(task, style, shots)
+        if isinstance(prompt, str):
+            return [int(i) for i in self.tokenizer(prompt)["input_ids"]]
+        text = self.tokenizer.apply_chat_template(
+            prompt, tokenize=False, add_generation_prompt=True
+        )
+        return [int(i) for i in self.tokenizer(text, add_special_tokens=False)["input_ids"]]
+
+    def encode(self, row: Row, shots: int) -> dict[str, list[int]]:
+        prompt = self.prompt_ids(row.prompt, row.style, shots)
+        tree = self.tokenizer(row.tree, add_special_tokens=False)["input_ids"]
+        completion = [int(i) for i in tree] + [self.end_id]
+        return {
+            "input_ids": prompt + completion,
+            "completion_mask": [0] * len(prompt) + [1] * len(completion),
+        }
+
+    def encode_all(
+        self, rows: Sequence[Row], shots: Sequence[int], seed: int
+    ) -> list[dict[str, list[int]]]:
+        """Every row with a shot count drawn (seeded) from ``shots``."""
+        rng = random.Random(seed)
+        return [self.encode(row, rng.choice(list(shots))) for row in rows]

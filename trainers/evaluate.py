@@ -1,0 +1,233 @@
+"""Evaluating a model by the trees it writes: validity, simulator score, the paper's success rule.
+
+* :func:`evaluate_rows` — dev rows (task text + task name): one greedy constrained tree per row
+  through the llama.cpp backend (the serving path: the adapter over the shipped Q4_1 base),
+  simulated on the given seeds and scored for the row's task.
+* :func:`evaluate_paper` — the paper's nine prompts (``minions/data/paper_prompts.json``, three
+  tasks × three styles) with 0, 1 and 2 shots: 27 trials, each tree simulated on every seed;
+  success is the paper's rule (each of the task's metrics above zero).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import minions
+
+from .data import Row
+
+MetricsScore = Callable[[str, dict[str, Any]], tuple[bool, float]]
+
+
+def task_scorer() -> MetricsScore:
+    """``score(task, metrics) -> (success, score)`` for a task name.
+
+    ``sim.tasks.get_task`` (any composition) where the simulator has it; else the paper's three
+    tasks through ``sim.tasks.task_success`` / ``task_score`` and compositions through the
+    bootstrap's rule.
+    """
+    import sim.tasks as tasks
+
+    get_task = getattr(tasks, "get_task", None)
+    if get_task is not None:
+
+        def score(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
+            t = get_task(task)
+            return bool(t.success(metrics)), float(t.score(metrics))
+
+        return score
+    from .bootstrap import Composition, composition_score
+
+    def fallback(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
+        if task in ("find", "clean", "maintain"):
+            return bool(tasks.task_success(metrics)[task]), float(tasks.task_score(metrics)[task])
+        goals: dict[str, str | None] = {"good": None, "scrap": None}
+        for part in task.split(","):
+            kind, _, area = part.partition(":")
+            goals[kind] = area or "pick"
+        return composition_score(Composition(goals["good"], goals["scrap"]), metrics)
+
+    return fallback
+
+
+def simulate_all(
+    trees: Sequence[str | None], seeds: Sequence[int], steps: int, env: str = "Foraging-v0"
+) -> list[list[dict[str, Any] | None]]:
+    """Every valid tree on every seed in one batch; None for an invalid tree or a failed run."""
+    from sim.env import registry
+
+    jobs, owner = [], []
+    for i, tree in enumerate(trees):
+        if tree is None:
+            continue
+        for seed in seeds:
+            jobs.append((tree, seed))
+            owner.append(i)
+    out: list[list[dict[str, Any] | None]] = [[] for _ in trees]
+    if not jobs:
+        return [[None] * len(seeds) for _ in trees]
+    spec = registry[env]
+    results = spec.env_class().run_many(jobs, {**spec.kwargs, "steps": steps})
+    for i, result in zip(owner, results, strict=True):
+        out[i].append(result if isinstance(result, dict) else None)
+    return [o if o else [None] * len(seeds) for o in out]
+
+
+def _generator(model: str, backend: str = "llama", **kw: Any) -> Any:
+    from minions.backends import load_backend
+    from minions.generate import TreeGenerator
+
+    return TreeGenerator(load_backend(backend, model, **kw))
+
+
+def evaluate_rows(
+    model: str,
+    rows: Sequence[Row],
+    *,
+    shots: Sequence[int] = (0,),
+    steps: int = 500,
+    seeds: Sequence[int] = (0,),
+    generator: Any = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Greedy trees for dev rows, simulated; validity, mean score, success rate."""
+    gen = generator or _generator(model)
+    scorer = task_scorer()
+    made = []
+    started = time.perf_counter()
+    for i, row in enumerate(rows):
+        g = gen.generate(row.prompt, style=row.style, shots=shots[i % len(shots)])
+        made.append(g)
+        if progress:
+            print(f"dev {i + 1}/{len(rows)}: valid={g.valid} {g.seconds:.1f}s", flush=True)
+    gen_seconds = time.perf_counter() - started
+    trees = [g.xml if g.valid else None for g in made]
+    sims = simulate_all(trees, seeds, steps)
+    per = []
+    for row, g, runs in zip(rows, made, sims, strict=True):
+        results = [scorer(row.task, m) if m is not None else (False, 0.0) for m in runs]
+        per.append(
+            {
+                "prompt": row.prompt,
+                "task": row.task,
+                "valid": g.valid,
+                "tree": g.xml,
+                "score": sum(s for _, s in results) / len(results),
+                "success": sum(ok for ok, _ in results) / len(results),
+            }
+        )
+    n = max(1, len(per))
+    tokens = sum(g.tokens_generated for g in made)
+    return {
+        "model": model,
+        "n": len(per),
+        "validity": sum(p["valid"] for p in per) / n,
+        "score": sum(p["score"] for p in per) / n,
+        "success": sum(p["success"] for p in per) / n,
+        "distinct_trees": len({p["tree"] for p in per if p["valid"]}),
+        "generation_seconds": round(gen_seconds, 2),
+        "sampling_tokens_per_second": round(tokens / gen_seconds, 2) if gen_seconds else 0.0,
+        "rows": per,
+    }
+
+
+def paper_prompts() -> dict[str, Any]:
+    path = Path(minions.__file__).parent / "data" / "paper_prompts.json"
+    data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return data
+
+
+def evaluate_paper(
+    model: str,
+    *,
+    shots: Sequence[int] = (0, 1, 2),
+    steps: int = 1000,
+    seeds: Sequence[int] = (0, 1, 2),
+    backend: str = "llama",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The paper's nine prompts × ``shots``: validity, success (paper's rule), metrics."""
+    gen = _generator(model, backend)
+    data = paper_prompts()
+    trials = []
+    started = time.perf_counter()
+    for task, spec in data["tasks"].items():
+        for style, prompt in spec["prompts"].items():
+            for k in shots:
+                g = gen.generate(prompt, style=style, shots=k)
+                trials.append({"task": task, "style": style, "shots": k, "gen": g})
+                if progress:
+                    print(
+                        f"{task:8s} {style:9s} {k}-shot valid={g.valid} "
+                        f"{g.tokens_generated} tok {g.seconds:.1f}s",
+                        flush=True,
+                    )
+    gen_seconds = time.perf_counter() - started
+    trees = [t["gen"].xml if t["gen"].valid else None for t in trials]
+    sims = simulate_all(trees, seeds, steps)
+    rows = []
+    for t, runs in zip(trials, sims, strict=True):
+        keys = data["tasks"][t["task"]]["success"]
+        ok = [m is not None and all(float(m.get(k, 0)) > 0 for k in keys) for m in runs]
+        good_storage = [
+            m is not None and float(m.get("good_parts_in_storage", 0)) > 0 for m in runs
+        ]
+        scrap_waste = [m is not None and float(m.get("scrap_parts_in_waste", 0)) > 0 for m in runs]
+        rows.append(
+            {
+                "task": t["task"],
+                "style": t["style"],
+                "shots": t["shots"],
+                "valid": t["gen"].valid,
+                "tree": t["gen"].xml,
+                "success": sum(ok) / len(ok),
+                "good_in_storage": sum(good_storage) / len(ok),
+                "scrap_in_waste": sum(scrap_waste) / len(ok),
+                "metrics": [{k: m.get(k) for k in keys} if m is not None else None for m in runs],
+            }
+        )
+    n = len(rows)
+    tokens = sum(t["gen"].tokens_generated for t in trials)
+
+    def mean(key: str, where: str = "", equals: Any = None) -> float:
+        chosen = [r[key] for r in rows if not where or r[where] == equals]
+        return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
+
+    return {
+        "model": model,
+        "trials": n,
+        "seeds": list(seeds),
+        "steps": steps,
+        "validity": mean("valid"),
+        "success": mean("success"),
+        "by_task": {task: mean("success", "task", task) for task in data["tasks"]},
+        "by_shots": {str(k): mean("success", "shots", k) for k in shots},
+        "good_in_storage": mean("good_in_storage"),
+        "scrap_in_waste": mean("scrap_in_waste"),
+        "distinct_trees": len({r["tree"] for r in rows if r["valid"]}),
+        "generation_seconds": round(gen_seconds, 2),
+        "sampling_tokens_per_second": round(tokens / gen_seconds, 2) if gen_seconds else 0.0,
+        "rows": rows,
+    }
+
+
+def format_table(results: Sequence[dict[str, Any]]) -> str:
+    """A Markdown table: one line per model."""
+    head = (
+        "| model | trials | valid | success | find | clean | maintain | 0-shot | 1-shot | 2-shot "
+        "| good→storage | scrap→waste | distinct trees |"
+    )
+    lines = [head, "|" + "---|" * 14]
+    for r in results:
+        bt, bs = r["by_task"], r["by_shots"]
+        lines.append(
+            f"| {r['model']} | {r['trials']} | {r['validity']:.0%} | {r['success']:.1%} "
+            f"| {bt.get('find', 0):.0%} | {bt.get('clean', 0):.0%} | {bt.get('maintain', 0):.0%} "
+            f"| {bs.get('0', 0):.0%} | {bs.get('1', 0):.0%} | {bs.get('2', 0):.0%} "
+            f"| {r['good_in_storage']:.0%} | {r['scrap_in_waste']:.0%} | {r['distinct_trees']} |"
+        )
+    return "\n".join(lines)

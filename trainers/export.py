@@ -1,0 +1,56 @@
+"""Export a trained model directory for serving.
+
+* ``lora-gguf`` — the adapter as llama.cpp's LoRA GGUF (written with the ``gguf`` library;
+  Q/K rows permuted into llama.cpp's order), loaded over the shipped quantised base with
+  ``Llama(lora_path=...)``;
+* ``hf`` — the base with the adapter merged, as a transformers directory (with ``minions.json``,
+  so the backends keep the prompt format it was trained on).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from minions.backends.lora import META_FILE, AdapterInfo, adapter_gguf
+from minions.errors import ConfigError
+
+FORMATS = ("lora-gguf", "hf")
+
+
+def export(directory: str | Path, out: str | Path, *, format: str = "lora-gguf") -> Path:
+    directory, out = Path(directory), Path(out)
+    if format not in FORMATS:
+        raise ConfigError(f"unknown export format {format!r}; choose one of: {', '.join(FORMATS)}")
+    if not (directory / META_FILE).is_file():
+        raise ConfigError(f"{directory} is not a trained model directory (no {META_FILE})")
+    if format == "lora-gguf":
+        if out.suffix.lower() != ".gguf":
+            raise ConfigError(f"a LoRA GGUF file name ends in .gguf, got {str(out)!r}")
+        src = adapter_gguf(directory)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if src.resolve() != out.resolve():
+            shutil.copyfile(src, out)
+        return out
+    return export_merged(directory, out)
+
+
+def export_merged(directory: Path, out: Path) -> Path:
+    """Base + adapter merged into a transformers directory at ``out``."""
+    from minions.backends.hf import load_pretrained
+    from minions.models import resolve_model
+
+    ref = resolve_model(str(directory))
+    tok, lm = load_pretrained(ref)  # the adapter merged in
+    out.mkdir(parents=True, exist_ok=True)
+    lm.save_pretrained(str(out))
+    tok.save_pretrained(str(out))
+    info = AdapterInfo.load(directory)
+    AdapterInfo(
+        base=info.base,
+        prompt_format=info.prompt_format,
+        kind="merged",
+        version=info.version,
+        extra=info.extra,
+    ).save(out)
+    return out

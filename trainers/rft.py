@@ -1,0 +1,399 @@
+"""Rejection-sampling fine-tuning (expert iteration) with the simulator as the reward.
+
+Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is not redone, so
+``resume=True`` continues a killed run where it stopped):
+
+1. **sample** (``samples.jsonl``) — K trees per training prompt from the current model under the
+   grammar (the llama.cpp backend: the adapter over the shipped quantised base, the serving
+   path), temperature sampling, one seed per sample;
+2. **simulate** (``scored.jsonl``) — every valid tree on every seed, one batch; the reward is
+   the task's score (invalid: 0);
+3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
+   ``threshold`` and above that prompt's mean (at most ``keep_per_prompt``), merged with what
+   earlier iterations kept (deduplicated: replay), at most ``max_rows``;
+4. **train** (``model/``) — LoRA SFT on the merged rows, from the base model each iteration
+   (``restart_from_base``, as in ReST-EM) or from the previous adapter's rows;
+5. **evaluate** (``eval.json``) — greedy trees for the dev prompts: validity, score, success.
+
+``DIR/iterations.json``, ``iterations.md`` and ``iterations.png`` hold the table: per iteration,
+mean reward, task success and validity of the samples, distinct trees (to catch collapse),
+rows kept, the dev score, and seconds per phase. ``DIR/model`` is the last iteration's model.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import shutil
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from minions.errors import ConfigError
+
+from .config import RFTConfig, SFTConfig, dump_toml
+from .data import Row, check_not_evaluation, read_rows, split_dev
+from .evaluate import evaluate_rows, simulate_all, task_scorer
+
+
+def training_prompts(cfg: RFTConfig) -> list[Row]:
+    """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else the bootstrap's."""
+    if cfg.prompts:
+        rows = read_rows_loose(cfg.prompts)
+    elif cfg.data:
+        rows = read_rows(cfg.data)
+    else:
+        from .bootstrap import COMPOSITIONS, prompts_for
+
+        rng = random.Random(cfg.seed)
+        rows = [
+            Row(prompt=p, tree="<BehaviorTree><Sequence/></BehaviorTree>", style=s, task=c.name)
+            for c in COMPOSITIONS
+            for s, p in prompts_for(c, rng)
+        ]
+    if cfg.tasks:
+        wanted = set(cfg.tasks)
+        rows = [r for r in rows if r.task in wanted]
+    seen: set[str] = set()
+    unique = []
+    for r in rows:
+        if r.prompt not in seen and r.task:
+            seen.add(r.prompt)
+            unique.append(r)
+    if not unique:
+        raise ConfigError("no training prompts (with a task) for the rejection-sampling loop")
+    check_not_evaluation(unique)
+    return unique
+
+
+def read_rows_loose(path: str) -> list[Row]:
+    """Prompt rows: ``prompt`` and ``task`` needed, ``tree`` optional."""
+    out = []
+    for n, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            item = json.loads(line)
+            out.append(
+                Row(
+                    prompt=" ".join(str(item["prompt"]).split()),
+                    tree=item.get("tree") or "<BehaviorTree><Sequence/></BehaviorTree>",
+                    style=str(item.get("style") or "layman"),
+                    task=str(item["task"]),
+                )
+            )
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"prompts {path}: line {n}: {exc}") from None
+    return out
+
+
+def _write_jsonl(path: Path, items: Sequence[dict[str, Any]]) -> None:
+    partial = path.with_name(path.name + ".part")
+    partial.write_text("".join(json.dumps(i) + "\n" for i in items), encoding="utf-8")
+    partial.replace(path)
+
+
+def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+
+
+def sample(
+    model: str, prompts: Sequence[Row], cfg: RFTConfig, iteration: int
+) -> list[dict[str, Any]]:
+    """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
+    from minions.backends import SamplingParams, load_backend
+    from minions.generate import GENERATION_PARAMS, TreeGenerator
+
+    gen = TreeGenerator(load_backend("llama", model))
+    rng = random.Random(cfg.seed * 1000 + iteration)
+    out = []
+    for i, row in enumerate(prompts):
+        shots = rng.choice(list(cfg.shots))
+        params = SamplingParams(
+            temperature=cfg.temperature,
+            top_p=cfg.top_p,
+            max_tokens=cfg.max_tokens,
+            repetition_penalty=GENERATION_PARAMS.repetition_penalty,
+            seed=cfg.seed * 100_000 + iteration * 10_000 + i * cfg.k,
+        )
+        made = gen.generate_many([row.prompt] * cfg.k, style=row.style, shots=shots, params=params)
+        for j, g in enumerate(made):
+            out.append(
+                {
+                    "prompt": row.prompt,
+                    "task": row.task,
+                    "style": row.style,
+                    "shots": shots,
+                    "sample": j,
+                    "valid": g.valid,
+                    "tree": g.xml if g.valid else None,
+                    "tokens": g.tokens_generated,
+                    "seconds": g.seconds,
+                }
+            )
+    return out
+
+
+def score(samples: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:
+    """Every sample's reward (mean task score over ``cfg.seeds``) and success, one batch."""
+    from minions.tree import parse_xml, to_xml
+
+    scorer = task_scorer()
+    trees = [to_xml(parse_xml(s["tree"]), pretty=False) if s["tree"] else None for s in samples]
+    sims = simulate_all(trees, cfg.seeds, cfg.steps)
+    out = []
+    for s, tree, runs in zip(samples, trees, sims, strict=True):
+        results = [scorer(s["task"], m) if m is not None else (False, 0.0) for m in runs]
+        out.append(
+            {
+                **s,
+                "tree": tree,
+                "reward": sum(v for _, v in results) / len(results),
+                "success": sum(ok for ok, _ in results) / len(results),
+            }
+        )
+    return out
+
+
+def select(scored: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:
+    """Per prompt: distinct trees at or above the threshold and above the prompt's mean."""
+    by_prompt: dict[str, list[dict[str, Any]]] = {}
+    for s in scored:
+        by_prompt.setdefault(s["prompt"], []).append(s)
+    kept = []
+    for items in by_prompt.values():
+        mean = sum(i["reward"] for i in items) / len(items)
+        good = sorted(
+            (i for i in items if i["tree"] and i["reward"] >= cfg.threshold and i["reward"] > mean),
+            key=lambda i: -i["reward"],
+        )
+        seen: set[str] = set()
+        for i in good:
+            if i["tree"] in seen:
+                continue
+            seen.add(i["tree"])
+            kept.append(i)
+            if len(seen) >= cfg.keep_per_prompt:
+                break
+    return kept
+
+
+def merge(
+    earlier: list[dict[str, Any]], new: list[dict[str, Any]], limit: int
+) -> list[dict[str, Any]]:
+    """Earlier kept rows plus new ones, deduplicated by (prompt, tree); best first up to limit."""
+    rows: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in [*earlier, *new]:
+        key = (r["prompt"], r["tree"])
+        if key not in rows or r["reward"] > rows[key]["reward"]:
+            rows[key] = r
+    return sorted(rows.values(), key=lambda r: -r["reward"])[:limit]
+
+
+def _sft_config(cfg: RFTConfig, out: Path, model: str) -> SFTConfig:
+    return SFTConfig(
+        output_dir=str(out),
+        model=model,
+        prompt_format=cfg.prompt_format,
+        shots=cfg.shots,
+        epochs=cfg.epochs,
+        max_steps=cfg.max_steps,
+        batch_size=cfg.batch_size,
+        grad_accum=cfg.grad_accum,
+        learning_rate=cfg.learning_rate,
+        warmup_ratio=cfg.warmup_ratio,
+        weight_decay=cfg.weight_decay,
+        lora_r=cfg.lora_r,
+        lora_alpha=cfg.lora_alpha,
+        lora_dropout=cfg.lora_dropout,
+        target_modules=cfg.target_modules,
+        max_length=cfg.max_length,
+        seed=cfg.seed,
+        save_steps=cfg.save_steps,
+        save_total_limit=cfg.save_total_limit,
+        logging_steps=cfg.logging_steps,
+        threads=cfg.threads,
+        device=cfg.device,
+        qlora=cfg.qlora,
+        dev_fraction=0.0,
+        dev_trees=0,
+    )
+
+
+def _rows(items: Sequence[dict[str, Any]]) -> list[Row]:
+    return [
+        Row(prompt=i["prompt"], tree=i["tree"], style=i["style"], task=i["task"]) for i in items
+    ]
+
+
+def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
+    """The loop (see the module doc); returns the table written to ``iterations.json``."""
+    if not cfg.output_dir:
+        raise ConfigError("an output directory is needed (-o DIR)")
+    out = Path(cfg.output_dir)
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise ConfigError(f"{out} is not empty; pass --resume to continue the run there")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(dump_toml(cfg))
+    prompts = training_prompts(cfg)
+    train_prompts, dev = split_dev(prompts, 0.15 if len(prompts) > 6 else 0.0, cfg.seed)
+    dev = dev[: cfg.dev_trees]
+    table_path = out / "iterations.json"
+    table: dict[str, Any] = (
+        json.loads(table_path.read_text()) if resume and table_path.is_file() else {"rows": []}
+    )
+    done = {r["iteration"] for r in table["rows"]}
+    kept_all: list[dict[str, Any]] = []
+    current = cfg.model
+    if cfg.data:  # seed rows: an SFT before the first sampling
+        seed_dir = out / "iter-0" / "model"
+        if not (seed_dir / "minions.json").is_file():
+            from .sft import train_sft
+
+            train_sft(
+                _sft_config(cfg, seed_dir, cfg.model),
+                rows=read_rows(cfg.data),
+                dev_rows=[],
+                resume=resume,
+                evaluate=False,
+                progress=progress,
+            )
+        current = str(seed_dir)
+    for it in range(1, cfg.iterations + 1):
+        folder = out / f"iter-{it}"
+        folder.mkdir(exist_ok=True)
+        times: dict[str, float] = {}
+        if it in done:
+            kept_all = _read_jsonl(folder / "kept.jsonl")
+            current = str(folder / "model")
+            continue
+        t = time.perf_counter()
+        if not (folder / "samples.jsonl").is_file():
+            _write_jsonl(folder / "samples.jsonl", sample(current, train_prompts, cfg, it))
+        samples = _read_jsonl(folder / "samples.jsonl")
+        times["sample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        if not (folder / "scored.jsonl").is_file():
+            _write_jsonl(folder / "scored.jsonl", score(samples, cfg))
+        scored = _read_jsonl(folder / "scored.jsonl")
+        times["simulate"] = time.perf_counter() - t
+        if not (folder / "kept.jsonl").is_file():
+            _write_jsonl(folder / "kept.jsonl", merge(kept_all, select(scored, cfg), cfg.max_rows))
+        kept_all = _read_jsonl(folder / "kept.jsonl")
+        t = time.perf_counter()
+        model_dir = folder / "model"
+        if kept_all and not (model_dir / "minions.json").is_file():
+            from .sft import train_sft
+
+            base = cfg.model if cfg.restart_from_base else _base_of(current, cfg.model)
+            train_sft(
+                _sft_config(cfg, model_dir, base),
+                rows=_rows(kept_all),
+                dev_rows=[],
+                resume=resume,
+                evaluate=False,
+                progress=progress,
+            )
+        times["train"] = time.perf_counter() - t
+        if kept_all:
+            current = str(model_dir)
+        t = time.perf_counter()
+        ev = (
+            evaluate_rows(
+                current,
+                dev,
+                shots=cfg.shots,
+                steps=cfg.dev_steps,
+                seeds=cfg.dev_seeds,
+                progress=progress,
+            )
+            if dev
+            else None
+        )
+        if ev is not None:
+            (folder / "eval.json").write_text(json.dumps(ev, indent=2))
+        times["evaluate"] = time.perf_counter() - t
+        n = max(1, len(scored))
+        tokens = sum(s["tokens"] for s in samples)
+        sample_seconds = sum(s["seconds"] for s in samples)
+        table["rows"].append(
+            {
+                "iteration": it,
+                "model": current,
+                "samples": len(scored),
+                "validity": round(sum(s["valid"] for s in scored) / n, 4),
+                "mean_reward": round(sum(s["reward"] for s in scored) / n, 4),
+                "success": round(sum(s["success"] for s in scored) / n, 4),
+                "distinct_trees": len({s["tree"] for s in scored if s["tree"]}),
+                "kept_new": len(select(scored, cfg)),
+                "rows": len(kept_all),
+                "dev_score": ev["score"] if ev else None,
+                "dev_success": ev["success"] if ev else None,
+                "dev_validity": ev["validity"] if ev else None,
+                "sampling_tokens_per_second": round(tokens / sample_seconds, 1)
+                if sample_seconds
+                else 0.0,
+                "seconds": {k: round(v, 1) for k, v in times.items()},
+            }
+        )
+        _write_table(out, table)
+    final = Path(current)
+    if final != out / "model" and (final / "minions.json").is_file():
+        shutil.rmtree(out / "model", ignore_errors=True)
+        shutil.copytree(final, out / "model", ignore=shutil.ignore_patterns("checkpoints"))
+    return table
+
+
+def _base_of(current: str, default: str) -> str:
+    from minions.backends.lora import AdapterInfo
+
+    path = Path(current)
+    return AdapterInfo.load(path).base if (path / "minions.json").is_file() else default
+
+
+def _write_table(out: Path, table: dict[str, Any]) -> None:
+    (out / "iterations.json").write_text(json.dumps(table, indent=2))
+    head = (
+        "| iteration | samples | validity | mean reward | success | distinct trees | kept "
+        "| rows | dev score | dev success | sample s | simulate s | train s | eval s |"
+    )
+    lines = [head, "|" + "---|" * 14]
+    for r in table["rows"]:
+        s = r["seconds"]
+        dev_score = "" if r["dev_score"] is None else f"{r['dev_score']:.3f}"
+        dev_success = "" if r["dev_success"] is None else f"{r['dev_success']:.0%}"
+        lines.append(
+            f"| {r['iteration']} | {r['samples']} | {r['validity']:.0%} | {r['mean_reward']:.3f} "
+            f"| {r['success']:.0%} | {r['distinct_trees']} | {r['kept_new']} | {r['rows']} "
+            f"| {dev_score} | {dev_success} | {s.get('sample', 0)} | {s.get('simulate', 0)} "
+            f"| {s.get('train', 0)} | {s.get('evaluate', 0)} |"
+        )
+    (out / "iterations.md").write_text("\n".join(lines) + "\n")
+    _plot(out / "iterations.png", table["rows"])
+
+
+def _plot(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    its = [r["iteration"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=110)
+    for key, label in (
+        ("mean_reward", "samples: mean reward"),
+        ("success", "samples: success"),
+        ("validity", "samples: validity"),
+        ("dev_score", "dev: score"),
+    ):
+        ys = [r[key] for r in rows]
+        if all(y is not None for y in ys):
+            ax.plot(its, ys, marker="o", label=label)
+    ax.set_xlabel("iteration")
+    ax.set_ylim(0, 1.05)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

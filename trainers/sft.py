@@ -1,0 +1,371 @@
+"""Supervised LoRA fine-tuning: peft adapter + trl's ``SFTTrainer``, loss on the tree only.
+
+``train_sft(config)`` writes into ``config.output_dir``:
+
+* ``adapter_config.json`` + ``adapter_model.safetensors`` (peft) and ``adapter.gguf`` (the same
+  adapter for llama.cpp over the shipped quantised base), ``minions.json`` (base model, prompt
+  format, version) — so ``--model DIR`` works with both backends;
+* ``checkpoints/checkpoint-N`` (``resume=True`` continues from the last after a kill);
+* ``config.toml`` (the run's config), ``history.json`` + ``loss.png`` (the loss curve),
+  ``dev.json`` (validity and simulator score of trees the trained model writes for dev prompts).
+
+The base weights of an embedded model are its GGUF file dequantised into transformers, so the
+adapter is trained on exactly the weights llama.cpp runs. CPU trains in float32 (trl's configs
+default to bf16, which this CPU lacks); a GPU trains in bf16, optionally over a 4-bit base
+(QLoRA through bitsandbytes).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import minions
+from minions.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir
+from minions.errors import ConfigError, MissingDependency
+
+from .config import SFTConfig, dump_toml
+from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
+
+
+@dataclass(frozen=True)
+class SFTResult:
+    output_dir: Path
+    rows: int
+    tokens: int
+    """Tokens per epoch (prompt + completion)."""
+    train_seconds: float
+    tokens_per_second: float
+    steps: int
+    first_loss: float | None
+    last_loss: float | None
+    dev: dict[str, Any] | None
+
+
+def _import_train() -> tuple[Any, Any, Any, Any]:
+    try:
+        import datasets
+        import peft
+        import torch
+        import trl
+    except ImportError as exc:
+        raise MissingDependency(getattr(exc, "name", None) or "peft, trl", "train") from exc
+    return torch, peft, trl, datasets
+
+
+def resolve_device(device: str) -> str:
+    import torch
+
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device cuda asked for, but torch sees no GPU")
+    return device
+
+
+def load_base(cfg: Any, device: str) -> tuple[Any, Any]:
+    """Tokenizer and base model for training (float32 on CPU, bf16 on a GPU, 4-bit for QLoRA)."""
+    import torch
+
+    from minions.backends.hf import load_pretrained
+    from minions.models import resolve_model
+
+    ref = resolve_model(cfg.model)
+    if ref.adapter is not None:
+        raise ConfigError(
+            f"--model {cfg.model!r} is a trained adapter; train from its base ({ref.base_name})"
+        )
+    if cfg.qlora:
+        if device != "cuda":
+            raise ConfigError("qlora needs a GPU (bitsandbytes 4-bit); use device cuda")
+        return _load_qlora(ref)  # pragma: no cover - GPU only
+    dtype = torch.float32 if device == "cpu" else torch.bfloat16
+    tok, lm = load_pretrained(ref, dtype=dtype)
+    lm.to(device)
+    return tok, lm
+
+
+def _load_qlora(ref: Any) -> tuple[Any, Any]:  # pragma: no cover - GPU only
+    import torch
+    import transformers
+
+    from minions.backends.hf import load_pretrained
+
+    try:
+        import bitsandbytes  # noqa: F401
+    except ImportError as exc:
+        raise MissingDependency("bitsandbytes", "train") from exc
+    tok, lm = load_pretrained(ref, dtype=torch.bfloat16)  # dequantised GGUF or a directory
+    path = Path(getattr(lm, "name_or_path", "") or ref.path)
+    quant = transformers.BitsAndBytesConfig(  # type: ignore[no-untyped-call]
+        load_in_4bit=True,
+        bnb_4bit_quant_type="nf4",
+        bnb_4bit_compute_dtype=torch.bfloat16,
+        bnb_4bit_use_double_quant=True,
+    )
+    lm = transformers.AutoModelForCausalLM.from_pretrained(
+        path, quantization_config=quant, dtype=torch.bfloat16, device_map={"": 0}
+    )
+    import peft
+
+    return tok, peft.prepare_model_for_kbit_training(lm)  # type: ignore[no-untyped-call]
+
+
+def _heads(lm: Any) -> list[int]:
+    config = lm.config
+    n_head = int(config.num_attention_heads)
+    return [n_head, int(getattr(config, "num_key_value_heads", None) or n_head)]
+
+
+def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any) -> Path:
+    """peft files + minions.json + adapter.gguf into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    model.save_pretrained(str(out))
+    AdapterInfo(
+        base=cfg.model,
+        prompt_format=cfg.prompt_format,
+        version=minions.__version__,
+        extra={
+            "heads": _heads(base_model),
+            "lora_r": cfg.lora_r,
+            "lora_alpha": cfg.lora_alpha,
+            "shots": list(cfg.shots),
+            **extra,
+        },
+    ).save(out)
+    export_peft_dir(out, out / GGUF_FILE)
+    return out
+
+
+def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -> Path:
+    """A trained model directory from a checkpoint of a run (e.g. one stopped early)."""
+    import shutil
+
+    from minions.models import resolve_model
+
+    checkpoint, out = Path(checkpoint), Path(out)
+    for name in ("adapter_config.json", "adapter_model.safetensors"):
+        if not (checkpoint / name).is_file():
+            raise ConfigError(f"{checkpoint} has no {name} (not a LoRA checkpoint)")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("adapter_config.json", "adapter_model.safetensors"):
+        shutil.copyfile(checkpoint / name, out / name)
+    ref = resolve_model(cfg.model)
+    from transformers import AutoConfig
+
+    from minions.backends.hf import _converted_dir
+
+    source = _converted_dir(Path(ref.path)) if ref.kind == "gguf" else Path(ref.path)
+    config = AutoConfig.from_pretrained(source, local_files_only=True)
+    state = json.loads((checkpoint / "trainer_state.json").read_text())
+    AdapterInfo(
+        base=cfg.model,
+        prompt_format=cfg.prompt_format,
+        version=minions.__version__,
+        extra={
+            "heads": _heads(type("M", (), {"config": config})()),
+            "lora_r": cfg.lora_r,
+            "lora_alpha": cfg.lora_alpha,
+            "shots": list(cfg.shots),
+            "checkpoint": checkpoint.name,
+            "global_step": state.get("global_step"),
+        },
+    ).save(out)
+    export_peft_dir(out, out / GGUF_FILE)
+    history = state.get("log_history", [])
+    (out / "history.json").write_text(json.dumps({"log": history}, indent=2))
+    plot_loss(history, out / "loss.png", title=f"SFT {cfg.model} ({checkpoint.name})")
+    return out
+
+
+def _last_checkpoint(path: Path) -> str | None:
+    points = sorted(
+        (p for p in path.glob("checkpoint-*") if p.name.split("-")[-1].isdigit()),
+        key=lambda p: int(p.name.split("-")[-1]),
+    )
+    return str(points[-1]) if points else None
+
+
+def train_sft(
+    cfg: SFTConfig,
+    *,
+    rows: Sequence[Row] | None = None,
+    dev_rows: Sequence[Row] | None = None,
+    resume: bool = False,
+    evaluate: bool = True,
+    progress: bool = True,
+) -> SFTResult:
+    """Fine-tune ``cfg.model`` with LoRA on ``rows`` (default: ``cfg.data``); see the module doc."""
+    if not cfg.output_dir:
+        raise ConfigError("an output directory is needed (-o DIR)")
+    torch, peft, trl, datasets = _import_train()
+    import transformers
+
+    out = Path(cfg.output_dir)
+    if rows is None:
+        if not cfg.data:
+            raise ConfigError("no training data: give --data FILE")
+        rows = read_rows(cfg.data)
+    if dev_rows is None:
+        if cfg.dev_data:
+            dev_rows = read_rows(cfg.dev_data)
+            train_rows = list(rows)
+        else:
+            train_rows, dev_rows = split_dev(rows, cfg.dev_fraction, cfg.seed)
+    else:
+        train_rows = list(rows)
+    check_not_evaluation([*train_rows, *dev_rows])
+    if not train_rows:
+        raise ConfigError("no training rows left after the dev split")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(dump_toml(cfg))
+
+    device = resolve_device(cfg.device)
+    if device == "cpu":
+        torch.set_num_threads(cfg.threads)
+    transformers.set_seed(cfg.seed)
+    tok, base = load_base(cfg, device)
+    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format)
+    encoded = encoder.encode_all(train_rows, cfg.shots, cfg.seed)
+    too_long = sum(len(e["input_ids"]) > cfg.max_length for e in encoded)
+    if too_long:
+        raise ConfigError(f"{too_long} rows are longer than max_length={cfg.max_length} tokens")
+    tokens = sum(len(e["input_ids"]) for e in encoded)
+    dataset = datasets.Dataset.from_list(encoded)
+
+    lora = peft.LoraConfig(
+        r=cfg.lora_r,
+        lora_alpha=cfg.lora_alpha,
+        lora_dropout=cfg.lora_dropout,
+        target_modules=list(cfg.target_modules),
+        task_type="CAUSAL_LM",
+        bias="none",
+    )
+    model = peft.get_peft_model(base, lora)
+    gpu = device != "cpu"
+    args = trl.SFTConfig(
+        output_dir=str(out / "checkpoints"),
+        num_train_epochs=cfg.epochs,
+        max_steps=cfg.max_steps,
+        per_device_train_batch_size=cfg.batch_size,
+        gradient_accumulation_steps=cfg.grad_accum,
+        learning_rate=cfg.learning_rate,
+        lr_scheduler_type="cosine",
+        warmup_steps=cfg.warmup_ratio,
+        weight_decay=cfg.weight_decay,
+        logging_steps=cfg.logging_steps,
+        save_strategy="steps",
+        save_steps=cfg.save_steps,
+        save_total_limit=cfg.save_total_limit,
+        seed=cfg.seed,
+        data_seed=cfg.seed,
+        bf16=gpu,
+        fp16=False,
+        use_cpu=not gpu,
+        report_to="none",
+        completion_only_loss=True,
+        max_length=cfg.max_length,
+        train_sampling_strategy="group_by_length",
+        dataloader_num_workers=0,
+        disable_tqdm=not progress,
+        save_only_model=False,
+    )
+    trainer = trl.SFTTrainer(model=model, args=args, train_dataset=dataset, processing_class=tok)
+    checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
+    if resume and checkpoint is None and progress:
+        print(f"no checkpoint under {out / 'checkpoints'}: starting from the beginning")
+    started = time.perf_counter()
+    trainer.train(resume_from_checkpoint=checkpoint)
+    seconds = time.perf_counter() - started
+    history = [dict(h) for h in trainer.state.log_history]
+    steps = int(trainer.state.global_step)
+    done_epochs = float(trainer.state.epoch or 0.0)
+    start_epoch = _checkpoint_epoch(checkpoint)
+    trained_tokens = tokens * max(0.0, done_epochs - start_epoch)
+    rate = trained_tokens / seconds if seconds > 0 else 0.0
+    losses = [float(h["loss"]) for h in history if "loss" in h]
+    save_adapter(
+        model,
+        out,
+        cfg,
+        base,
+        rows=len(train_rows),
+        tokens_per_epoch=tokens,
+        train_tokens_per_second=round(rate, 1),
+    )
+    (out / "history.json").write_text(
+        json.dumps(
+            {
+                "log": history,
+                "rows": len(train_rows),
+                "dev_rows": len(dev_rows),
+                "tokens_per_epoch": tokens,
+                "train_seconds": round(seconds, 2),
+                "tokens_per_second": round(rate, 2),
+                "device": device,
+                "threads": cfg.threads,
+            },
+            indent=2,
+        )
+    )
+    plot_loss(history, out / "loss.png", title=f"SFT {cfg.model}: {len(train_rows)} rows")
+    dev = None
+    if evaluate and dev_rows and cfg.dev_trees > 0:
+        from .evaluate import evaluate_rows
+
+        dev = evaluate_rows(
+            str(out),
+            dev_rows[: cfg.dev_trees],
+            shots=cfg.shots,
+            steps=cfg.dev_steps,
+            seeds=cfg.dev_seeds,
+            progress=progress,
+        )
+        (out / "dev.json").write_text(json.dumps(dev, indent=2))
+    return SFTResult(
+        output_dir=out,
+        rows=len(train_rows),
+        tokens=tokens,
+        train_seconds=seconds,
+        tokens_per_second=rate,
+        steps=steps,
+        first_loss=losses[0] if losses else None,
+        last_loss=losses[-1] if losses else None,
+        dev=dev,
+    )
+
+
+def _checkpoint_epoch(checkpoint: str | None) -> float:
+    if checkpoint is None:
+        return 0.0
+    try:
+        state = json.loads((Path(checkpoint) / "trainer_state.json").read_text())
+        return float(state.get("epoch") or 0.0)
+    except (OSError, json.JSONDecodeError, ValueError):
+        return 0.0
+
+
+def plot_loss(history: Sequence[dict[str, Any]], out: Path, *, title: str = "") -> Path | None:
+    """The training loss per step as a PNG (matplotlib, headless); None without points."""
+    points = [(h["step"], h["loss"]) for h in history if "loss" in h and "step" in h]
+    if not points:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=110)
+    ax.plot([p[0] for p in points], [p[1] for p in points], marker="o", markersize=3)
+    ax.set_xlabel("step")
+    ax.set_ylabel("training loss (tree tokens)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
