@@ -19,9 +19,9 @@ models and completion endpoints::
     RESPONSE:
 
 ``format="compact"`` is the short form for trained models (the shipped adapter was trained on
-it, byte for byte): chat messages whose system prompt names only the node kinds (0-shot: 40
-tokens instead of 700 for SmolLM2), each shot a user turn holding only the task and an
-assistant turn holding the compact tree::
+it, byte for byte): chat messages whose system prompt names only the node kinds (a 0-shot
+prompt of 68 SmolLM2 tokens instead of 719), each shot a user turn holding only the task and
+an assistant turn holding the compact tree::
 
     Write one XML behavior tree for a robot swarm. Root: BehaviorTree (one child).
     Composites: Selector, Sequence. Leaves: Condition, ActuatorAction, StateAction.

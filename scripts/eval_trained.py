@@ -1,0 +1,45 @@
+"""The shipped trained model against the untrained base on the paper's nine prompts.
+
+Nine prompts (three tasks × three styles, ``minions/data/paper_prompts.json``) × 0, 1 and 2
+shots = 27 trials per model, greedy and grammar-constrained on llama.cpp, each tree simulated
+for 1000 steps on seeds 0, 1 and 2; success is the paper's rule (each of the task's metrics
+above zero), averaged over trials and seeds. Each model is prompted in its own format (the
+untrained base in the chat format, a trained model in the compact format it was trained on).
+
+    python scripts/eval_trained.py                       # default vs smollm2-135m
+    python scripts/eval_trained.py --models DIR smollm2-135m --out results.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from trainers.evaluate import evaluate_paper, format_table
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", nargs="+", default=["default", "smollm2-135m"])
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--shots", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--out", default=None, help="write the full results as JSON")
+    args = parser.parse_args()
+    results = []
+    for model in args.models:
+        results.append(evaluate_paper(model, shots=args.shots, steps=args.steps, seeds=args.seeds))
+        print(format_table(results[-1:]), flush=True)
+    print()
+    print(format_table(results))
+    if args.out:
+        Path(args.out).write_text(json.dumps(results, indent=2, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
