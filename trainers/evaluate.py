@@ -221,7 +221,7 @@ def format_table(results: Sequence[dict[str, Any]]) -> str:
         "| model | trials | valid | success | find | clean | maintain | 0-shot | 1-shot | 2-shot "
         "| good→storage | scrap→waste | distinct trees |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 13]
     for r in results:
         bt, bs = r["by_task"], r["by_shots"]
         lines.append(
