@@ -24,34 +24,14 @@ MetricsScore = Callable[[str, dict[str, Any]], tuple[bool, float]]
 
 
 def task_scorer() -> MetricsScore:
-    """``score(task, metrics) -> (success, score)`` for a task name.
+    """``score(task, metrics) -> (success, score)`` for a task name or composition string."""
+    from sim.tasks import get_task
 
-    ``sim.tasks.get_task`` (any composition) where the simulator has it; else the paper's three
-    tasks through ``sim.tasks.task_success`` / ``task_score`` and compositions through the
-    bootstrap's rule.
-    """
-    import sim.tasks as tasks
+    def score(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
+        t = get_task(task)
+        return bool(t.success(metrics)), float(t.score(metrics))
 
-    get_task = getattr(tasks, "get_task", None)
-    if get_task is not None:
-
-        def score(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
-            t = get_task(task)
-            return bool(t.success(metrics)), float(t.score(metrics))
-
-        return score
-    from .bootstrap import Composition, composition_score
-
-    def fallback(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
-        if task in ("find", "clean", "maintain"):
-            return bool(tasks.task_success(metrics)[task]), float(tasks.task_score(metrics)[task])
-        goals: dict[str, str | None] = {"good": None, "scrap": None}
-        for part in task.split(","):
-            kind, _, area = part.partition(":")
-            goals[kind] = area or "pick"
-        return composition_score(Composition(goals["good"], goals["scrap"]), metrics)
-
-    return fallback
+    return score
 
 
 def simulate_all(

@@ -34,7 +34,7 @@ from minions.errors import ConfigError
 
 from .config import RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
-from .evaluate import evaluate_rows, simulate_all, task_scorer
+from .evaluate import evaluate_rows
 
 
 def training_prompts(cfg: RFTConfig) -> list[Row]:
@@ -136,24 +136,19 @@ def sample(
 
 
 def score(samples: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:
-    """Every sample's reward (mean task score over ``cfg.seeds``) and success, one batch."""
+    """Every sample's reward (mean task score over ``cfg.seeds``) and success, one batch
+    through ``sim.tasks.score_trees`` (an invalid tree scores 0 and is not simulated)."""
     from minions.tree import parse_xml, to_xml
+    from sim.tasks import score_trees
 
-    scorer = task_scorer()
     trees = [to_xml(parse_xml(s["tree"]), pretty=False) if s["tree"] else None for s in samples]
-    sims = simulate_all(trees, cfg.seeds, cfg.steps)
-    out = []
-    for s, tree, runs in zip(samples, trees, sims, strict=True):
-        results = [scorer(s["task"], m) if m is not None else (False, 0.0) for m in runs]
-        out.append(
-            {
-                **s,
-                "tree": tree,
-                "reward": sum(v for _, v in results) / len(results),
-                "success": sum(ok for ok, _ in results) / len(results),
-            }
-        )
-    return out
+    results = score_trees(
+        trees, [s["task"] for s in samples], seeds=cfg.seeds, steps=cfg.steps, workers=1
+    )
+    return [
+        {**s, "tree": tree, "reward": r.score, "success": r.success_rate}
+        for s, tree, r in zip(samples, trees, results, strict=True)
+    ]
 
 
 def select(scored: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:

@@ -104,7 +104,10 @@ def register(sub: Any) -> None:
     )
     run.add_argument("--repetition-penalty", type=float, default=1.3, help="1 = off (default: 1.3)")
     run.add_argument(
-        "--prompt-format", default="chat", choices=("chat", "modular"), help="default: chat"
+        "--prompt-format",
+        default=None,
+        choices=("chat", "modular", "compact"),
+        help="default: each model's own (compact for a trained model such as default, else chat)",
     )
     run.add_argument("--env", default="Foraging-v0", help="environment (default: Foraging-v0)")
     run.add_argument(

@@ -232,7 +232,8 @@ class ExperimentConfig:
     top_k: int = 0
     max_tokens: int = 384
     repetition_penalty: float = 1.3
-    prompt_format: str = "chat"
+    prompt_format: str | None = None
+    """None: each model's own (compact for a trained adapter, chat otherwise)."""
     sample_seed: int = 0
     workers: int | None = None
     progress: bool = True
@@ -266,8 +267,10 @@ class ExperimentConfig:
             self.temperature >= 0 and math.isfinite(self.temperature)
         ):
             raise ConfigError(f"temperature must be >= 0, got {self.temperature}")
-        if self.prompt_format not in ("chat", "modular"):
-            raise ConfigError(f"prompt format must be chat or modular, got {self.prompt_format!r}")
+        if self.prompt_format not in (None, "chat", "modular", "compact"):
+            raise ConfigError(
+                f"prompt format must be chat, modular or compact, got {self.prompt_format!r}"
+            )
         self.params(0)  # SamplingParams checks the rest
 
     @property

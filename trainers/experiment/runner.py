@@ -221,6 +221,7 @@ def _row(
     config: ExperimentConfig,
     fingerprint: str,
     backend: str,
+    prompt_format: str | None = None,
 ) -> dict[str, Any]:
     p = config.params(cell.trial)
     tree = gen.tree
@@ -251,7 +252,7 @@ def _row(
             "seed": p.seed,
             "max_tokens": p.max_tokens,
             "repetition_penalty": p.repetition_penalty,
-            "prompt_format": config.prompt_format,
+            "prompt_format": prompt_format or config.prompt_format,
             "grammar": CONDITIONS[cell.condition]["constrain"],
         },
         "finish_reason": gen.finish_reason,
@@ -381,6 +382,7 @@ def run_experiment(
                                     config,
                                     fingerprint,
                                     getattr(backend, "name", spec.backend),
+                                    generator.prompt_format,
                                 )
                             )
                             bar.update(1)
