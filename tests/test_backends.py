@@ -265,7 +265,7 @@ def test_backends_say_whether_they_batch() -> None:
 
 
 def test_a_trained_adapter_directory_resolves_over_its_base(tmp_path: Path) -> None:
-    from minions.models import resolve_model, smollm2_path
+    from minions.generation.models import resolve_model, smollm2_path
 
     (tmp_path / "minions.json").write_text('{"base": "smollm2-135m", "prompt_format": "compact"}')
     ref = resolve_model(str(tmp_path))

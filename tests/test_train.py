@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 from trainers.config import RFTConfig, SFTConfig, dump_toml, load_toml, make_config
 from trainers.data import Row, check_not_evaluation, read_rows, row_from_dict, split_dev
 
@@ -152,7 +152,7 @@ def _tiny_args(data: Path, out: Path, steps: int) -> list[str]:
 def _losses(model: str, rows: list[Row]) -> float:
     import torch
 
-    from minions.backends.hf import load_pretrained
+    from minions.generation.backends.hf import load_pretrained
     from trainers.data import RowEncoder
 
     tok, lm = load_pretrained(model)
@@ -201,8 +201,8 @@ def test_sft_kill_resume_lowers_loss_reloads_and_serves(tmp_path: Path) -> None:
     assert _losses(str(out), rows) < _losses("smollm2-135m", rows)  # reloads, learned
 
     # the adapter's GGUF loads over the quantised base in llama.cpp and writes valid trees
-    from minions.backends import load_backend
-    from minions.generate import TreeGenerator
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
 
     backend = load_backend("llama", str(out))
     assert backend.lora_path and backend.prompt_format == "compact"  # type: ignore[attr-defined]
@@ -222,10 +222,10 @@ def test_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
     import numpy as np
     import torch
 
-    import minions.backends.lora as lora
-    from minions.backends.hf import load_pretrained
-    from minions.backends.llamacpp import LlamaCppBackend
-    from minions.models import smollm2_path
+    import minions.generation.backends.lora as lora
+    from minions.generation.backends.hf import load_pretrained
+    from minions.generation.backends.llamacpp import LlamaCppBackend
+    from minions.generation.models import smollm2_path
 
     tok, lm = load_pretrained("smollm2-135m")
     config = peft.LoraConfig(

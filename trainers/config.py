@@ -3,7 +3,7 @@
 Every field of :class:`SFTConfig` / :class:`RFTConfig` is a ``--flag`` of ``minions train sft`` /
 ``minions train rft`` (underscores become dashes) and a key of the ``--config`` TOML file. The
 file is read first, the flags given on the command line override it; unknown keys, wrong types
-and bad values are :class:`~minions.errors.ConfigError` naming the key and the allowed ones.
+and bad values are :class:`~minions.core.errors.ConfigError` naming the key and the allowed ones.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 
 C = TypeVar("C")
 
@@ -143,7 +143,7 @@ class RFTConfig:
 
 
 def _check_common(cfg: Any) -> None:
-    from minions.prompts import FORMATS, MAX_SHOTS
+    from minions.generation.prompts import FORMATS, MAX_SHOTS
 
     if cfg.prompt_format not in FORMATS:
         raise ConfigError(

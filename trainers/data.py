@@ -1,7 +1,8 @@
 """Training rows: dataset JSONL → the exact prompt ``minions generate`` builds → token ids.
 
 A row (issue 9) has at least ``prompt`` (the task text) and ``tree`` (XML); ``style`` and
-``task`` are used when present. The prompt is :class:`minions.prompts.PromptBuilder`'s, in the
+``task`` are used when present. The prompt is
+:class:`minions.generation.prompts.PromptBuilder`'s, in the
 configured format, rendered with the tokenizer's chat template exactly as the backends render it
 (``add_generation_prompt=True``); the completion is the tree in compact XML followed by the
 end-of-turn token, and only the completion carries loss. The paper's nine evaluation prompts
@@ -18,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from minions.errors import ConfigError
-from minions.prompts import STYLES, ExampleSet, PromptBuilder
-from minions.tree import parse_xml, to_xml
+from minions.core.errors import ConfigError
+from minions.core.tree import parse_xml, to_xml
+from minions.generation.prompts import STYLES, ExampleSet, PromptBuilder
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
 
@@ -120,7 +121,7 @@ class RowEncoder:
         agent: str = DEFAULT_AGENT,
         examples: ExampleSet | None = None,
     ) -> None:
-        from minions.primitives import load_agent
+        from minions.core.primitives import load_agent
 
         self.tokenizer = tokenizer
         self.prompt_format = prompt_format

@@ -58,8 +58,8 @@ def simulate_all(
 
 
 def _generator(model: str, backend: str = "llama", **kw: Any) -> Any:
-    from minions.backends import load_backend
-    from minions.generate import TreeGenerator
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
 
     return TreeGenerator(load_backend(backend, model, **kw))
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from minions.backends.lora import META_FILE, AdapterInfo, adapter_gguf
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
+from minions.generation.backends.lora import META_FILE, AdapterInfo, adapter_gguf
 
 FORMATS = ("lora-gguf", "hf")
 
@@ -37,8 +37,8 @@ def export(directory: str | Path, out: str | Path, *, format: str = "lora-gguf")
 
 def export_merged(directory: Path, out: Path) -> Path:
     """Base + adapter merged into a transformers directory at ``out``."""
-    from minions.backends.hf import load_pretrained
-    from minions.models import resolve_model
+    from minions.generation.backends.hf import load_pretrained
+    from minions.generation.models import resolve_model
 
     ref = resolve_model(str(directory))
     tok, lm = load_pretrained(ref)  # the adapter merged in

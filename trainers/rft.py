@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from minions.errors import ConfigError
+from minions.core.errors import ConfigError
 
 from .config import RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
@@ -102,8 +102,8 @@ def sample(
     model: str, prompts: Sequence[Row], cfg: RFTConfig, iteration: int
 ) -> list[dict[str, Any]]:
     """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
-    from minions.backends import SamplingParams, load_backend
-    from minions.generate import GENERATION_PARAMS, TreeGenerator
+    from minions.generation.backends import SamplingParams, load_backend
+    from minions.generation.generate import GENERATION_PARAMS, TreeGenerator
 
     gen = TreeGenerator(load_backend("llama", model))
     rng = random.Random(cfg.seed * 1000 + iteration)
@@ -138,7 +138,7 @@ def sample(
 def score(samples: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:
     """Every sample's reward (mean task score over ``cfg.seeds``) and success, one batch
     through ``sim.tasks.score_trees`` (an invalid tree scores 0 and is not simulated)."""
-    from minions.tree import parse_xml, to_xml
+    from minions.core.tree import parse_xml, to_xml
     from sim.tasks import score_trees
 
     trees = [to_xml(parse_xml(s["tree"]), pretty=False) if s["tree"] else None for s in samples]
@@ -341,7 +341,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
 
 
 def _base_of(current: str, default: str) -> str:
-    from minions.backends.lora import AdapterInfo
+    from minions.generation.backends.lora import AdapterInfo
 
     path = Path(current)
     return AdapterInfo.load(path).base if (path / "minions.json").is_file() else default

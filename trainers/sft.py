@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import minions
-from minions.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir
-from minions.errors import ConfigError, MissingDependency
+from minions.core.errors import ConfigError, MissingDependency
+from minions.generation.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir
 
 from .config import SFTConfig, dump_toml
 from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
@@ -71,8 +71,8 @@ def load_base(cfg: Any, device: str) -> tuple[Any, Any]:
     """Tokenizer and base model for training (float32 on CPU, bf16 on a GPU, 4-bit for QLoRA)."""
     import torch
 
-    from minions.backends.hf import load_pretrained
-    from minions.models import resolve_model
+    from minions.generation.backends.hf import load_pretrained
+    from minions.generation.models import resolve_model
 
     ref = resolve_model(cfg.model)
     if ref.adapter is not None:
@@ -93,7 +93,7 @@ def _load_qlora(ref: Any) -> tuple[Any, Any]:  # pragma: no cover - GPU only
     import torch
     import transformers
 
-    from minions.backends.hf import load_pretrained
+    from minions.generation.backends.hf import load_pretrained
 
     try:
         import bitsandbytes  # noqa: F401
@@ -145,7 +145,7 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
     """A trained model directory from a checkpoint of a run (e.g. one stopped early)."""
     import shutil
 
-    from minions.models import resolve_model
+    from minions.generation.models import resolve_model
 
     checkpoint, out = Path(checkpoint), Path(out)
     for name in ("adapter_config.json", "adapter_model.safetensors"):
@@ -157,7 +157,7 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
     ref = resolve_model(cfg.model)
     from transformers import AutoConfig
 
-    from minions.backends.hf import _converted_dir
+    from minions.generation.backends.hf import _converted_dir
 
     source = _converted_dir(Path(ref.path)) if ref.kind == "gguf" else Path(ref.path)
     config = AutoConfig.from_pretrained(source, local_files_only=True)

@@ -31,7 +31,7 @@ EMBEDDED = ("default", "smollm2-135m", "gemma3-270m")
 """Model names that resolve to files shipped in PyPI packages (no network)."""
 
 _SMOLLM2_FILE = "SmolLM2-135M-Instruct.Q4_1.gguf"
-SHIPPED_ADAPTER = Path(__file__).parent / "data" / "adapters" / "foraging-smollm2"
+SHIPPED_ADAPTER = Path(__file__).resolve().parent.parent / "data" / "adapters" / "foraging-smollm2"
 """The trained adapter that ``default`` applies over SmolLM2-135M (when the package ships it)."""
 
 
