@@ -347,3 +347,14 @@ def test_a_changed_model_file_reruns_its_cells(
 
     pending = plan(replace(config, out=tmp_path)).pending
     assert [(c.condition, c.task.name) for c in pending] == [(rows[0]["condition"], "find")]
+
+
+def test_decoding_policy_per_trial() -> None:
+    greedy = ExperimentConfig(out=Path("unused"))
+    assert (greedy.params(0).temperature, greedy.params(0).seed) == (0.0, 0)
+    sampled = ExperimentConfig(out=Path("unused"), trials=3, sample_seed=10)
+    assert [sampled.params(t).seed for t in range(3)] == [10, 11, 12]
+    assert {sampled.params(t).temperature for t in range(3)} == {0.7}
+    chosen = ExperimentConfig(out=Path("unused"), trials=2, temperature=0.2)
+    assert chosen.params(1).temperature == 0.2
+    assert sampled.settings()["temperature"] == 0.7
