@@ -358,3 +358,15 @@ def test_decoding_policy_per_trial() -> None:
     chosen = ExperimentConfig(out=Path("unused"), trials=2, temperature=0.2)
     assert chosen.params(1).temperature == 0.2
     assert sampled.settings()["temperature"] == 0.7
+
+
+def test_settings_check_on_resume() -> None:
+    from trainers.experiment.runner import _check_settings
+
+    old = {"settings": {**ExperimentConfig(out=Path("x"), prompt_format="chat").settings()}}
+    _check_settings(ExperimentConfig(out=Path("x")), old)  # each model's own format: allowed
+    _check_settings(ExperimentConfig(out=Path("x"), models="default,gemma3-270m"), old)
+    with pytest.raises(ConfigError, match="prompt_format: 'chat' there, 'compact' now"):
+        _check_settings(ExperimentConfig(out=Path("x"), prompt_format="compact"), old)
+    with pytest.raises(ConfigError, match="seeds: \\[0, 1, 2\\] there, \\[0\\] now"):
+        _check_settings(ExperimentConfig(out=Path("x"), seeds=1), old)

@@ -295,13 +295,12 @@ class ExperimentConfig:
     def settings(self) -> dict[str, Any]:
         """The settings every row of one run directory shares (checked on resume)."""
         p = self.params(0)
-        return {
+        settings: dict[str, Any] = {
             "seeds": list(self.seed_list),
             "steps": self.steps,
             "env": self.env,
             "agent": self.agent,
             "grammar": self.grammar,
-            "prompt_format": self.prompt_format,
             "temperature": p.temperature,
             "top_p": p.top_p,
             "top_k": p.top_k,
@@ -309,3 +308,6 @@ class ExperimentConfig:
             "repetition_penalty": p.repetition_penalty,
             "sample_seed": self.sample_seed,
         }
+        if self.prompt_format is not None:  # None: each model's own, recorded per row
+            settings["prompt_format"] = self.prompt_format
+        return settings

@@ -337,7 +337,7 @@ def run_experiment(
         "trials_run": 0,
     }
     meta = {
-        "settings": config.settings(),
+        "settings": {**previous.get("settings", {}), **config.settings()},
         "prompts": the_plan.prompt_file.path,
         "runs": [*runs, record],
     }
