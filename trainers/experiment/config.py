@@ -162,28 +162,26 @@ class ModelSpec:
     def fingerprint(self) -> str:
         """What identifies this model's weights: a changed file is a new model, not a done cell.
 
-        The resolved reference and the size and time of every file it points at (a file, the
-        files of a directory) are hashed, so a retrained adapter or a rebuilt GGUF reruns.
+        Content, not names or times: the size and first/last MiB of the model file (or of
+        every file of a model directory), and of every file of the adapter over it, so a
+        retrained adapter or a rebuilt GGUF reruns and a reinstall of the same file does not.
         """
         if self.backend == "openai":
             return f"{self.base_url}#{self.model}"
-        import dataclasses
         import hashlib
 
         from minions.generation.models import resolve_model
 
         ref = resolve_model(self.model)
         path = Path(ref.path)
-        plain = {f.name for f in dataclasses.fields(ref)} == {"name", "path", "kind"}
-        if plain and path.is_file():
+        adapter = getattr(ref, "adapter", None)
+        if path.is_file() and not adapter:
             return f"{path.name}:{_content_id(path)}"
-        parts = [repr(ref)]
-        for f in dataclasses.fields(ref):
-            value = getattr(ref, f.name)
-            if isinstance(value, str | Path) and value and Path(value).exists():
-                parts += _stats(Path(value))
+        parts = _stats(path) if path.exists() else [ref.path]
+        if adapter:
+            parts += ["adapter", *_stats(Path(adapter))]
         digest = hashlib.sha1("|".join(parts).encode()).hexdigest()[:16]
-        return f"{path.name}:{digest}"
+        return f"{path.name}{'+adapter' if adapter else ''}:{digest}"
 
 
 def _content_id(path: Path, chunk: int = 1 << 20) -> str:
