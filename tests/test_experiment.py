@@ -318,7 +318,9 @@ def test_small_grid_end_to_end(small_run: tuple[ExperimentConfig, Any]) -> None:
 
 
 @pytest.mark.slow
-def test_resume_skips_finished_cells(small_run: tuple[ExperimentConfig, Any]) -> None:
+def test_resume_skips_finished_cells(
+    small_run: tuple[ExperimentConfig, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
     config, _ = small_run
     before = (config.out / "trials.jsonl").read_bytes()
     again = run_experiment(config)
@@ -329,6 +331,14 @@ def test_resume_skips_finished_cells(small_run: tuple[ExperimentConfig, Any]) ->
 
     with pytest.raises(ConfigError, match="holds a run with other settings \\(steps: 60 there"):
         run_experiment(replace(config, steps=100))
+    # --plan says what a run would do, and does nothing
+    argv = ["experiment", "run", "-o", str(config.out), "--tasks", "find", "--styles"]
+    argv += ["layman,technical", "--shots", "0", "--seeds", "1", "--steps", "60"]
+    assert main([*argv, "--max-tokens", "160", "--plan"]) == 0
+    said = capsys.readouterr().out
+    assert "4 trials in the grid, 2 already in" in said
+    assert "smollm2-135m @ unconstrained: 1 of 2 to run" in said
+    assert (config.out / "trials.jsonl").read_bytes() == before
     # a wider grid in the same DIR runs only its new cells: the plan says so
     bigger = plan(replace(config, styles=("layman", "technical")))
     assert (len(bigger.cells), len(bigger.pending)) == (4, 2)

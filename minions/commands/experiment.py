@@ -127,6 +127,12 @@ def register(sub: Any) -> None:
     )
     run.add_argument("--no-progress", dest="progress", action="store_false")
     run.add_argument("--no-tables", dest="tables", action="store_false", help="skip the tables")
+    run.add_argument(
+        "--plan",
+        action="store_true",
+        help="check everything and print the cells still to run per model and condition, "
+        "then stop (nothing is loaded or written)",
+    )
     run.set_defaults(func=_run)
     tables = inner.add_parser(
         "tables",
@@ -179,6 +185,8 @@ def _run(args: argparse.Namespace) -> int:
         )
     except TypeError as exc:  # pragma: no cover - argparse types make this unreachable
         raise ConfigError(str(exc)) from None
+    if args.plan:
+        return _show_plan(config)
     result = run_experiment(config, log=_say)
     _say(
         f"ran {result.ran} trials in {result.seconds / 60:.1f} min "
@@ -195,4 +203,21 @@ def _tables(args: argparse.Namespace) -> int:
 
     for path in make_report(args.dir, plots=args.plots, log=_say):
         _say(f"wrote {path}")
+    return 0
+
+
+def _show_plan(config: Any) -> int:
+    from trainers.experiment import plan
+
+    the_plan = plan(config)
+    _say(
+        f"{len(the_plan.cells)} trials in the grid, "
+        f"{len(the_plan.cells) - len(the_plan.pending)} already in {config.out}, "
+        f"{len(the_plan.pending)} to run"
+    )
+    for spec in the_plan.models:
+        for condition in spec.conditions:
+            mine = [c for c in the_plan.cells if c.model is spec and c.condition == condition]
+            todo = [c for c in the_plan.pending if c.model is spec and c.condition == condition]
+            _say(f"  {spec.name} @ {condition}: {len(todo)} of {len(mine)} to run")
     return 0
