@@ -290,6 +290,27 @@ def test_search_is_seeded_and_resumes_from_its_cache(tmp_path: Path) -> None:
     assert [f.xml for f in first.found["clean"]] == [f.xml for f in second.found["clean"]]
 
 
+def test_default_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from trainers.datasets.recipe import build_default
+
+    recipe = Recipe(seed=0, trees=1, prompts=1, search=replace(TINY, keep=1, initial=30))
+    summary = build_default(tmp_path / "ds", recipe, progress=False)
+    train = read_rows(tmp_path / "ds" / "train.jsonl")
+    dev = read_rows(tmp_path / "ds" / "dev.jsonl")
+    assert {r["task"] for r in train} == set(summary["train_tasks"])
+    assert {r["task"] for r in dev} == set(summary["dev_tasks"])
+    assert not {r["task"] for r in train} & {r["task"] for r in dev}
+    assert check_files([tmp_path / "ds" / "train.jsonl", tmp_path / "ds" / "dev.jsonl"]).ok
+    assert summary["tasks"]["maintain"]["reference"] is not None
+    before = (tmp_path / "ds" / "train.jsonl").read_bytes()
+    with pytest.raises(ConfigError, match="--resume"):
+        build_default(tmp_path / "ds", recipe, progress=False)
+    build_default(tmp_path / "ds", recipe, progress=False, resume=True)
+    assert (tmp_path / "ds" / "train.jsonl").read_bytes() == before
+
+
 def test_default_recipe_splits_by_task() -> None:
     names = [t.name for t in tasks.list_tasks()]
     train, dev = split_tasks(names, Recipe(seed=1))
@@ -350,6 +371,33 @@ def test_method_a_resume_after_a_kill_gives_the_same_file(tmp_path: Path) -> Non
         _method_a(cut, 6, hindsight=True)
     _method_a(cut, 6, hindsight=True, resume=True)
     assert cut.read_bytes() == whole.read_bytes()
+
+
+def test_method_a_killed_by_a_signal_resumes_to_the_same_file(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    argv = ["-m", "minions.cli", "dataset", "a", "-n", "300", "--steps", "60", "--quiet"]
+    killed = tmp_path / "killed.jsonl"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, *argv, "-o", str(killed)], env=env)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if killed.exists() and killed.stat().st_size > 0:
+            proc.send_signal(signal.SIGKILL)  # mid-run: after the first chunk's rows
+            break
+        time.sleep(0.05)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before it could be killed"
+    partial = len(read_rows(killed))
+    assert 0 < partial < 900
+    assert main([*argv[2:], "-o", str(killed), "--resume"]) == 0
+    whole = tmp_path / "whole.jsonl"
+    assert main([*argv[2:], "-o", str(whole)]) == 0
+    assert killed.read_bytes() == whole.read_bytes()
 
 
 def test_method_a_on_an_agent_and_environment_defined_here(tmp_path: Path) -> None:
