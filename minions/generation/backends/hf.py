@@ -202,6 +202,49 @@ class TransformersBackend:
         self.lm.to(self.device)
         self.lm.eval()
         self.load_seconds = time.perf_counter() - started
+        self._ref: ModelRef | None = ref
+        self._dtype = str(torch_dtype)
+        self.prefix_store = (
+            (prefix_store or PrefixStore())
+            if persist_prefix and prefix_cache and ref.kind in ("gguf", "hf_dir")
+            else None
+        )
+        self._setup(prefix_cache)
+
+    @classmethod
+    def from_model(
+        cls, model: Any, tokenizer: Any, *, name: str | None = None, prefix_cache: bool = True
+    ) -> TransformersBackend:
+        """A backend over a model already in memory: a transformers causal LM, or a peft model
+        being trained (``peft.get_peft_model(...)``), with its tokenizer. Nothing is loaded or
+        moved: the model stays on its device, and a model in training mode is switched to eval
+        mode only while a call decodes. The in-memory prefix cache follows the weights (see
+        :meth:`invalidate`); nothing goes to the on-disk prefix store, since no file names
+        these weights. ``name`` is what :attr:`model` reports (default: the model's
+        ``name_or_path``)."""
+        torch, _ = _import_torch()
+        try:
+            first = next(iter(model.parameters()))
+        except (AttributeError, StopIteration):
+            raise ConfigError(f"{type(model).__name__} is not a model with parameters") from None
+        if not callable(tokenizer) or not hasattr(tokenizer, "decode"):
+            raise ConfigError(f"{type(tokenizer).__name__} is not a tokenizer")
+        self = cls.__new__(cls)
+        self._torch = torch
+        config = getattr(model, "config", None)
+        self.model = name or str(getattr(config, "name_or_path", "") or type(model).__name__)
+        self.device = str(first.device)
+        self.tokenizer, self.lm = tokenizer, model
+        self.load_seconds = 0.0
+        self._ref = None
+        self._dtype = str(first.dtype)
+        self.prefix_store = None
+        self._setup(prefix_cache)
+        return self
+
+    def _setup(self, prefix_cache: bool) -> None:
+        """What every backend derives from its tokenizer and model (``self.tokenizer``,
+        ``self.lm``)."""
         out = self.lm.get_output_embeddings()
         self.n_vocab = (
             int(out.weight.shape[0]) if out is not None else int(self.lm.config.vocab_size)
@@ -215,13 +258,7 @@ class TransformersBackend:
         self._guidance: GuidanceCache | None = None
         self.prefix_cache = prefix_cache
         self._prefix: tuple[tuple[int, ...], Any] | None = None
-        self._ref = ref
-        self._dtype = str(torch_dtype)
-        self.prefix_store = (
-            (prefix_store or PrefixStore())
-            if persist_prefix and prefix_cache and ref.kind in ("gguf", "hf_dir")
-            else None
-        )
+        self._weights = self.weights_version()
         self.prefix_loads = 0
         """Prompt prefixes read back from :attr:`prefix_store` (instead of evaluated)."""
         self._lock = threading.Lock()
@@ -342,7 +379,43 @@ class TransformersBackend:
                 for p in params
             ]
         with self._lock, self._torch.inference_mode():
-            return self._decode(token_lists, matchers, wraps, params, stable)
+            self._follow_weights()
+            training = bool(getattr(self.lm, "training", False))
+            if training:
+                self.lm.eval()  # no dropout while decoding; a trainer's model goes back after
+            try:
+                return self._decode(token_lists, matchers, wraps, params, stable)
+            finally:
+                if training:
+                    self.lm.train()
+
+    # ----- the weights the prefix cache was computed with ------------------------------------
+
+    def weights_version(self) -> tuple[int, ...]:
+        """A fingerprint of the weights: each parameter's storage and in-place version counter.
+
+        It changes when an optimizer step, ``load_state_dict`` or any in-place change touches a
+        parameter, and when a parameter or module is replaced (a LoRA adapter added or merged);
+        reading it costs a pass over the parameter list, not over the weights.
+        """
+        return tuple(v for p in self.lm.parameters() for v in (p.data_ptr(), int(p._version)))
+
+    def invalidate(self) -> None:
+        """Forget the cached prompt prefix: the weights changed in a way
+        :meth:`weights_version` cannot see. Also stops using the on-disk prefix store, whose
+        files describe the weights as they were loaded."""
+        with self._lock:
+            self._prefix = None
+            self.prefix_store = None
+            self._weights = self.weights_version()
+
+    def _follow_weights(self) -> None:
+        """Drop the cached prefix when the weights changed since it was computed."""
+        now = self.weights_version()
+        if now != self._weights:
+            self._prefix = None
+            self.prefix_store = None  # its files are the loaded weights', not these
+            self._weights = now
 
     PREFIX_MIN = 32
     """Shortest shared prompt prefix worth keeping in the prefix cache."""
@@ -365,6 +438,8 @@ class TransformersBackend:
         from ... import __version__
 
         ref = self._ref
+        if ref is None:
+            raise BackendError("a model from memory has no file to key a stored prefix by")
         model = file_identity(ref.path) if ref.kind == "gguf" else dir_identity(ref.path)
         ids = ",".join(map(str, prefix)).encode()
         return {
