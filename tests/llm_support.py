@@ -21,14 +21,14 @@ TASKS = (
 def llama_backend() -> Any:
     from minions.generation.backends import load_backend
 
-    return load_backend("llama", "default")
+    return load_backend("llama", "smollm2-135m")
 
 
 @functools.cache
 def llama_gbnf_backend() -> Any:
     from minions.generation.backends import load_backend
 
-    return load_backend("llama", "default", engine="gbnf")
+    return load_backend("llama", "smollm2-135m", engine="gbnf")
 
 
 class Picker:

@@ -21,7 +21,7 @@ ROBOT = load_agent("sim.robot:RobotAgent")
 
 @functools.cache
 def hf_backend() -> Any:
-    return load_backend("hf", "default", device="cpu")
+    return load_backend("hf", "smollm2-135m", device="cpu")
 
 
 def test_loads_the_embedded_gguf_on_cpu() -> None:

@@ -59,7 +59,7 @@ def test_outlines_baseline_matches_our_constrained_loop() -> None:
     from minions.commands.bench_outlines import OutlinesBaseline
     from minions.generation.backends import load_backend
 
-    backend = load_backend("hf", "default")
+    backend = load_backend("hf", "smollm2-135m")
     gen = TreeGenerator(backend, shots=0)
     prompt = gen.prompt("Find good parts and pick them up.")
     assert isinstance(prompt, list)

@@ -74,18 +74,18 @@ def _tree(backend: object) -> str:
 
 
 def test_llama_reads_the_prefix_back_and_rebuilds_a_corrupt_one(tmp_path: Path) -> None:
-    cold = load_backend("llama", "default", prefix_store=PrefixStore(tmp_path))
+    cold = load_backend("llama", "smollm2-135m", prefix_store=PrefixStore(tmp_path))
     expected = _tree(cold)
     assert cold.prefix_loads == 0  # type: ignore[attr-defined]
     (path,) = tmp_path.iterdir()
 
-    warm = load_backend("llama", "default", prefix_store=PrefixStore(tmp_path))
+    warm = load_backend("llama", "smollm2-135m", prefix_store=PrefixStore(tmp_path))
     assert _tree(warm) == expected
     assert warm.prefix_loads == 1  # type: ignore[attr-defined]
 
     _damage(path, "flip")
     store = PrefixStore(tmp_path)
-    rebuilt = load_backend("llama", "default", prefix_store=store)
+    rebuilt = load_backend("llama", "smollm2-135m", prefix_store=store)
     assert _tree(rebuilt) == expected
     assert rebuilt.prefix_loads == 0 and store.rebuilt == 1  # type: ignore[attr-defined]
     assert PrefixStore(tmp_path).load(_key_of(rebuilt, path)) is not None  # rewritten, checked
@@ -105,14 +105,14 @@ def _key_of(backend: object, path: Path) -> dict[str, object]:
 
 @pytest.mark.slow
 def test_transformers_reads_the_prefix_back_and_rebuilds_a_corrupt_one(tmp_path: Path) -> None:
-    cold = load_backend("hf", "default", prefix_store=PrefixStore(tmp_path))
+    cold = load_backend("hf", "smollm2-135m", prefix_store=PrefixStore(tmp_path))
     expected = _tree(cold)
     (path,) = tmp_path.iterdir()
-    warm = load_backend("hf", "default", prefix_store=PrefixStore(tmp_path))
+    warm = load_backend("hf", "smollm2-135m", prefix_store=PrefixStore(tmp_path))
     assert _tree(warm) == expected
     assert warm.prefix_loads == 1  # type: ignore[attr-defined]
     _damage(path, "truncate")
     store = PrefixStore(tmp_path)
-    rebuilt = load_backend("hf", "default", prefix_store=store)
+    rebuilt = load_backend("hf", "smollm2-135m", prefix_store=store)
     assert _tree(rebuilt) == expected
     assert store.rebuilt == 1 and path.exists()

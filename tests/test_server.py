@@ -40,7 +40,7 @@ TASK = "Find the good parts and bring them to the storage area."
 
 @pytest.fixture(scope="module")
 def generator() -> TreeGenerator:
-    gen = TreeGenerator(load_backend("llama", "default"))
+    gen = TreeGenerator(load_backend("llama", "smollm2-135m"))
     gen.generate("warm up", max_tokens=8)  # the system prompt evaluated once for the module
     return gen
 

@@ -31,7 +31,7 @@ TASKS = [
 
 @pytest.fixture(scope="module")
 def generator() -> TreeGenerator:
-    gen = TreeGenerator(load_backend("llama", "default"))
+    gen = TreeGenerator(load_backend("llama", "smollm2-135m"))
     gen.generate("warm up", max_tokens=8)
     return gen
 

@@ -370,3 +370,27 @@ def test_export_refuses_a_directory_that_is_not_trained(tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match="not a trained model directory"):
         export(tmp_path, tmp_path / "a.gguf")
+
+
+@pytest.mark.slow
+def test_the_shipped_default_is_the_trained_adapter() -> None:
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
+    from minions.generation.models import SHIPPED_ADAPTER, resolve_model, smollm2_path
+
+    if not (SHIPPED_ADAPTER / "minions.json").is_file():
+        pytest.skip("no adapter shipped in this tree")
+    ref = resolve_model("default")
+    assert ref.adapter == str(SHIPPED_ADAPTER) and ref.path == str(smollm2_path())
+    assert ref.prompt_format == "compact" and dict(ref.sampling)["repetition_penalty"] == 1.0
+    assert resolve_model("smollm2-135m").adapter is None
+    assert (SHIPPED_ADAPTER / "adapter.gguf").stat().st_size < 8_000_000
+    gen = TreeGenerator(load_backend("llama", "default"))
+    assert gen.prompt_format == "compact" and gen.params.repetition_penalty == 1.0
+    import sim
+
+    # a held-out prompt (not one of the paper's nine, not a training prompt)
+    g = gen.generate("Carry the scrap you come across over to the waste area, please.")
+    assert g.valid, g.reason
+    metrics = sim.simulate(g.xml, env="Foraging-v0", seed=0, steps=1000)
+    assert metrics["scrap_parts_in_waste"] > 0, g.xml

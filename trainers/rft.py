@@ -103,7 +103,7 @@ def sample(
 ) -> list[dict[str, Any]]:
     """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
     from minions.generation.backends import SamplingParams, load_backend
-    from minions.generation.generate import GENERATION_PARAMS, TreeGenerator
+    from minions.generation.generate import TreeGenerator
 
     gen = TreeGenerator(load_backend("llama", model))
     rng = random.Random(cfg.seed * 1000 + iteration)
@@ -114,7 +114,7 @@ def sample(
             temperature=cfg.temperature,
             top_p=cfg.top_p,
             max_tokens=cfg.max_tokens,
-            repetition_penalty=GENERATION_PARAMS.repetition_penalty,
+            repetition_penalty=gen.params.repetition_penalty,
             seed=cfg.seed * 100_000 + iteration * 10_000 + i * cfg.k,
         )
         made = gen.generate_many([row.prompt] * cfg.k, style=row.style, shots=shots, params=params)

@@ -134,6 +134,7 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),
+            "sampling": {"repetition_penalty": 1.0},
             **extra,
         },
     ).save(out)
@@ -171,6 +172,7 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),
+            "sampling": {"repetition_penalty": 1.0},
             "checkpoint": checkpoint.name,
             "global_step": state.get("global_step"),
         },

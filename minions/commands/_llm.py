@@ -89,8 +89,9 @@ def add_generation_args(parser: argparse.ArgumentParser, *, shots: int = 0) -> N
     parser.add_argument(
         "--repetition-penalty",
         type=float,
-        default=1.3,
-        help="penalty on choices already sampled, 1 = off (default: 1.3)",
+        default=None,
+        help="penalty on choices already sampled, 1 = off (default: the model's own: 1.0 for "
+        "a trained model such as default, else 1.3)",
     )
     parser.add_argument(
         "--no-constrain",
@@ -116,7 +117,7 @@ def backend_from_args(args: argparse.Namespace) -> Any:
 
 def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
     from ..generation.backends import SamplingParams
-    from ..generation.generate import TreeGenerator
+    from ..generation.generate import GENERATION_PARAMS, TreeGenerator
 
     params = SamplingParams(
         temperature=args.temperature,
@@ -124,7 +125,11 @@ def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
         top_k=args.top_k,
         seed=args.seed,
         max_tokens=args.max_tokens,
-        repetition_penalty=args.repetition_penalty,
+        repetition_penalty=args.repetition_penalty
+        if args.repetition_penalty is not None
+        else dict(getattr(backend, "sampling_defaults", None) or {}).get(
+            "repetition_penalty", GENERATION_PARAMS.repetition_penalty
+        ),
     )
     return TreeGenerator(
         backend,

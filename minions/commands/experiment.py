@@ -102,7 +102,12 @@ def register(sub: Any) -> None:
     run.add_argument(
         "--max-tokens", type=int, default=384, help="token budget per tree (default: 384)"
     )
-    run.add_argument("--repetition-penalty", type=float, default=1.3, help="1 = off (default: 1.3)")
+    run.add_argument(
+        "--repetition-penalty",
+        type=float,
+        default=None,
+        help="1 = off (default: each model's own: 1.0 for a trained model, else 1.3)",
+    )
     run.add_argument(
         "--prompt-format",
         default=None,

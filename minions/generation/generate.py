@@ -112,7 +112,7 @@ class TreeGenerator:
         constrain: bool = True,
         examples: ExampleSet | str | None = None,
         prompt_format: str | None = None,
-        params: SamplingParams = GENERATION_PARAMS,
+        params: SamplingParams | None = None,
         retries: int = 2,
     ) -> None:
         from ..core.compile import compile_grammar
@@ -133,7 +133,10 @@ class TreeGenerator:
         self.shots = shots
         self.constrain = constrain
         self.prompt_format = prompt_format
-        self.params = params
+        # default: GENERATION_PARAMS with a trained model's own decoding defaults over it
+        self.params = params or replace(
+            GENERATION_PARAMS, **getattr(backend, "sampling_defaults", None) or {}
+        )
         self.retries = retries
         self._examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
         self._builders: dict[tuple[str, int], PromptBuilder] = {}

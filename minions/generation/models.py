@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import importlib.util
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from ..core.errors import ConfigError, MissingDependency
 
@@ -47,6 +48,9 @@ class ModelRef:
     prompt_format: str | None = None
     """The prompt format the model was trained on (None: the backend's default, chat)."""
     base_name: str | None = None
+    sampling: tuple[tuple[str, float], ...] = ()
+    """Decoding defaults the model was trained for (``minions.json``'s ``sampling``), e.g.
+    ``(("repetition_penalty", 1.0),)``: its trees repeat conditions on purpose."""
 
     def __post_init__(self) -> None:
         if self.kind not in ("gguf", "hf_dir", "hub"):
@@ -169,4 +173,16 @@ def _trained(name: str, directory: Path) -> ModelRef:
         adapter=str(directory),
         prompt_format=info.prompt_format,
         base_name=info.base,
+        sampling=_sampling(info.extra or {}),
     )
+
+
+def _sampling(extra: Mapping[str, Any]) -> tuple[tuple[str, float], ...]:
+    values = extra.get("sampling") or {}
+    if not isinstance(values, Mapping):
+        raise ConfigError("minions.json: 'sampling' must be an object of decoding defaults")
+    allowed = {"repetition_penalty", "temperature", "top_p"}
+    bad = sorted(set(values) - allowed)
+    if bad:
+        raise ConfigError(f"minions.json: unknown sampling keys {bad}; allowed: {sorted(allowed)}")
+    return tuple(sorted((str(k), float(v)) for k, v in values.items()))

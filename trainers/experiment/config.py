@@ -229,7 +229,9 @@ class ExperimentConfig:
     top_p: float = 1.0
     top_k: int = 0
     max_tokens: int = 384
-    repetition_penalty: float = 1.3
+    repetition_penalty: float | None = None
+    """None: each model's own (1.0 for a trained adapter, whose trees repeat conditions on
+    purpose; 1.3 otherwise)."""
     prompt_format: str | None = None
     """None: each model's own (compact for a trained adapter, chat otherwise)."""
     sample_seed: int = 0
@@ -276,8 +278,9 @@ class ExperimentConfig:
         """The simulation seeds of every trial (the same for all: common random numbers)."""
         return tuple(range(self.seeds))
 
-    def params(self, trial: int) -> SamplingParams:
-        """The decoding policy of one trial: greedy for one trial, sampled and seeded for more."""
+    def params(self, trial: int, model_penalty: float | None = None) -> SamplingParams:
+        """The decoding policy of one trial: greedy for one trial, sampled and seeded for more
+        (``model_penalty``: the model's own repetition penalty, used unless one is set)."""
         temperature = self.temperature
         if temperature is None:
             temperature = 0.0 if self.trials == 1 else DEFAULT_TEMPERATURE
@@ -287,7 +290,9 @@ class ExperimentConfig:
             top_k=self.top_k,
             seed=self.sample_seed + trial,
             max_tokens=self.max_tokens,
-            repetition_penalty=self.repetition_penalty,
+            repetition_penalty=self.repetition_penalty
+            if self.repetition_penalty is not None
+            else (model_penalty if model_penalty is not None else 1.3),
         )
 
     def settings(self) -> dict[str, Any]:
@@ -303,7 +308,7 @@ class ExperimentConfig:
             "top_p": p.top_p,
             "top_k": p.top_k,
             "max_tokens": p.max_tokens,
-            "repetition_penalty": p.repetition_penalty,
+            "repetition_penalty": self.repetition_penalty,
             "sample_seed": self.sample_seed,
         }
         if self.prompt_format is not None:  # None: each model's own, recorded per row

@@ -222,8 +222,9 @@ def _row(
     fingerprint: str,
     backend: str,
     prompt_format: str | None = None,
+    model_penalty: float | None = None,
 ) -> dict[str, Any]:
-    p = config.params(cell.trial)
+    p = config.params(cell.trial, model_penalty)
     tree = gen.tree
     valid = gen.valid and tree is not None
     row: dict[str, Any] = {
@@ -372,7 +373,9 @@ def run_experiment(
                                 cell.prompt,
                                 style=style,
                                 shots=shots,
-                                params=config.params(cell.trial),
+                                params=config.params(
+                                    cell.trial, generator.params.repetition_penalty
+                                ),
                             )
                             rows.append(
                                 _row(
@@ -383,6 +386,7 @@ def run_experiment(
                                     fingerprint,
                                     getattr(backend, "name", spec.backend),
                                     generator.prompt_format,
+                                    generator.params.repetition_penalty,
                                 )
                             )
                             bar.update(1)

@@ -72,6 +72,7 @@ def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Back
         if ref.adapter is not None:
             kw.setdefault("lora_path", ref.lora_gguf)
         kw.setdefault("prompt_format", ref.prompt_format)
+        kw.setdefault("sampling", ref.sampling)
         return LlamaCppBackend(ref.path, **kw)
     from .hf import TransformersBackend
 

@@ -181,6 +181,7 @@ class TransformersBackend:
         ref = model if isinstance(model, ModelRef) else resolve_model(model)
         self.model = ref.path
         self.prompt_format = ref.prompt_format
+        self.sampling_defaults = dict(ref.sampling)
         if device in (None, "auto"):
             device = "cuda" if torch.cuda.is_available() else "cpu"
         if device not in ("cpu", "cuda", "mps") and not str(device).startswith("cuda:"):
@@ -445,6 +446,7 @@ class TransformersBackend:
         return {
             "kind": "hf",
             "model": model,
+            "adapter": dir_identity(ref.adapter) if ref.adapter else None,
             "tokens": len(prefix),
             "tokens_sha256": hashlib.sha256(ids).hexdigest(),
             "versions": {

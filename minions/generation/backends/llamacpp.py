@@ -71,6 +71,7 @@ class LlamaCppBackend:
         n_batch: int = 512,
         lora_path: str | None = None,
         prompt_format: str | None = None,
+        sampling: tuple[tuple[str, float], ...] = (),
         verbose: bool = False,
         prefix_store: PrefixStore | None = None,
         persist_prefix: bool = True,
@@ -87,6 +88,8 @@ class LlamaCppBackend:
         self.model = str(model_path)
         self.lora_path = lora_path
         self.prompt_format = prompt_format
+        self.sampling_defaults = dict(sampling)
+        """Decoding defaults of a trained model (``TreeGenerator`` starts from them)."""
         """The prompt format the model was trained on (a trained adapter's), else None."""
         self.engine: Engine = engine
         # Decoding (one sampled token plus the forced ones) runs on half the cores: llama.cpp's
@@ -218,6 +221,8 @@ class LlamaCppBackend:
         return {
             "kind": "llama",
             "model": file_identity(self.model),
+            # an adapter changes every layer's KV: its file is part of the key
+            "adapter": file_identity(self.lora_path) if self.lora_path else None,
             "tokens": len(prefix),
             "tokens_sha256": hashlib.sha256(ids).hexdigest(),
             "versions": {"minions": __version__, "llama_cpp": self._lc.__version__},
