@@ -58,8 +58,8 @@ if TYPE_CHECKING:
     from .core.primitives import primitives_of as primitives_of
     from .core.primitives import state_action as state_action
     from .core.render import render as render
+    from .core.sampling import GenotypeParams as GenotypeParams
     from .core.sampling import Sampler as Sampler
-    from .core.sampling import SamplingParams as SamplingParams
     from .core.sampling import sample_trees as sample_trees
     from .core.tree import Node as Node
     from .core.tree import ParseLimits as ParseLimits
@@ -71,6 +71,7 @@ if TYPE_CHECKING:
     from .core.validate import Validator as Validator
     from .core.validate import validate as validate
     from .generation.backends import load_backend as load_backend
+    from .generation.backends.base import DecodingParams as DecodingParams
     from .generation.generate import Generation as Generation
     from .generation.generate import TreeGenerator as TreeGenerator
 
@@ -81,8 +82,10 @@ _EXPORTS: dict[str, str] = {
     "BackendError": ".core.errors",
     "CompiledGrammar": ".core.compile",
     "ConfigError": ".core.errors",
+    "DecodingParams": ".generation.backends.base",
     "ExecutionError": ".core.errors",
     "Generation": ".generation.generate",
+    "GenotypeParams": ".core.sampling",
     "Grammar": ".core.grammar",
     "GrammarError": ".core.errors",
     "Issue": ".core.validate",
@@ -94,7 +97,6 @@ _EXPORTS: dict[str, str] = {
     "Primitive": ".core.primitives",
     "PrimitiveSet": ".core.primitives",
     "Sampler": ".core.sampling",
-    "SamplingParams": ".core.sampling",
     "TreeGenerator": ".generation.generate",
     "TreeParseError": ".core.errors",
     "TreeRunner": ".core.execute",
@@ -132,8 +134,10 @@ __all__ = [
     "BackendError",
     "CompiledGrammar",
     "ConfigError",
+    "DecodingParams",
     "ExecutionError",
     "Generation",
+    "GenotypeParams",
     "Grammar",
     "GrammarError",
     "Issue",
@@ -145,7 +149,6 @@ __all__ = [
     "Primitive",
     "PrimitiveSet",
     "Sampler",
-    "SamplingParams",
     "TreeGenerator",
     "TreeParseError",
     "TreeRunner",

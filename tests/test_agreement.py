@@ -18,7 +18,7 @@ import pytest
 from minions.core.compile import compile_grammar
 from minions.core.grammar import Grammar, default_grammar
 from minions.core.primitives import primitives_of
-from minions.core.sampling import Sampler, SamplingParams
+from minions.core.sampling import GenotypeParams, Sampler
 from minions.core.tree import Node, parse_xml, to_xml
 from minions.core.validate import Validator
 from tests.conftest import Rover, Scout, recursive_grammar
@@ -48,7 +48,7 @@ def compiled() -> tuple[str, str]:
 def test_sampled_trees_validate_round_trip_and_compile(
     preset: str, compiled: tuple[str, str], gbnf_accepts: Accepts, lark_accepts: Accepts
 ) -> None:
-    sampler = Sampler(params=SamplingParams.from_dict(PRESETS[preset]), primitives=Rover)
+    sampler = Sampler(params=GenotypeParams.from_dict(PRESETS[preset]), primitives=Rover)
     validator = Validator(primitives=Rover)
     samples = sampler.sample_many(N, seed=7)
     texts: set[str] = set()
@@ -145,7 +145,7 @@ def test_mutated_trees_are_rejected_by_all(
     validator = Validator(primitives=Rover)
     gbnf, lark = compiled
     for preset in sorted(PRESETS):
-        sampler = Sampler(params=SamplingParams.from_dict(PRESETS[preset]), primitives=Rover)
+        sampler = Sampler(params=GenotypeParams.from_dict(PRESETS[preset]), primitives=Rover)
         for sample in sampler.sample_many(60, seed=5):
             bad = MUTATIONS[mutation](sample.tree, rng)
             assert not validator.validate(bad).valid

@@ -12,7 +12,7 @@ from minions.core.compile import compile_grammar, whitespace_bound
 from minions.core.errors import ConfigError, GrammarError
 from minions.core.grammar import Grammar, default_grammar
 from minions.core.primitives import primitives_of
-from minions.core.sampling import Sampler, SamplingParams
+from minions.core.sampling import GenotypeParams, Sampler
 from minions.core.tree import Node, ParseLimits, to_xml
 from minions.core.validate import Validator
 from tests.conftest import RECURSIVE_RULES, Rover, Scout, recursive_grammar
@@ -140,7 +140,7 @@ def test_one_analysis_serves_sampler_and_compiler(
 
 
 def test_sampling_options_the_agent_cannot_complete_is_refused_up_front() -> None:
-    params = SamplingParams.from_dict({"As": {"only": 1}})  # As option 1 is a StateAction
+    params = GenotypeParams.from_dict({"As": {"only": 1}})  # As option 1 is a StateAction
     with pytest.raises(ConfigError, match=r"rule 'As': only option 1 needs a leaf kind Scout"):
         Sampler(params=params, primitives=Scout)
     Sampler(params=params, primitives=Rover).sample(0)  # Rover has one

@@ -14,7 +14,7 @@ from minions.generation.backends import (
     BACKENDS,
     Completion,
     Constraint,
-    SamplingParams,
+    DecodingParams,
     backend_name,
     load_backend,
 )
@@ -57,7 +57,7 @@ def _robot_constraint() -> Constraint:
 )
 def test_sampling_params_are_checked(kwargs: dict[str, float], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
-        SamplingParams(**kwargs)  # type: ignore[arg-type]
+        DecodingParams(**kwargs)  # type: ignore[arg-type]
 
 
 def test_constraint_and_completion_are_checked() -> None:
@@ -148,7 +148,7 @@ def test_model_paths(tmp_path: Path) -> None:
 def test_constrained_completion_is_a_tree_with_forced_tokens() -> None:
     backend = llama_backend()
     out = backend.generate(
-        MESSAGES, grammar=_robot_constraint(), params=SamplingParams(max_tokens=200)
+        MESSAGES, grammar=_robot_constraint(), params=DecodingParams(max_tokens=200)
     )
     assert out.constrained and out.finish_reason == "stop"
     assert out.text.lstrip().startswith("<BehaviorTree>")
@@ -169,13 +169,13 @@ def test_chat_template_is_the_models_own() -> None:
 def test_sampling_is_seeded_and_passed_per_call() -> None:
     backend = llama_backend()
     grammar = _robot_constraint()
-    hot = SamplingParams(temperature=1.0, top_k=50, top_p=0.95, seed=7, max_tokens=60)
+    hot = DecodingParams(temperature=1.0, top_k=50, top_p=0.95, seed=7, max_tokens=60)
     a = backend.generate(MESSAGES, grammar=grammar, params=hot)
     b = backend.generate(MESSAGES, grammar=grammar, params=hot)
     assert a.text == b.text
     others = {
         backend.generate(
-            MESSAGES, grammar=grammar, params=SamplingParams(temperature=1.0, seed=s, max_tokens=60)
+            MESSAGES, grammar=grammar, params=DecodingParams(temperature=1.0, seed=s, max_tokens=60)
         ).text
         for s in range(4)
     }
@@ -187,14 +187,14 @@ def test_generate_batch_gives_one_completion_per_prompt() -> None:
     outs = backend.generate_batch(
         [MESSAGES, "<BehaviorTree>"],
         grammar=_robot_constraint(),
-        params=SamplingParams(max_tokens=40),
+        params=DecodingParams(max_tokens=40),
     )
     assert len(outs) == 2 and all(o.constrained for o in outs)
 
 
 def test_token_limit_is_a_clean_length_finish() -> None:
     out = llama_backend().generate(
-        MESSAGES, grammar=_robot_constraint(), params=SamplingParams(max_tokens=5)
+        MESSAGES, grammar=_robot_constraint(), params=DecodingParams(max_tokens=5)
     )
     assert out.finish_reason == "length"
     assert out.tokens_generated == 5
@@ -203,14 +203,14 @@ def test_token_limit_is_a_clean_length_finish() -> None:
 def test_budget_closes_the_tree_before_the_limit() -> None:
     # a greedy small model repeats sequences; near the budget the tree is closed instead
     out = llama_backend().generate(
-        MESSAGES, grammar=_robot_constraint(), params=SamplingParams(max_tokens=90)
+        MESSAGES, grammar=_robot_constraint(), params=DecodingParams(max_tokens=90)
     )
     assert out.finish_reason == "stop", out.text
     assert out.text.rstrip().endswith("</BehaviorTree>")
 
 
 def test_unconstrained_generation_is_free_text() -> None:
-    out = llama_backend().generate(MESSAGES, params=SamplingParams(max_tokens=30))
+    out = llama_backend().generate(MESSAGES, params=DecodingParams(max_tokens=30))
     assert not out.constrained and out.tokens_forced == 0
     assert out.finish_reason in ("stop", "length")
 
@@ -227,15 +227,15 @@ def test_unconstrained_generation_is_free_text() -> None:
 )
 def test_bad_grammars_are_refused_before_llama_cpp(grammar: Constraint, match: str) -> None:
     with pytest.raises(GrammarError, match=match):
-        llama_backend().generate("x", grammar=grammar, params=SamplingParams(max_tokens=2))
+        llama_backend().generate("x", grammar=grammar, params=DecodingParams(max_tokens=2))
     if grammar.gbnf:
         with pytest.raises(GrammarError, match=match):
-            llama_gbnf_backend().generate("x", grammar=grammar, params=SamplingParams(max_tokens=2))
+            llama_gbnf_backend().generate("x", grammar=grammar, params=DecodingParams(max_tokens=2))
 
 
 def test_gbnf_engine_is_the_llama_cpp_baseline() -> None:
     out = llama_gbnf_backend().generate(
-        MESSAGES, grammar=_robot_constraint(), params=SamplingParams(max_tokens=200)
+        MESSAGES, grammar=_robot_constraint(), params=DecodingParams(max_tokens=200)
     )
     assert out.constrained and out.tokens_forced == 0
     assert out.finish_reason == "stop", out.text  # greedy: this prompt closes within 200
@@ -251,7 +251,7 @@ def test_prompt_longer_than_the_context_is_an_error() -> None:
     from minions.core.errors import BackendError
 
     with pytest.raises(BackendError, match="context holds"):
-        llama_backend().generate("word " * 5000, params=SamplingParams(max_tokens=2))
+        llama_backend().generate("word " * 5000, params=DecodingParams(max_tokens=2))
 
 
 def test_backends_say_whether_they_batch() -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from minions.core.errors import ConfigError
 from minions.core.primitives import load_agent, primitives_of
-from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.backends import DecodingParams, load_backend
 from minions.generation.generate import TreeGenerator
 from minions.generation.prompts import STYLES
 from tests.llm_support import TASKS, Picker
@@ -38,7 +38,7 @@ def test_batched_constrained_trees_are_valid(style: str) -> None:
         agent=ROBOT,
         style=style,
         shots=1,
-        params=SamplingParams(temperature=0.8, top_k=40, seed=1, max_tokens=110),
+        params=DecodingParams(temperature=0.8, top_k=40, seed=1, max_tokens=110),
     )
     names = set(primitives_of(ROBOT).names())
     outs = gen.generate_many(list(TASKS[:3]))
@@ -51,7 +51,7 @@ def test_batched_constrained_trees_are_valid(style: str) -> None:
 
 def test_batch_rows_match_single_runs_greedy() -> None:
     # padding and per-row forced tokens must not change what a row decodes
-    gen = TreeGenerator(hf_backend(), agent=ROBOT, params=SamplingParams(max_tokens=80))
+    gen = TreeGenerator(hf_backend(), agent=ROBOT, params=DecodingParams(max_tokens=80))
     tasks = ["Find parts", "Go to the base and stay there"]
     batch = gen.generate_many(tasks)
     single = [gen.generate(t) for t in tasks]
@@ -65,17 +65,17 @@ def test_batch_rows_match_single_runs_greedy() -> None:
 
 
 def test_grammar_forbids_foreign_primitives() -> None:
-    gen = TreeGenerator(hf_backend(), agent=Picker, params=SamplingParams(max_tokens=90))
+    gen = TreeGenerator(hf_backend(), agent=Picker, params=DecodingParams(max_tokens=90))
     out = gen.generate("Use drop_part and state_seek_base_area now")
     assert out.valid and "drop_part" not in out.text
 
 
 def test_token_limit_and_free_generation() -> None:
-    short = TreeGenerator(hf_backend(), agent=ROBOT, params=SamplingParams(max_tokens=6))
+    short = TreeGenerator(hf_backend(), agent=ROBOT, params=DecodingParams(max_tokens=6))
     out = short.generate("Find parts")
     assert not out.valid and out.finish_reason == "length" and out.tokens_generated == 6
     free = TreeGenerator(
-        hf_backend(), agent=ROBOT, constrain=False, params=SamplingParams(max_tokens=30)
+        hf_backend(), agent=ROBOT, constrain=False, params=DecodingParams(max_tokens=30)
     )
     out = free.generate("Find parts")
     assert not out.constrained and out.tokens_forced == 0

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from minions.core.errors import ConfigError
-from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.backends import DecodingParams, load_backend
 from minions.generation.backends.hf import TransformersBackend
 from minions.generation.decoding.prefix_store import PrefixStore
 
@@ -26,7 +26,7 @@ PROMPT = [
     },
     {"role": "user", "content": "Say what the robots should do first."},
 ]
-GREEDY = SamplingParams(max_tokens=12)
+GREEDY = DecodingParams(max_tokens=12)
 
 
 @functools.cache

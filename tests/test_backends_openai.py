@@ -14,14 +14,14 @@ import pytest
 
 from minions.core.errors import BackendError, ConfigError
 from minions.core.primitives import load_agent
-from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.backends import DecodingParams, load_backend
 from minions.generation.generate import TreeGenerator
 from minions.generation.models import smollm2_path
 
 pytestmark = pytest.mark.slow
 
 ROBOT = load_agent("sim.robot:RobotAgent")
-PARAMS = SamplingParams(max_tokens=160, repetition_penalty=1.3)
+PARAMS = DecodingParams(max_tokens=160, repetition_penalty=1.3)
 
 
 def _free_port() -> int:
@@ -111,7 +111,7 @@ def test_raw_prompt_goes_to_completions(server_url: str) -> None:
 def test_without_grammar_it_validates_and_retries(server_url: str) -> None:
     backend = load_backend("openai", "smollm2", base_url=server_url, grammar_mode="none")
     gen = TreeGenerator(
-        backend, agent=ROBOT, shots=2, retries=1, params=SamplingParams(max_tokens=120)
+        backend, agent=ROBOT, shots=2, retries=1, params=DecodingParams(max_tokens=120)
     )
     out = gen.generate("fly to the moon")
     assert not out.constrained
@@ -124,7 +124,7 @@ def test_without_grammar_it_validates_and_retries(server_url: str) -> None:
 def test_batch_is_in_order(server_url: str) -> None:
     backend = load_backend("openai", "smollm2", base_url=server_url, max_concurrency=2)
     gen = TreeGenerator(
-        backend, agent=ROBOT, params=SamplingParams(max_tokens=120, repetition_penalty=1.3)
+        backend, agent=ROBOT, params=DecodingParams(max_tokens=120, repetition_penalty=1.3)
     )
     tasks = ["Find parts", "Go to the base"]
     outs = gen.generate_many(tasks)
@@ -135,7 +135,7 @@ def test_batch_is_in_order(server_url: str) -> None:
 def test_unreachable_server_is_a_backend_error() -> None:
     backend = load_backend("openai", "m", base_url=f"http://127.0.0.1:{_free_port()}/v1", timeout=5)
     with pytest.raises(BackendError, match="cannot reach"):
-        backend.generate("hello", params=SamplingParams(max_tokens=4))
+        backend.generate("hello", params=DecodingParams(max_tokens=4))
 
 
 def test_bad_grammar_mode() -> None:

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from minions.core.compile import compile_grammar
-from minions.generation.backends import SamplingParams
+from minions.generation.backends import DecodingParams
 from minions.generation.backends.base import Constraint
 from minions.generation.backends.openai_compat import OpenAICompatBackend
 from sim.envs.foraging.trees import FIND
@@ -97,7 +97,7 @@ def test_verdict(text: str, verdict: str) -> None:
 
 def _ask(backend: OpenAICompatBackend, answers: _Answers, text: str, finish: str) -> Any:
     answers.next = (text, finish)
-    out = backend.generate("write a tree", grammar=CONSTRAINT, params=SamplingParams())
+    out = backend.generate("write a tree", grammar=CONSTRAINT, params=DecodingParams())
     assert answers.bodies[-1]["grammar"] == CONSTRAINT.gbnf  # it was sent every time
     return out
 

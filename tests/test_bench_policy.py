@@ -12,12 +12,12 @@ import importlib.util
 import pytest
 
 from minions.core.errors import ConfigError
-from minions.generation.backends import SamplingParams
+from minions.generation.backends import DecodingParams
 from minions.generation.generate import TreeGenerator
 
 from .llm_support import llama_backend, llama_gbnf_backend
 
-POLICY = SamplingParams(
+POLICY = DecodingParams(
     temperature=0.0, max_tokens=40, repetition_penalty=1.3, repetition_last_n=64
 )
 TASK = "Collect the scrap and bring it to the waste area"
@@ -25,7 +25,7 @@ TASK = "Collect the scrap and bring it to the waste area"
 
 def test_repetition_last_n_is_checked() -> None:
     with pytest.raises(ConfigError, match="repetition_last_n must be >= 0"):
-        SamplingParams(repetition_last_n=-1)
+        DecodingParams(repetition_last_n=-1)
 
 
 def test_our_free_loop_matches_llama_cpps_sampler() -> None:
@@ -65,7 +65,7 @@ def test_outlines_baseline_matches_our_constrained_loop() -> None:
     assert isinstance(prompt, list)
     assert gen.constraint.lark is not None
     outlines = OutlinesBaseline(backend, gen.constraint.lark)
-    policy = SamplingParams(
+    policy = DecodingParams(
         temperature=0.0, max_tokens=128, repetition_penalty=1.3, repetition_last_n=64
     )
     theirs = outlines.generate(prompt, policy)

@@ -479,10 +479,10 @@ def test_help(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def _structures(n: int, seed: int, max_nodes: int = 24) -> list[Any]:
-    from minions import Sampler, SamplingParams
+    from minions import GenotypeParams, Sampler
     from trainers.datasets.method_a import structures
 
-    stream = structures(Sampler(default_grammar(), SamplingParams(max_nodes=max_nodes)), seed)
+    stream = structures(Sampler(default_grammar(), GenotypeParams(max_nodes=max_nodes)), seed)
     return [shape for _, shape in (next(stream) for _ in range(n))]
 
 

@@ -7,7 +7,7 @@ import pytest
 from minions.core.errors import ConfigError
 from minions.core.primitives import load_agent, primitives_of
 from minions.core.validate import Validator, validate
-from minions.generation.backends import SamplingParams
+from minions.generation.backends import DecodingParams
 from minions.generation.generate import Generation, TreeGenerator, extract_tree
 from minions.generation.prompts import STYLES
 from tests.conftest import Rover, Scout, recursive_grammar
@@ -16,7 +16,7 @@ from tests.llm_support import TASKS, Picker, llama_backend, llama_gbnf_backend
 pytestmark = pytest.mark.slow
 
 ROBOT = load_agent("sim.robot:RobotAgent")
-FAST = SamplingParams(temperature=0.8, top_k=40, seed=3, max_tokens=110)
+FAST = DecodingParams(temperature=0.8, top_k=40, seed=3, max_tokens=110)
 
 
 def _leaf_names(gen: Generation) -> set[str]:
@@ -40,7 +40,7 @@ def test_valid_trees_in_every_style_and_shot_count(style: str, shots: int) -> No
 
 def test_every_task_text_gives_a_valid_tree_greedy() -> None:
     gen = TreeGenerator(
-        llama_backend(), agent=ROBOT, shots=1, params=SamplingParams(max_tokens=160)
+        llama_backend(), agent=ROBOT, shots=1, params=DecodingParams(max_tokens=160)
     )
     for out in gen.generate_many(list(TASKS)):
         assert out.valid, (out.task, out.reason)
@@ -66,7 +66,7 @@ def test_free_generation_is_the_measured_baseline() -> None:
         agent=ROBOT,
         shots=2,
         constrain=False,
-        params=SamplingParams(max_tokens=160),
+        params=DecodingParams(max_tokens=160),
     )
     out = free.generate("fly to the moon and launch the rockets")
     assert not out.constrained and out.tokens_forced == 0
@@ -79,7 +79,7 @@ def test_free_generation_is_the_measured_baseline() -> None:
 
 
 def test_token_limit_gives_a_clean_incomplete_result() -> None:
-    gen = TreeGenerator(llama_backend(), agent=ROBOT, params=SamplingParams(max_tokens=8))
+    gen = TreeGenerator(llama_backend(), agent=ROBOT, params=DecodingParams(max_tokens=8))
     out = gen.generate(TASKS[0])
     assert not out.valid and out.finish_reason == "length"
     assert out.reason is not None and "token limit (8)" in out.reason
@@ -102,7 +102,7 @@ def test_modular_prompt_format_on_a_chat_model() -> None:
         agent=ROBOT,
         shots=2,
         prompt_format="modular",
-        params=SamplingParams(max_tokens=120),
+        params=DecodingParams(max_tokens=120),
     )
     prompt = gen.prompt("find parts")
     assert isinstance(prompt, str) and "find parts" in prompt and "pick_up_part" in prompt
@@ -139,7 +139,7 @@ def test_an_agent_without_state_actions_gets_trees_and_tags_of_its_own() -> None
 def test_a_recursive_grammar_decodes_to_valid_trees(engine: str) -> None:
     # its whitespace bound comes from the parse limits; both engines take the grammar
     backend = llama_backend() if engine == "llguidance" else llama_gbnf_backend()
-    params = SamplingParams(temperature=0.8, top_k=40, seed=3, max_tokens=160)
+    params = DecodingParams(temperature=0.8, top_k=40, seed=3, max_tokens=160)
     gen = TreeGenerator(backend, agent=Rover, grammar=recursive_grammar(), params=params)
     out = gen.generate("Drill rocks unless the battery is low.", seed=1)
     assert out.valid and out.constrained and out.finish_reason == "stop", out.reason

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from minions.generation.backends import SamplingParams, load_backend
+from minions.generation.backends import DecodingParams, load_backend
 from minions.generation.decoding.prefix_store import MAGIC, PrefixStore
 from minions.generation.generate import TreeGenerator
 
 KEY = {"kind": "test", "model": {"path": "/m.gguf", "size": 1, "mtime_ns": 2}, "tokens": 3}
-SHORT = SamplingParams(max_tokens=24, repetition_penalty=1.3)
+SHORT = DecodingParams(max_tokens=24, repetition_penalty=1.3)
 TASK = "Find good parts and pick them up."
 
 

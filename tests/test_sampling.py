@@ -6,14 +6,14 @@ import pytest
 
 from minions.core.errors import ConfigError, GrammarError
 from minions.core.grammar import Grammar
-from minions.core.sampling import PLACEHOLDER, Sampler, SamplingParams
+from minions.core.sampling import PLACEHOLDER, GenotypeParams, Sampler
 from minions.core.tree import Node
 from tests.conftest import Rover
 
 
 def _sampler(params: dict[str, Any], placeholders: bool = False) -> Sampler:
     return Sampler(
-        params=SamplingParams.from_dict(params), primitives=None if placeholders else Rover
+        params=GenotypeParams.from_dict(params), primitives=None if placeholders else Rover
     )
 
 
@@ -138,12 +138,12 @@ def test_bad_parameters_for_the_grammar(params: dict[str, Any], match: str) -> N
 )
 def test_bad_parameter_files(data: dict[str, Any], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
-        SamplingParams.from_dict(data)
+        GenotypeParams.from_dict(data)
 
 
 def test_bounds_that_cannot_be_met_give_a_clear_error() -> None:
     sampler = Sampler(
-        params=SamplingParams.from_dict(
+        params=GenotypeParams.from_dict(
             {"rules": {"SEQn": {"list_always": 5}}, "max_nodes": 8, "max_attempts": 5}
         ),
         primitives=Rover,

@@ -102,7 +102,7 @@ def sample(
     model: str, prompts: Sequence[Row], cfg: RFTConfig, iteration: int
 ) -> list[dict[str, Any]]:
     """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
-    from minions.generation.backends import SamplingParams, load_backend
+    from minions.generation.backends import DecodingParams, load_backend
     from minions.generation.generate import TreeGenerator
 
     gen = TreeGenerator(load_backend("llama", model))
@@ -110,7 +110,7 @@ def sample(
     out = []
     for i, row in enumerate(prompts):
         shots = rng.choice(list(cfg.shots))
-        params = SamplingParams(
+        params = DecodingParams(
             temperature=cfg.temperature,
             top_p=cfg.top_p,
             max_tokens=cfg.max_tokens,

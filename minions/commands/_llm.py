@@ -116,10 +116,10 @@ def backend_from_args(args: argparse.Namespace) -> Any:
 
 
 def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
-    from ..generation.backends import SamplingParams
+    from ..generation.backends import DecodingParams
     from ..generation.generate import GENERATION_PARAMS, TreeGenerator
 
-    params = SamplingParams(
+    params = DecodingParams(
         temperature=args.temperature,
         top_p=args.top_p,
         top_k=args.top_k,

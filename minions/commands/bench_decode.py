@@ -221,10 +221,10 @@ def measure_backend(
     import tempfile
     from pathlib import Path
 
-    from ..generation.backends import SamplingParams
+    from ..generation.backends import DecodingParams
     from ..generation.decoding.prefix_store import PrefixStore
 
-    params = SamplingParams(
+    params = DecodingParams(
         temperature=0.0, max_tokens=max_tokens, repetition_penalty=penalty, repetition_last_n=LAST_N
     )
     tmp = Path(tempfile.mkdtemp(prefix="minions-bench-prefix-"))

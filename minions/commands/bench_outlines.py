@@ -16,7 +16,7 @@ import warnings
 from typing import Any
 
 from ..core.errors import MissingDependency
-from ..generation.backends.base import Completion, FinishReason, SamplingParams
+from ..generation.backends.base import Completion, DecodingParams, FinishReason
 
 
 def outlines_available() -> bool:
@@ -54,9 +54,9 @@ class OutlinesBaseline:
             def __init__(self, inner: Any) -> None:
                 super().__init__("torch")
                 self.inner = inner
-                self.reset_counts(SamplingParams())
+                self.reset_counts(DecodingParams())
 
-            def reset_counts(self, params: SamplingParams) -> None:
+            def reset_counts(self, params: DecodingParams) -> None:
                 self.params = params
                 self.prompt_len = -1
                 self.steps = 0
@@ -86,7 +86,7 @@ class OutlinesBaseline:
 
         self._policy = _Policy(self.grammar)
 
-    def generate(self, messages: list[dict[str, str]], params: SamplingParams) -> Completion:
+    def generate(self, messages: list[dict[str, str]], params: DecodingParams) -> Completion:
         """One tree for chat ``messages`` (outlines applies the model's chat template)."""
         if params.temperature != 0:
             raise ValueError("the outlines baseline is greedy (temperature 0) only")

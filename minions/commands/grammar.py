@@ -8,7 +8,7 @@ from typing import Any
 
 from ..core.analysis import analyze
 from ..core.compile import FORMATS, compile_grammar
-from ..core.sampling import Sampler, SamplingParams
+from ..core.sampling import GenotypeParams, Sampler
 from ._common import add_agent_arg, add_grammar_arg, resolve_agent, resolve_grammar
 
 
@@ -60,7 +60,7 @@ def _sample(args: argparse.Namespace) -> int:
         from ..core.errors import ConfigError
 
         raise ConfigError("-n must be >= 0")
-    params = SamplingParams.load(args.params) if args.params else None
+    params = GenotypeParams.load(args.params) if args.params else None
     agent = None if args.placeholders else resolve_agent(args.agent)
     sampler = Sampler(resolve_grammar(args.grammar), params, agent)
     for sample in sampler.sample_many(args.n, args.seed, placeholders=args.placeholders):

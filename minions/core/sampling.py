@@ -6,7 +6,7 @@ time the derivation meets a rule with ``O`` options it takes the next codon and 
 needs them, so a long tree never wraps around a short genotype (which made the reference's
 trees periodic); the codons used are returned with the tree so a sample can be replayed.
 
-Per-rule parameters (:class:`SamplingParams`), for every rule as the paper describes them:
+Per-rule parameters (:class:`GenotypeParams`), for every rule as the paper describes them:
 
 * ``list_max`` (list rules ``Xn``): at most this many items in the list;
 * ``list_always`` (list rules): exactly this many items;
@@ -52,8 +52,10 @@ class RuleParams:
 
 
 @dataclass(frozen=True)
-class SamplingParams:
-    """Sampling parameters: per-rule constraints plus global bounds."""
+class GenotypeParams:
+    """How the genotype sampler derives trees: per-rule constraints plus global bounds (not to
+    be confused with :class:`~minions.generation.backends.base.DecodingParams`, how an LLM picks
+    tokens)."""
 
     rules: Mapping[str, RuleParams] = field(default_factory=dict)
     codon_max: int = 9
@@ -62,7 +64,7 @@ class SamplingParams:
     max_attempts: int = 200
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> SamplingParams:
+    def from_dict(cls, data: Mapping[str, Any]) -> GenotypeParams:
         """From ``{"rules": {"SEQn": {"list_max": 3}}, "codon_max": 9, ...}``.
 
         A flat ``{"SEQn": {"list_max": 3}}`` (rule names at the top) is accepted too.
@@ -110,7 +112,7 @@ class SamplingParams:
         return cls(rules=rules, **glob)
 
     @classmethod
-    def load(cls, path: str | Path) -> SamplingParams:
+    def load(cls, path: str | Path) -> GenotypeParams:
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -166,11 +168,11 @@ class Sampler:
     def __init__(
         self,
         grammar: Grammar | None = None,
-        params: SamplingParams | None = None,
+        params: GenotypeParams | None = None,
         primitives: PrimitiveSet | type | object | None = None,
     ) -> None:
         self.grammar = grammar or default_grammar()
-        self.params = params or SamplingParams()
+        self.params = params or GenotypeParams()
         self.primitives = None if primitives is None else primitives_of(primitives)
         self.analysis = analyze(self.grammar, self.primitives)
         self.analysis.check()
@@ -378,7 +380,7 @@ def sample_trees(
     *,
     seed: int | None = 0,
     grammar: Grammar | None = None,
-    params: SamplingParams | None = None,
+    params: GenotypeParams | None = None,
     primitives: PrimitiveSet | type | object | None = None,
     placeholders: bool | None = None,
 ) -> list[Sample]:

@@ -24,11 +24,11 @@ from ..core.grammar import Grammar, load_grammar
 from ..core.primitives import PrimitiveSet, load_agent, primitives_of
 from ..core.tree import Node, parse_xml, to_xml
 from ..core.validate import Issue, ValidationReport, Validator
-from .backends.base import Backend, Completion, Constraint, FinishReason, SamplingParams
+from .backends.base import Backend, Completion, Constraint, DecodingParams, FinishReason
 from .prompts import ExampleSet, PromptBuilder
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
-GENERATION_PARAMS = SamplingParams(temperature=0.0, max_tokens=384, repetition_penalty=1.3)
+GENERATION_PARAMS = DecodingParams(temperature=0.0, max_tokens=384, repetition_penalty=1.3)
 """Defaults for trees: greedy, enough tokens for a tree of a dozen leaves, and a mild penalty
 on choices already made (without it a greedy 135M model repeats one Sequence to the budget)."""
 
@@ -112,7 +112,7 @@ class TreeGenerator:
         constrain: bool = True,
         examples: ExampleSet | str | None = None,
         prompt_format: str | None = None,
-        params: SamplingParams | None = None,
+        params: DecodingParams | None = None,
         retries: int = 2,
     ) -> None:
         from ..core.compile import compile_grammar
@@ -166,13 +166,13 @@ class TreeGenerator:
         builder = self._builder(style or self.style, self.shots if shots is None else shots)
         return builder.build(task, format=self.prompt_format)
 
-    def _params(self, params: SamplingParams | None, overrides: dict[str, Any]) -> SamplingParams:
+    def _params(self, params: DecodingParams | None, overrides: dict[str, Any]) -> DecodingParams:
         base = params or self.params
-        unknown = set(overrides) - set(SamplingParams.__dataclass_fields__)
+        unknown = set(overrides) - set(DecodingParams.__dataclass_fields__)
         if unknown:
             raise ConfigError(
                 f"unknown generation options {sorted(unknown)}; allowed: style, "
-                f"shots, params, {', '.join(SamplingParams.__dataclass_fields__)}"
+                f"shots, params, {', '.join(DecodingParams.__dataclass_fields__)}"
             )
         return replace(base, **overrides) if overrides else base
 
@@ -182,10 +182,10 @@ class TreeGenerator:
         *,
         style: str | None = None,
         shots: int | None = None,
-        params: SamplingParams | None = None,
+        params: DecodingParams | None = None,
         **overrides: Any,
     ) -> Generation:
-        """One tree for ``task``; ``overrides`` are :class:`SamplingParams` fields."""
+        """One tree for ``task``; ``overrides`` are :class:`DecodingParams` fields."""
         p = self._params(params, overrides)
         prompt = self.prompt(task, style=style, shots=shots)
         grammar = self.constraint if self.constrain else None
@@ -202,7 +202,7 @@ class TreeGenerator:
         *,
         style: str | None = None,
         shots: int | None = None,
-        params: SamplingParams | None = None,
+        params: DecodingParams | None = None,
         **overrides: Any,
     ) -> list[Generation]:
         """Trees for several tasks, batched where the backend batches (one seed per task)."""
@@ -225,7 +225,7 @@ class TreeGenerator:
         self,
         task: str,
         completion: Completion,
-        params: SamplingParams,
+        params: DecodingParams,
         style: str | None,
         shots: int | None,
         attempts: int = 1,
@@ -284,7 +284,7 @@ class TreeGenerator:
         task: str,
         prompt: str | list[dict[str, str]],
         gen: Generation,
-        params: SamplingParams,
+        params: DecodingParams,
         style: str | None,
         shots: int | None,
         started: float,

@@ -53,8 +53,8 @@ from ..generation.backends.base import (
     DEFAULT_PARAMS,
     Completion,
     Constraint,
+    DecodingParams,
     Prompt,
-    SamplingParams,
 )
 from ..generation.decoding.guidance import WrapUp
 from ..generation.decoding.sampler import SequenceDecoder
@@ -135,7 +135,7 @@ class BatchedLlama:
         prompt: Prompt,
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> Completion:
         """One prompt: the backend's own path."""
         result: Completion = self.backend.generate(prompt, grammar=grammar, params=params)
@@ -146,7 +146,7 @@ class BatchedLlama:
         prompts: Sequence[Prompt],
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> list[Completion]:
         """Decode the prompts together, ``max_batch`` at a time; prompt ``i`` uses ``seed + i``."""
         if len(prompts) <= 1:
@@ -236,7 +236,7 @@ class BatchedLlama:
         self,
         prompts: list[list[int]],
         grammar: Constraint | None,
-        params: SamplingParams,
+        params: DecodingParams,
         seeds: list[int | None],
     ) -> list[Completion]:
         lc, backend = self._lc, self.backend

@@ -2,7 +2,7 @@
 
 :class:`ServerState` loads the model (in a background thread when the app got settings only),
 warms it up, starts the :class:`~minions.server.worker.ModelWorker`, and turns a request's
-sampling options into :class:`SamplingParams` and a queued :class:`Job` into trees or an
+sampling options into :class:`DecodingParams` and a queued :class:`Job` into trees or an
 :class:`HTTPException` (503 busy or loading, 504 timeout, 422 bad options).
 """
 
@@ -23,7 +23,7 @@ from fastapi import HTTPException
 from ..core.errors import MinionsError
 from ..core.primitives import load_agent
 from ..core.validate import Validator
-from ..generation.backends.base import SamplingParams
+from ..generation.backends.base import DecodingParams
 from ..generation.generate import Generation, TreeGenerator
 from .settings import ServerSettings
 from .worker import Job, ModelWorker, QueueFull, WorkerStopped
@@ -129,7 +129,7 @@ class ServerState:
         max_tokens: int | None,
         repeat_penalty: float | None = None,
         repeat_last_n: int | None = None,
-    ) -> SamplingParams:
+    ) -> DecodingParams:
         assert self.generator is not None
         limit = self.settings.max_tokens_limit
         if max_tokens is not None and max_tokens > limit:

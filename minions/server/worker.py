@@ -10,7 +10,7 @@ jobs one after another in arrival order. A job runs to its end once started: a n
 request never interrupts it. A job whose caller gave up (timeout, disconnect) before it started
 is dropped.
 
-Which jobs share a batch: ``generate_batch`` takes one :class:`SamplingParams` for all prompts
+Which jobs share a batch: ``generate_batch`` takes one :class:`DecodingParams` for all prompts
 and gives prompt ``i`` the seed ``seed + i``. Greedy jobs (temperature 0, where the seed does not
 matter) with the same style, shots, ``top_p``, ``top_k`` and ``max_tokens`` are merged; a
 sampled job keeps its own call, so its seeds, and hence its trees, are the same whether or not
@@ -29,7 +29,7 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 
 from ..core.errors import ConfigError, MinionsError
-from ..generation.backends.base import SamplingParams
+from ..generation.backends.base import DecodingParams
 from ..generation.generate import Generation, TreeGenerator
 
 log = logging.getLogger("minions.server")
@@ -51,7 +51,7 @@ class Job:
     """Tasks that one request wants trees for, and where their trees go."""
 
     tasks: Sequence[str]
-    params: SamplingParams
+    params: DecodingParams
     style: str | None = None
     shots: int | None = None
     future: Future[list[Generation]] = field(default_factory=Future)

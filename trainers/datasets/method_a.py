@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from minions import ConfigError, Node, Sampler, SamplingParams, describe, to_xml
+from minions import ConfigError, GenotypeParams, Node, Sampler, describe, to_xml
 
 from .filters import Filter
 from .hindsight import labels as hindsight_labels
@@ -97,7 +97,7 @@ def method_a(
     seeds: Sequence[int] = (0,),
     attempts: int = 10,
     chunk: int = 128,
-    sampling: SamplingParams | None = None,
+    sampling: GenotypeParams | None = None,
     rephrase: Rephrase | None = None,
     hindsight: bool = False,
     resume: bool = False,
@@ -116,7 +116,7 @@ def method_a(
         raise ConfigError(f"attempts must be >= 1, got {attempts}")
     filt = Filter.parse(rules)
     agent_cls, gram, prims = resolve(agent, grammar, env)
-    sampler = Sampler(gram, sampling or SamplingParams(max_nodes=30), None)
+    sampler = Sampler(gram, sampling or GenotypeParams(max_nodes=30), None)
     agent_name = agent if isinstance(agent, str) else f"{agent_cls.__module__}:{agent_cls.__name__}"
     grammar_name = grammar if isinstance(grammar, str) else "default"
     output = Path(out)

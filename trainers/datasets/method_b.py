@@ -22,9 +22,9 @@ from typing import Any
 
 from minions import (
     ConfigError,
+    GenotypeParams,
     Node,
     Sampler,
-    SamplingParams,
     Validator,
     describe,
     parse_xml,
@@ -73,7 +73,7 @@ def method_b(
     steps: int = 500,
     seeds: Sequence[int] = (0,),
     attempts: int = 3,
-    sampling: SamplingParams | None = None,
+    sampling: GenotypeParams | None = None,
     environment: str = DEFAULT_ENVIRONMENT,
     resume: bool = False,
     progress: bool = True,
@@ -85,7 +85,7 @@ def method_b(
     filt = Filter.parse(rules)
     agent_cls, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
-    sampler = Sampler(gram, sampling or SamplingParams(max_nodes=16), None)
+    sampler = Sampler(gram, sampling or GenotypeParams(max_nodes=16), None)
     system = system_prompt(prims, environment=environment)
     agent_name = agent if isinstance(agent, str) else f"{agent_cls.__module__}:{agent_cls.__name__}"
     output = Path(out)

@@ -28,10 +28,10 @@ import numpy as np
 
 from minions import (
     ConfigError,
+    GenotypeParams,
     Grammar,
     Node,
     PrimitiveSet,
-    SamplingParams,
     default_grammar,
     load_agent,
     load_grammar,
@@ -233,7 +233,7 @@ class Search:
         seed: int = 0,
         cache: str | Path | None = None,
         progress: bool = True,
-        sampling: SamplingParams | None = None,
+        sampling: GenotypeParams | None = None,
     ) -> None:
         if not tasks:
             raise ConfigError("search needs at least one task")
@@ -255,7 +255,7 @@ class Search:
         self.env = env
         self.seed = seed
         self.progress = progress
-        self.sampling = sampling or SamplingParams(max_nodes=self.config.max_nodes)
+        self.sampling = sampling or GenotypeParams(max_nodes=self.config.max_nodes)
         self.mutator = Mutator(self.grammar, self.primitives)
         self.sims = Simulations(
             env=env,
@@ -303,7 +303,7 @@ class Search:
                 n,
                 seed=int(rng.integers(2**31)),
                 grammar=self.grammar,
-                params=SamplingParams(max_nodes=6, max_attempts=400),
+                params=GenotypeParams(max_nodes=6, max_attempts=400),
                 primitives=self.primitives,
             )
         except ConfigError:  # a grammar whose trees are never that small

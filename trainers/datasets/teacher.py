@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from minions import ConfigError, Node, PrimitiveSet, load_backend, to_xml
-from minions.generation.backends.base import Constraint, SamplingParams
+from minions.generation.backends.base import Constraint, DecodingParams
 
 from . import leakage
 
@@ -90,7 +90,7 @@ class Teacher:
         self.failures: list[str] = []
 
     def _generate(self, messages: list[dict[str, str]], lark: str, max_tokens: int) -> str | None:
-        params = SamplingParams(temperature=self.temperature, seed=self.seed, max_tokens=max_tokens)
+        params = DecodingParams(temperature=self.temperature, seed=self.seed, max_tokens=max_tokens)
         try:
             completion = self.backend.generate(
                 messages, grammar=Constraint(lark=lark), params=params

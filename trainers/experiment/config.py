@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from minions import ConfigError
-from minions.generation.backends import SamplingParams
+from minions.generation.backends import DecodingParams
 from minions.generation.prompts import MAX_SHOTS, STYLES
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -271,20 +271,20 @@ class ExperimentConfig:
             raise ConfigError(
                 f"prompt format must be chat, modular or compact, got {self.prompt_format!r}"
             )
-        self.params(0)  # SamplingParams checks the rest
+        self.params(0)  # DecodingParams checks the rest
 
     @property
     def seed_list(self) -> tuple[int, ...]:
         """The simulation seeds of every trial (the same for all: common random numbers)."""
         return tuple(range(self.seeds))
 
-    def params(self, trial: int, model_penalty: float | None = None) -> SamplingParams:
+    def params(self, trial: int, model_penalty: float | None = None) -> DecodingParams:
         """The decoding policy of one trial: greedy for one trial, sampled and seeded for more
         (``model_penalty``: the model's own repetition penalty, used unless one is set)."""
         temperature = self.temperature
         if temperature is None:
             temperature = 0.0 if self.trials == 1 else DEFAULT_TEMPERATURE
-        return SamplingParams(
+        return DecodingParams(
             temperature=temperature,
             top_p=self.top_p,
             top_k=self.top_k,

@@ -19,10 +19,10 @@ from .base import DEFAULT_PARAMS as DEFAULT_PARAMS
 from .base import Backend as Backend
 from .base import Completion as Completion
 from .base import Constraint as Constraint
+from .base import DecodingParams as DecodingParams
 from .base import FinishReason as FinishReason
 from .base import Message as Message
 from .base import Prompt as Prompt
-from .base import SamplingParams as SamplingParams
 
 BACKENDS = ("llama", "hf", "openai")
 """Valid backend names (``load_backend`` also takes the aliases in :data:`ALIASES`)."""
@@ -87,10 +87,10 @@ __all__ = [
     "Backend",
     "Completion",
     "Constraint",
+    "DecodingParams",
     "FinishReason",
     "Message",
     "Prompt",
-    "SamplingParams",
     "backend_name",
     "load_backend",
 ]

@@ -28,7 +28,7 @@ FinishReason = Literal["stop", "length"]
 
 
 @dataclass(frozen=True)
-class SamplingParams:
+class DecodingParams:
     """How to pick tokens. ``temperature == 0`` is greedy; ``top_k == 0`` keeps every token.
 
     ``repetition_penalty`` (CTRL's, 1 = off) divides the logits of tokens already *sampled* in
@@ -64,7 +64,7 @@ class SamplingParams:
             raise ConfigError(f"seed must be >= 0 or None, got {self.seed}")
 
 
-DEFAULT_PARAMS = SamplingParams()
+DEFAULT_PARAMS = DecodingParams()
 
 
 @dataclass(frozen=True)
@@ -177,7 +177,7 @@ class Backend(Protocol):
         prompt: Prompt,
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> Completion:
         """Generate one completion; with ``grammar`` the text is constrained to it."""
         ...
@@ -187,7 +187,7 @@ class Backend(Protocol):
         prompts: Sequence[Prompt],
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> list[Completion]:
         """Generate one completion per prompt, in order (one seed stream per prompt)."""
         ...

@@ -32,8 +32,8 @@ from .base import (
     DEFAULT_PARAMS,
     Completion,
     Constraint,
+    DecodingParams,
     Prompt,
-    SamplingParams,
     check_messages,
     is_messages,
 )
@@ -345,7 +345,7 @@ class TransformersBackend:
         prompt: Prompt,
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> Completion:
         return self._run([prompt], grammar, [params])[0]
 
@@ -354,7 +354,7 @@ class TransformersBackend:
         prompts: Sequence[Prompt],
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> list[Completion]:
         """One batched loop; prompt ``i`` samples with ``seed + i``."""
         if not prompts:
@@ -366,7 +366,7 @@ class TransformersBackend:
         return self._run(list(prompts), grammar, per)
 
     def _run(
-        self, prompts: list[Prompt], grammar: Constraint | None, params: list[SamplingParams]
+        self, prompts: list[Prompt], grammar: Constraint | None, params: list[DecodingParams]
     ) -> list[Completion]:
         token_lists = [self.tokenize(p) for p in prompts]
         stable = self.stable_prefix(prompts[0], token_lists[0])
@@ -597,7 +597,7 @@ class TransformersBackend:
         prompts: list[list[int]],
         matchers: list[Any],
         wraps: list[WrapUp | None],
-        params: list[SamplingParams],
+        params: list[DecodingParams],
         stable: int = 0,
     ) -> list[Completion]:
         torch = self._torch

@@ -35,8 +35,8 @@ from .base import (
     DEFAULT_PARAMS,
     Completion,
     Constraint,
+    DecodingParams,
     Prompt,
-    SamplingParams,
     check_messages,
     is_messages,
 )
@@ -320,7 +320,7 @@ class LlamaCppBackend:
         prompt: Prompt,
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> Completion:
         tokens = self.tokenize(prompt)
         if len(tokens) >= self.n_ctx:
@@ -346,7 +346,7 @@ class LlamaCppBackend:
         prompts: Sequence[Prompt],
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> list[Completion]:
         """One prompt after another (one llama.cpp context); prompt ``i`` uses ``seed + i``."""
         out = []
@@ -359,7 +359,7 @@ class LlamaCppBackend:
         self,
         tokens: list[int],
         matcher: Any,
-        params: SamplingParams,
+        params: DecodingParams,
         max_tokens: int,
         wrap: WrapUp | None = None,
         stable: int = 0,
@@ -396,7 +396,7 @@ class LlamaCppBackend:
         self,
         tokens: list[int],
         grammar: Constraint,
-        params: SamplingParams,
+        params: DecodingParams,
         max_tokens: int,
         stable: int = 0,
     ) -> Completion:
@@ -411,7 +411,7 @@ class LlamaCppBackend:
     def native_completion(
         self,
         tokens: list[int],
-        params: SamplingParams,
+        params: DecodingParams,
         max_tokens: int,
         grammar: Any = None,
         *,
@@ -458,7 +458,7 @@ class LlamaCppBackend:
         )
 
 
-def _with_seed(params: SamplingParams, seed: int | None) -> SamplingParams:
+def _with_seed(params: DecodingParams, seed: int | None) -> DecodingParams:
     from dataclasses import replace
 
     return replace(params, seed=seed)

@@ -32,8 +32,8 @@ from .base import (
     DEFAULT_PARAMS,
     Completion,
     Constraint,
+    DecodingParams,
     Prompt,
-    SamplingParams,
     check_messages,
     is_messages,
 )
@@ -90,7 +90,7 @@ class OpenAICompatBackend:
 
     # ----- requests ------------------------------------------------------------------------
 
-    def _body(self, prompt: Prompt, params: SamplingParams) -> tuple[str, dict[str, Any]]:
+    def _body(self, prompt: Prompt, params: DecodingParams) -> tuple[str, dict[str, Any]]:
         body: dict[str, Any] = {
             "model": self.model,
             "max_tokens": params.max_tokens,
@@ -125,7 +125,7 @@ class OpenAICompatBackend:
         prompt: Prompt,
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> Completion:
         path, body = self._body(prompt, params)
         send = grammar is not None and grammar.gbnf is not None and self.takes_grammar is not False
@@ -200,7 +200,7 @@ class OpenAICompatBackend:
         prompts: Sequence[Prompt],
         *,
         grammar: Constraint | None = None,
-        params: SamplingParams = DEFAULT_PARAMS,
+        params: DecodingParams = DEFAULT_PARAMS,
     ) -> list[Completion]:
         """Concurrent requests (up to ``max_concurrency``); prompt ``i`` uses ``seed + i``."""
         from dataclasses import replace

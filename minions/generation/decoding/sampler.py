@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from ...core.errors import BackendError
-from ..backends.base import SamplingParams
+from ..backends.base import DecodingParams
 
 if TYPE_CHECKING:
     from .guidance import WrapUp
@@ -30,7 +30,7 @@ def allowed_from_bitmask(bitmask: bytes, n_vocab: int) -> BoolArray:
 
 def pick_token(
     logits: FloatArray,
-    params: SamplingParams,
+    params: DecodingParams,
     rng: np.random.Generator,
     allowed: BoolArray | None = None,
     seen: set[int] | None = None,
@@ -91,7 +91,7 @@ class SequenceDecoder:
 
     def __init__(
         self,
-        params: SamplingParams,
+        params: DecodingParams,
         *,
         n_vocab: int,
         is_end: Callable[[int], bool],
