@@ -48,6 +48,9 @@ class Env(ABC):
     """The agent whose primitives trees may use (overridable per instance with ``agent=``)."""
     spec: EnvSpec | None = None
     metadata: ClassVar[dict[str, Any]] = {}
+    prompt_description: ClassVar[str] = ""
+    """The environment in a few sentences, as the LLM's system prompt gives it (what the agents
+    are, the areas and objects their primitives name); empty when the env has none."""
 
     def __init__(
         self, *, steps: int = 1000, seed: int | None = 0, agent: type | str | None = None
@@ -292,6 +295,11 @@ class EnvSpec:
     @property
     def version(self) -> int:
         return int(self.id.rpartition("-v")[2])
+
+    @property
+    def prompt_description(self) -> str:
+        """The env class's :attr:`Env.prompt_description` (imports the class)."""
+        return self.env_class().prompt_description
 
     def env_class(self) -> type[Env]:
         if isinstance(self.entry_point, type):

@@ -12,6 +12,7 @@ from minions.core.errors import ConfigError
 from minions.core.primitives import load_agent, primitives_of, state_action
 from minions.core.validate import validate
 from minions.generation.prompts import (
+    EXAMPLES_PATH,
     MAX_SHOTS,
     REQUEST,
     STYLES,
@@ -205,3 +206,35 @@ def test_compact_format_is_short_and_keeps_the_shots(shots: int) -> None:
 def test_unknown_prompt_format_lists_the_formats() -> None:
     with pytest.raises(ConfigError, match="chat, modular, compact"):
         PromptBuilder(load_agent(ROBOT)).build("x", format="long")
+
+
+def test_the_environment_describes_itself() -> None:
+    import sim
+    from sim.envs.foraging.env import ForagingEnv
+
+    shipped = json.loads(EXAMPLES_PATH.read_text(encoding="utf-8"))
+    assert "environment" not in shipped  # the examples do not describe the arena; the env does
+    text = ForagingEnv.prompt_description
+    assert text.startswith("A swarm of robots works in a walled arena.")
+    assert sim.registry["Foraging-v0"].prompt_description == text
+    assert f"ENVIRONMENT: {text}\n" in PromptBuilder(load_agent(ROBOT)).system
+
+
+def test_another_environment_gives_its_own_description() -> None:
+    import sim
+    from tests.conftest import Rover
+
+    class Plain(sim.Env):
+        agent_class = Rover
+        prompt_description = "A rover crosses a rocky plain."
+
+    sim.register("PromptPlain-v0", Plain, replace=True)
+    builder = PromptBuilder(Rover, env="PromptPlain-v0")
+    assert "ENVIRONMENT: A rover crosses a rocky plain.\n" in builder.system
+    # an explicit description wins
+    assert (
+        "ENVIRONMENT: Mars.\n"
+        in PromptBuilder(Rover, env="PromptPlain-v0", environment="Mars.").system
+    )
+    with pytest.raises(ConfigError, match="unknown environment 'Nowhere-v0'"):
+        PromptBuilder(Rover, env="Nowhere-v0")

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from ..generation.backends import BACKENDS
-from ..generation.prompts import FORMATS, MAX_SHOTS, STYLES
+from ..generation.prompts import DEFAULT_ENV, FORMATS, MAX_SHOTS, STYLES
 from ._common import add_agent_arg, add_grammar_arg
 
 
@@ -139,6 +139,7 @@ def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
         shots=args.shots,
         constrain=args.constrain,
         examples=args.examples,
+        env=getattr(args, "env", None) or DEFAULT_ENV,  # `minions run --env`
         prompt_format=args.prompt_format,
         params=params,
     )

@@ -25,7 +25,7 @@ from ..core.primitives import PrimitiveSet, load_agent, primitives_of
 from ..core.tree import Node, parse_xml, to_xml
 from ..core.validate import Issue, ValidationReport, Validator
 from .backends.base import Backend, Completion, Constraint, DecodingParams, FinishReason
-from .prompts import ExampleSet, PromptBuilder
+from .prompts import DEFAULT_ENV, ExampleSet, PromptBuilder
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
 GENERATION_PARAMS = DecodingParams(temperature=0.0, max_tokens=384, repetition_penalty=1.3)
@@ -111,6 +111,7 @@ class TreeGenerator:
         shots: int = 0,
         constrain: bool = True,
         examples: ExampleSet | str | None = None,
+        env: str | None = DEFAULT_ENV,
         prompt_format: str | None = None,
         params: DecodingParams | None = None,
         retries: int = 2,
@@ -139,6 +140,7 @@ class TreeGenerator:
         )
         self.retries = retries
         self._examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
+        self.env = env
         self._builders: dict[tuple[str, int], PromptBuilder] = {}
         self.builder = self._builder(style, shots)
         analysis = analyze(self.grammar, self.primitives)  # what this agent's trees contain
@@ -155,7 +157,7 @@ class TreeGenerator:
         key = (style, shots)
         if key not in self._builders:
             self._builders[key] = PromptBuilder(
-                self.primitives, style=style, shots=shots, examples=self._examples
+                self.primitives, style=style, shots=shots, examples=self._examples, env=self.env
             )
         return self._builders[key]
 

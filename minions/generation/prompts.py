@@ -56,6 +56,15 @@ REQUEST = (
 EXAMPLES_PATH = Path(__file__).parents[1] / "data" / "examples.json"
 """The shipped shot examples."""
 DEFAULT_ENVIRONMENT = "The agents are robots in a simulated environment."
+DEFAULT_ENV = "Foraging-v0"
+"""The environment whose description the system prompt gives unless told otherwise."""
+
+
+def environment_description(env: str) -> str:
+    """What the system prompt says of ``env``: its :attr:`sim.Env.prompt_description`."""
+    import sim
+
+    return sim.registry[env].prompt_description
 
 
 @dataclass(frozen=True)
@@ -80,18 +89,20 @@ class Example:
 
 @dataclass(frozen=True)
 class ExampleSet:
-    """Examples plus the environment description they were written for."""
+    """Examples, and the environment description a user's examples file may give (the shipped
+    file gives none: the environment describes itself, see :func:`environment_description`)."""
 
     examples: tuple[Example, ...]
-    environment: str = DEFAULT_ENVIRONMENT
+    environment: str | None = None
     source: str = field(default="", compare=False)
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> ExampleSet:
         """Examples from a JSON file (default: ``minions/data/examples.json``).
 
-        Format: ``{"environment": "...", "examples": [{"task": "..." | {"layman": "...",
-        "technical": "...", "spoonfed": "..."}, "tree": "<BehaviorTree>..."}]}``.
+        Format: ``{"examples": [{"task": "..." | {"layman": "...", "technical": "...",
+        "spoonfed": "..."}, "tree": "<BehaviorTree>..."}]}``, optionally with ``"environment":
+        "..."`` to describe the environment the examples were written for.
         """
         if path is None:
             text = EXAMPLES_PATH.read_text(encoding="utf-8")
@@ -129,8 +140,8 @@ class ExampleSet:
                     f" allowed: {', '.join(STYLES)}"
                 )
             examples.append(Example(tree=str(item["tree"]), task=tasks))
-        env = str(data.get("environment") or DEFAULT_ENVIRONMENT)
-        return cls(tuple(examples), env, source)
+        env = data.get("environment")
+        return cls(tuple(examples), str(env) if env else None, source)
 
 
 def _check_style(style: str) -> None:
@@ -201,8 +212,11 @@ class PromptBuilder:
         shots: int = 0,
         examples: ExampleSet | str | Path | None = None,
         environment: str | None = None,
+        env: str | None = DEFAULT_ENV,
         registry: nodes.NodeRegistry | None = None,
     ) -> None:
+        """The environment the system prompt describes: ``environment`` when given, else the
+        examples file's, else the registered environment ``env``'s own description."""
         _check_style(style)
         if not 0 <= shots <= MAX_SHOTS:
             raise ConfigError(f"shots must be between 0 and {MAX_SHOTS}, got {shots}")
@@ -210,7 +224,12 @@ class PromptBuilder:
         self.style = style
         self.shots = shots
         self.examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
-        self.environment = environment or self.examples.environment
+        self.environment = (
+            environment
+            or self.examples.environment
+            or (environment_description(env) if env else "")
+            or DEFAULT_ENVIRONMENT
+        )
         self.system = system_prompt(
             self.primitives, environment=self.environment, registry=registry
         )

@@ -75,7 +75,7 @@ class ServerState:
                 from ..generation.backends import load_backend
 
                 backend = load_backend(s.backend, s.model, **s.backend_options)
-                generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar)
+                generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar, env=s.env)
             if s.warmup:
                 generator.generate("warm up", params=replace(generator.params, max_tokens=8))
         except Exception as exc:  # reported by /health, never raised into the loop

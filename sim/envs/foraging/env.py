@@ -29,6 +29,13 @@ class ForagingEnv(Env):
 
     agent_class = RobotAgent
     metadata: ClassVar[dict[str, Any]] = {"render_fps": 30}
+    prompt_description: ClassVar[str] = (
+        "A swarm of robots works in a walled arena. The base, where the robots start, lies at the "
+        "bottom centre; its left half is the storage area and its right half the construction "
+        "area. The source area, at the light on the left, is where good parts appear; the waste "
+        "area is on the right, away from the light. Scrap parts lie scattered everywhere except "
+        "the base. A robot can detect parts near it, pick one up, carry it and drop it."
+    )
 
     def __init__(
         self,
