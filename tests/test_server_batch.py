@@ -14,7 +14,6 @@ import pytest
 
 from minions.generation.backends import load_backend
 from minions.generation.generate import TreeGenerator
-from minions.server.llama_batch import BatchedLlama
 from minions.server.worker import Job, ModelWorker
 
 pytestmark = [
@@ -39,7 +38,7 @@ def generator() -> TreeGenerator:
 @pytest.fixture(scope="module")
 def batched(generator: TreeGenerator) -> TreeGenerator:
     gen = copy.copy(generator)
-    gen.backend = BatchedLlama(generator.backend, max_batch=4)
+    gen.backend = generator.backend.batching(max_batch=4)
     return gen
 
 
@@ -47,8 +46,8 @@ def test_batch_gives_valid_trees(generator: TreeGenerator, batched: TreeGenerato
     together = batched.generate_many(TASKS)
     assert all(g.valid and g.constrained for g in together)
     # the prompt's logits are those of the single path, so the first choices agree; llama.cpp
-    # is not batch-invariant later on (see minions.server.llama_batch), so only validity and
-    # determinism are asserted, not equality with one-at-a-time trees
+    # is not batch-invariant later on (see minions.generation.backends.llamacpp_batch), so only
+    # validity and determinism are asserted, not equality with one-at-a-time trees
     assert [g.xml for g in batched.generate_many(TASKS)] == [g.xml for g in together]
 
 
@@ -63,7 +62,7 @@ def test_sampled_batch_uses_one_seed_per_prompt(batched: TreeGenerator) -> None:
 
 def test_a_prompt_longer_than_a_sequence_falls_back(generator: TreeGenerator) -> None:
     gen = copy.copy(generator)
-    gen.backend = BatchedLlama(generator.backend, max_batch=2, seq_ctx=256)
+    gen.backend = generator.backend.batching(max_batch=2, seq_ctx=256)
     out = gen.generate_many(TASKS[:2], max_tokens=16)  # 700-token prompts: one at a time
     assert [g.tokens_generated for g in out] == [16, 16]
 

@@ -60,7 +60,7 @@ def register(sub: Any) -> None:
         "--batch-llama",
         action="store_true",
         help="llama backend: decode concurrent requests together in a multi-sequence context "
-        "instead of queueing them (see minions.server.llama_batch)",
+        "instead of queueing them (see minions.generation.backends.llamacpp_batch)",
     )
     parser.add_argument(
         "--max-queue",

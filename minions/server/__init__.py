@@ -2,7 +2,8 @@
 
 Modules: :mod:`.settings` (``ServerSettings``), :mod:`.schemas` (request and response bodies),
 :mod:`.security` (API key, body limit, error shape), :mod:`.worker` (the model worker: bounded
-queue, batching), :mod:`.llama_batch` (multi-sequence decoding on llama.cpp, opt-in),
+queue, batching; multi-sequence decoding on llama.cpp, opt-in, is the backend's own
+``LlamaCppBackend.batching()``),
 :mod:`.state` (what one app owns: loading, warm-up, the worker), :mod:`.openai_compat` (chat
 answers and server-sent events), :mod:`.app` (the endpoints). fastapi is imported only when an
 app is built.

@@ -33,7 +33,7 @@ class ServerSettings:
     """Most requests waiting for the model; one more gets 503."""
     batch_llama: bool = False
     """With the llama backend and ``max_batch > 1``, decode waiting requests together in a
-    multi-sequence context (:mod:`minions.server.llama_batch`) instead of queueing them. Off by
+    multi-sequence context (``LlamaCppBackend.batching()``) instead of queueing them. Off by
     default: on two CPU cores it gained at most 1.4x in throughput at 16 clients and lost latency
     at 4 (see that module)."""
     batch_wait_s: float = 0.02

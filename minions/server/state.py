@@ -90,9 +90,8 @@ class ServerState:
         s = self.settings
         backend = generator.backend
         if s.max_batch > 1 and s.batch_llama and _is_llama(backend):
-            from .llama_batch import BatchedLlama
-
-            self._batched = BatchedLlama(backend, max_batch=s.max_batch)
+            llama: Any = backend  # a LlamaCppBackend (checked above)
+            self._batched = llama.batching(max_batch=s.max_batch)
             generator = copy.copy(generator)  # the caller's generator keeps its backend
             generator.backend = self._batched
         worker = ModelWorker(

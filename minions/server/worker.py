@@ -3,7 +3,7 @@
 A request becomes a :class:`Job` (one or more tasks with one set of sampling parameters) that
 the event loop puts on the queue without blocking; a full queue is :class:`QueueFull` (the app
 answers 503). The worker thread takes the next job and, when the backend batches (transformers;
-llama.cpp through :class:`~minions.server.llama_batch.BatchedLlama`, which the app builds),
+llama.cpp through ``LlamaCppBackend.batching()``, which the app builds),
 also every job that arrives within ``batch_wait_s`` up to ``max_batch`` tasks, and serves jobs
 that can share one ``generate_batch`` call together. A backend that does not batch serves the
 jobs one after another in arrival order. A job runs to its end once started: a new

@@ -23,7 +23,7 @@ import threading
 import time
 import warnings
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from .base import (
     check_messages,
     is_messages,
 )
+
+if TYPE_CHECKING:
+    from .llamacpp_batch import BatchedLlama
 
 Engine = Literal["llguidance", "gbnf"]
 ENGINES: tuple[Engine, ...] = ("llguidance", "gbnf")
@@ -188,8 +191,45 @@ class LlamaCppBackend:
         ptr = self._lc.llama_get_logits_ith(self.llm._ctx.ctx, -1)
         return np.ctypeslib.as_array(ptr, shape=(self.n_vocab,))
 
-    def _is_end(self, token: int) -> bool:
+    def is_end(self, token: int) -> bool:
+        """True for the model's end-of-generation tokens."""
         return bool(self._lc.llama_vocab_is_eog(self._vocab, token))
+
+    def detokenize(self, tokens: Sequence[int]) -> str:
+        """The text of ``tokens`` (UTF-8, invalid bytes replaced)."""
+        return bytes(self.llm.detokenize(list(tokens))).decode("utf-8", "replace") if tokens else ""
+
+    @property
+    def llama_cpp(self) -> Any:
+        """The ``llama_cpp`` module: its C API for a caller that runs a context of its own."""
+        return self._lc
+
+    def new_context(self, *, n_ctx: int, n_seq_max: int = 1, unified: bool = False) -> Any:
+        """A second llama.cpp context over this backend's weights, with its settings (threads,
+        attention, KV types, RoPE, so that logits match its own context), ``n_seq_max``
+        sequences in ``n_ctx`` cells and one KV stream per sequence unless ``unified``. The
+        caller frees it with ``llama_cpp.llama_free``."""
+        own = self.llm.context_params
+        params = type(own).from_buffer_copy(own)
+        params.n_ctx = n_ctx
+        params.n_batch = 512
+        params.n_ubatch = 512
+        params.n_seq_max = n_seq_max
+        params.kv_unified = unified
+        ctx = self._lc.llama_init_from_model(self.llm._model.model, params)
+        if not ctx:
+            raise BackendError(
+                f"llama.cpp could not create a context of {n_seq_max} sequences in {n_ctx} cells"
+            )
+        return ctx
+
+    def batching(self, *, max_batch: int = 16, seq_ctx: int = 1536) -> BatchedLlama:
+        """This backend with a ``generate_batch`` that decodes up to ``max_batch`` prompts
+        together, one llama.cpp sequence each (see :mod:`.llamacpp_batch`); ``generate`` stays
+        this backend's own."""
+        from .llamacpp_batch import BatchedLlama
+
+        return BatchedLlama(self, max_batch=max_batch, seq_ctx=seq_ctx)
 
     PROMPT_BATCH = 64
     """Prompt suffixes at least this long are evaluated with ``n_threads_prompt`` threads."""
@@ -368,7 +408,7 @@ class LlamaCppBackend:
         decoder = SequenceDecoder(
             params,
             n_vocab=self.n_vocab,
-            is_end=self._is_end,
+            is_end=self.is_end,
             matcher=matcher,
             wrap=wrap,
             max_tokens=max_tokens,

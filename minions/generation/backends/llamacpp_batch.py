@@ -33,8 +33,10 @@ tree, and rarely a greedy one, can differ from the tree the same request gets al
 whose prompt plus ``max_tokens`` does not fit a sequence's ``seq_ctx`` tokens is generated one
 prompt at a time instead.
 
-This belongs next to the backend (see the report of the server issue); the server builds it for
-the llama backend with ``--batch-llama`` and ``max_batch > 1``.
+Build it with :meth:`LlamaCppBackend.batching() <.llamacpp.LlamaCppBackend.batching>`; it uses
+only the backend's public surface (``new_context``, ``llama_cpp``, ``tokenize``, ``guidance``,
+``is_end``, ``detokenize``). The server builds it for the llama backend with ``--batch-llama``
+and ``max_batch > 1``.
 """
 
 from __future__ import annotations
@@ -48,16 +50,16 @@ from typing import Any
 
 import numpy as np
 
-from ..core.errors import BackendError, ConfigError
-from ..generation.backends.base import (
+from ...core.errors import BackendError, ConfigError
+from ..decoding.guidance import WrapUp
+from ..decoding.sampler import SequenceDecoder
+from .base import (
     DEFAULT_PARAMS,
     Completion,
     Constraint,
     DecodingParams,
     Prompt,
 )
-from ..generation.decoding.guidance import WrapUp
-from ..generation.decoding.sampler import SequenceDecoder
 
 FloatArray = np.ndarray[Any, np.dtype[np.float32]]
 
@@ -91,23 +93,10 @@ class BatchedLlama:
         self.model = backend.model
         self.max_batch = max_batch
         self.seq_ctx = seq_ctx
-        self._lc = backend._lc
-        lc = self._lc
-        own = backend.llm.context_params
-        # the backend's own settings (threads, attention, KV types, RoPE), so that the logits
-        # match its single-sequence context; then one KV stream per sequence
-        params = type(own).from_buffer_copy(own)
+        self._lc = lc = backend.llama_cpp
         n_seq = max_batch + 1  # the last sequence holds the shared prefix
-        params.n_ctx = seq_ctx * n_seq
-        params.n_batch = 512
-        params.n_ubatch = 512
-        params.n_seq_max = n_seq
-        params.kv_unified = unified
-        ctx = lc.llama_init_from_model(backend.llm._model.model, params)
-        if not ctx:
-            raise BackendError(
-                f"llama.cpp could not create a context of {n_seq} sequences of {seq_ctx} tokens"
-            )
+        # the backend's own settings, so that the logits match its single-sequence context
+        ctx = backend.new_context(n_ctx=seq_ctx * n_seq, n_seq_max=n_seq, unified=unified)
         self._ctx = ctx
         self._mem = lc.llama_get_memory(ctx)
         self._prefix_seq = max_batch
@@ -254,7 +243,7 @@ class BatchedLlama:
             decoder = SequenceDecoder(
                 params,
                 n_vocab=self.n_vocab,
-                is_end=backend._is_end,
+                is_end=backend.is_end,
                 matcher=matcher,
                 wrap=wrap,
                 seed=seeds[i],
@@ -282,7 +271,7 @@ class BatchedLlama:
         out = []
         for s in seqs:
             d = s.decoder
-            text = bytes(backend.llm.detokenize(d.out)).decode("utf-8", "replace") if d.out else ""
+            text = backend.detokenize(d.out)
             out.append(
                 Completion(
                     text=text,
