@@ -37,6 +37,12 @@ def register(sub: Any) -> None:
     p.add_argument("-n", type=int, default=3, metavar="N", help="distinct trees to keep (3)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="JSONL file to write")
     p.add_argument("--prompts", type=int, default=2, metavar="K", help="prompts per style per tree")
+    p.add_argument(
+        "--helpers",
+        choices=("goals", "all"),
+        default="all",
+        help="also evolve the task's goals (goals) or every task of the env (all, the default)",
+    )
     _search_args(p)
     _common_args(p)
     p.set_defaults(func=_search)
@@ -184,6 +190,7 @@ def _search(args: argparse.Namespace) -> int:
             seed=args.seed,
             cache=out.with_name(out.name + ".cache.jsonl"),
             progress=not args.quiet,
+            helpers=args.helpers,
         )
         result = search.run()
         name = search.tasks[0].name

@@ -234,21 +234,30 @@ class Search:
         cache: str | Path | None = None,
         progress: bool = True,
         sampling: GenotypeParams | None = None,
+        helpers: str = "goals",
     ) -> None:
+        """``helpers``: ``"goals"`` tracks each goal of a composed task as a task of its own;
+        ``"all"`` tracks every task the environment registers too (more donors, more diverse
+        elites; each helper gets a quarter of a task's mutants)."""
         if not tasks:
             raise ConfigError("search needs at least one task")
+        if helpers not in ("goals", "all"):
+            raise ConfigError(f"helpers must be goals or all, got {helpers!r}")
         self.config = config or SearchConfig()
         self.tasks = [T.get_task(t, env) for t in tasks]
         names = [t.name for t in self.tasks]
-        helpers: list[Any] = []
+        extra: list[Any] = []
         for task in self.tasks:  # each goal of a composed task, as a task of its own
             goals = T.goals_of(task)
             if len(goals) > 1:
                 for part, area in goals:
                     sub = T.get_task(part if area is None else f"{part}:{area}", env)
-                    if sub.name not in names and sub.name not in [h.name for h in helpers]:
-                        helpers.append(sub)
-        self.all_tasks = self.tasks + helpers
+                    if sub.name not in names and sub.name not in [h.name for h in extra]:
+                        extra.append(sub)
+        if helpers == "all":
+            known = set(names) | {h.name for h in extra}
+            extra += [t for t in T.list_tasks(env) if t.name not in known]
+        self.all_tasks = self.tasks + extra
         self.agent, self.grammar, self.primitives = resolve(agent, grammar, env)
         self.agent_arg = agent
         self.grammar_arg = grammar
