@@ -456,6 +456,9 @@ def test_stats_and_plot(tmp_path: Path) -> None:
         ["dataset", "search", "--task", "nonsense", "-n", "1", "-o", "{out}"],
         ["dataset", "search", "--task", "find", "-n", "1", "-o", "{out}", "--env", "Nope-v0"],
         ["dataset", "search", "--task", "find", "-n", "1", "-o", "{out}", "--agent", "no.such:X"],
+        ["dataset", "a", "-n", "1", "-o", "{out}", "--grammar", "/nonexistent/g.json"],
+        ["dataset", "a", "-n", "1", "-o", "{out}", "--filter", "rm -rf / > 0"],
+        ["dataset", "b", "-n", "1", "-o", "{out}", "--teacher", "no-such-model"],
     ],
 )
 def test_bad_task_env_or_agent_is_a_clear_error(
@@ -464,7 +467,8 @@ def test_bad_task_env_or_agent_is_a_clear_error(
     out = tmp_path / "x.jsonl"
     assert main([a.replace("{out}", str(out)) for a in argv]) == 2
     err = capsys.readouterr().err
-    assert "error:" in err and ("unknown" in err or "cannot" in err or "no module" in err.lower())
+    assert "error:" in err
+    assert any(w in err.lower() for w in ("unknown", "cannot", "no module", "does not exist"))
 
 
 def test_help(capsys: pytest.CaptureFixture[str]) -> None:
