@@ -89,6 +89,7 @@ def measure(
                 "seconds": secs,
                 "cpu_seconds": cpu_s,
                 "robot_steps_per_s": agents * steps / secs,
+                "robot_steps_per_cpu_s": agents * steps / cpu_s if cpu_s else 0.0,
                 "robot_steps_per_s_vs_reference": agents
                 * steps
                 / secs
@@ -169,7 +170,8 @@ def report(figures: dict[str, Any]) -> str:
     lines = [
         f"{row['tree']:19s} {row['robot_steps_per_s']:12,.0f} robot-steps/s  "
         f"({row['robot_steps_per_s_vs_reference']:.1f}x the reference)   "
-        f"{row['seconds'] * 1e3:.1f} ms per simulation (median of {figures['repeat']})"
+        f"{row['seconds'] * 1e3:.1f} ms per simulation (median of {figures['repeat']}); "
+        f"CPU time: {row['robot_steps_per_cpu_s']:,.0f}/s"
         for row in figures["trees"]
     ]
     lines += [
