@@ -330,7 +330,7 @@ def report(figures: dict[str, Any]) -> str:
         )
         lines.append(
             f"  {'mode':14s} {'ms/sampled':>10s} {'mask ms':>8s} {'valid':>7s} {'limit':>6s} "
-            f"{'valid trees/s':>13s} {'tokens/tree':>11s} {'prefill s':>9s}"
+            f"{'valid trees/s':>13s} {'tokens/tree':>11s} {'sampled/tree':>12s} {'prefill s':>9s}"
         )
         for mode in MODES:
             m = f["modes"].get(mode)
@@ -341,6 +341,7 @@ def report(figures: dict[str, Any]) -> str:
                 f"{_cell(m['mask_ms_per_sampled_token'], '8.2f'):>8s} "
                 f"{m['valid']:>3d}/{m['trees']:<3d} {m['hit_token_limit']:>6d} "
                 f"{m['valid_trees_per_s']:13.3f} {m['tokens_per_tree']:11.1f} "
+                f"{m['sampled_tokens'] / max(1, m['trees']):12.1f} "
                 f"{m['prefill_seconds_per_tree']:9.2f}"
             )
         lines.append(
