@@ -71,7 +71,7 @@ if TYPE_CHECKING:
     from .core.validate import Validator as Validator
     from .core.validate import validate as validate
     from .generation.backends import load_backend as load_backend
-    from .generation.backends.base import DecodingParams as DecodingParams
+    from .generation.decoding.params import DecodingParams as DecodingParams
     from .generation.generate import Generation as Generation
     from .generation.generate import TreeGenerator as TreeGenerator
 
@@ -82,7 +82,7 @@ _EXPORTS: dict[str, str] = {
     "BackendError": ".core.errors",
     "CompiledGrammar": ".core.compile",
     "ConfigError": ".core.errors",
-    "DecodingParams": ".generation.backends.base",
+    "DecodingParams": ".generation.decoding.params",
     "ExecutionError": ".core.errors",
     "Generation": ".generation.generate",
     "GenotypeParams": ".core.sampling",

@@ -275,3 +275,20 @@ def test_a_trained_adapter_directory_resolves_over_its_base(tmp_path: Path) -> N
     with pytest.raises(ConfigError, match="needs a 'base'"):
         resolve_model(str(tmp_path))
     assert resolve_model("smollm2-135m").adapter is None
+
+
+@pytest.mark.parametrize(
+    ("seqs", "expected"),
+    [
+        (([1, 2, 3],), 3),
+        (([1, 2, 3], [1, 2, 4]), 2),
+        (([1, 2, 3], [1, 2]), 2),
+        (([1, 2, 3], [1, 2, 3, 4], [1, 9]), 1),
+        (([5], [6]), 0),
+        (([], [1]), 0),
+    ],
+)
+def test_shared_prefix(seqs: tuple[list[int], ...], expected: int) -> None:
+    from minions.generation.decoding.prefix import shared_prefix
+
+    assert shared_prefix(*seqs) == expected

@@ -25,6 +25,7 @@ from typing import Any
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.guidance import GuidanceCache, WrapUp
+from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, dir_identity, file_identity
 from ..decoding.sampler import SequenceDecoder
 from ..models import ModelRef, cache_dir, resolve_model
@@ -427,10 +428,7 @@ class TransformersBackend:
         if self.prefix_store is None or not is_messages(prompt) or len(prompt) < 2:
             return 0
         head = self.tokenize(check_messages(prompt)[:-1])  # type: ignore[arg-type]
-        n = next(
-            (k for k, (x, y) in enumerate(zip(head, tokens, strict=False)) if x != y),
-            min(len(head), len(tokens)),
-        )
+        n = shared_prefix(head, tokens)
         return n if n >= self.PREFIX_MIN else 0
 
     def _prefix_key(self, prefix: tuple[int, ...]) -> dict[str, Any]:
@@ -512,15 +510,7 @@ class TransformersBackend:
         """
         torch = self._torch
         b = len(prompts)
-        common = len(prompts[0])
-        for p in prompts[1:]:
-            common = min(
-                common,
-                next(
-                    (k for k, (x, y) in enumerate(zip(prompts[0], p, strict=False)) if x != y),
-                    min(len(prompts[0]), len(p)),
-                ),
-            )
+        common = shared_prefix(*prompts)
         common = min(common, min(len(p) for p in prompts) - 1)  # every row keeps a suffix
         cache = None
         if self.prefix_cache and common >= self.PREFIX_MIN:
@@ -555,10 +545,7 @@ class TransformersBackend:
 
         if self._prefix is not None:
             key, stored = self._prefix
-            shared = next(
-                (k for k, (x, y) in enumerate(zip(key, prompt[:common], strict=False)) if x != y),
-                min(len(key), common),
-            )
+            shared = shared_prefix(key, prompt[:common])
             if shared >= self.PREFIX_MIN:
                 if shared < len(key):
                     stored.crop(shared - len(key))  # negative: drop that many (any version)

@@ -29,6 +29,7 @@ import numpy as np
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
+from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, file_identity
 from ..decoding.sampler import SequenceDecoder
 from .base import (
@@ -243,12 +244,7 @@ class LlamaCppBackend:
         if not is_messages(prompt) or len(prompt) < 2:
             return 0
         head = self.tokenize(check_messages(prompt)[:-1])  # type: ignore[arg-type]
-        n = 0
-        for a, b in zip(head, tokens, strict=False):
-            if a != b:
-                break
-            n += 1
-        n = min(n, len(tokens) - 1)
+        n = min(shared_prefix(head, tokens), len(tokens) - 1)
         return n if n >= self.PREFIX_MIN else 0
 
     def _prefix_key(self, prefix: list[int]) -> dict[str, Any]:
@@ -325,12 +321,9 @@ class LlamaCppBackend:
         """
         llm = self.llm
         cached = list(llm.input_ids[: llm.n_tokens])
-        common = 0
-        for a, b in zip(cached, tokens, strict=False):
-            if a != b:
-                break
-            common += 1
-        common = min(common, len(tokens) - 1)  # re-evaluate at least one token for fresh logits
+        common = min(
+            shared_prefix(cached, tokens), len(tokens) - 1
+        )  # re-evaluate at least one token for fresh logits
         stable = min(stable, len(tokens) - 1)
         if self.prefix_store is not None and stable >= self.PREFIX_MIN and common < stable:
             if self._load_prefix(tokens[:stable]):

@@ -52,6 +52,7 @@ import numpy as np
 
 from ...core.errors import BackendError, ConfigError
 from ..decoding.guidance import WrapUp
+from ..decoding.prefix import shared_prefix
 from ..decoding.sampler import SequenceDecoder
 from .base import (
     DEFAULT_PARAMS,
@@ -187,20 +188,10 @@ class BatchedLlama:
 
     def _share_prefix(self, prompts: list[list[int]]) -> int:
         """Put the prompts' common prefix in every batch sequence's stream; its length."""
-        common = min(len(p) for p in prompts) - 1  # every prompt keeps one token of its own
+        # every prompt keeps one token of its own
+        common = min(shared_prefix(*prompts), min(len(p) for p in prompts) - 1)
         first = prompts[0]
-        for p in prompts[1:]:
-            n = 0
-            for a, b in zip(first[:common], p[:common], strict=False):
-                if a != b:
-                    break
-                n += 1
-            common = n
-        kept = 0
-        for a, b in zip(self._prefix, first[:common], strict=False):
-            if a != b:
-                break
-            kept += 1
+        kept = shared_prefix(self._prefix, first[:common])
         lc, mem, master = self._lc, self._mem, self._prefix_seq
         if kept < len(self._prefix):
             lc.llama_memory_seq_rm(mem, master, kept, -1)

@@ -6,7 +6,7 @@ import re
 from typing import Any
 
 from ...core.errors import GrammarError, MissingDependency
-from ..backends.base import Constraint
+from .constraint import Constraint
 
 _GBNF_RULE = re.compile(r"^\s*([^\s:]+)\s*::=", re.MULTILINE)
 _GBNF_NAME = re.compile(r"^[a-zA-Z][a-zA-Z0-9-]*$")

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from ...core.errors import BackendError
-from ..backends.base import DecodingParams
+from .params import DecodingParams
 
 if TYPE_CHECKING:
     from .guidance import WrapUp
