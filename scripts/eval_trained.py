@@ -8,6 +8,10 @@ untrained base in the chat format, a trained model in the compact format it was 
 
     python scripts/eval_trained.py                       # default vs smollm2-135m
     python scripts/eval_trained.py --models DIR smollm2-135m --out results.json
+    python scripts/eval_trained.py --dev-data data.jsonl   # the held-out dev prompts instead
+
+``--dev-data`` splits the dataset as training did (10% of its prompts, seed 0) and evaluates the
+dev rows 0-shot (validity, mean task score, success) instead of the paper's prompts.
 """
 
 from __future__ import annotations
@@ -29,7 +33,20 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--shots", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", default=None, help="write the full results as JSON")
+    parser.add_argument("--dev-data", default=None, metavar="FILE", help="dataset to split")
     args = parser.parse_args()
+    if args.dev_data:
+        from trainers.data import read_rows, split_dev
+        from trainers.evaluate import evaluate_rows
+
+        _, dev = split_dev(read_rows(args.dev_data), 0.1, 0)
+        for model in args.models:
+            r = evaluate_rows(model, dev, steps=args.steps, seeds=args.seeds, progress=False)
+            print(
+                f"{model}: {r['n']} dev prompts, valid {r['validity']:.0%}, "
+                f"success {r['success']:.1%}, score {r['score']:.3f}"
+            )
+        return 0
     results = []
     for model in args.models:
         results.append(evaluate_paper(model, shots=args.shots, steps=args.steps, seeds=args.seeds))
