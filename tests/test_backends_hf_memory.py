@@ -31,7 +31,7 @@ GREEDY = DecodingParams(max_tokens=12)
 
 @functools.cache
 def loaded() -> Any:
-    return load_backend("hf", "default", device="cpu", persist_prefix=False)
+    return load_backend("hf", "smollm2-135m", device="cpu", persist_prefix=False)
 
 
 @pytest.fixture
@@ -85,7 +85,7 @@ def test_the_prefix_cache_follows_the_weights(value_weight: Any) -> None:
 def test_a_loaded_backend_stops_using_its_stored_prefixes_once_trained(tmp_path: Path) -> None:
     import torch
 
-    backend = TransformersBackend("default", device="cpu", prefix_store=PrefixStore(tmp_path))
+    backend = TransformersBackend("smollm2-135m", device="cpu", prefix_store=PrefixStore(tmp_path))
     backend.generate(PROMPT, params=GREEDY)
     assert backend.prefix_store is not None
     weight = next(p for n, p in backend.lm.named_parameters() if "layers.0." in n and "v_proj" in n)

@@ -37,7 +37,7 @@ def test_the_example_uses_the_grammar_the_cli_prints() -> None:
 def test_the_outlines_example_writes_a_valid_tree() -> None:
     from minions import load_backend
 
-    backend = load_backend("hf", "default")  # converts the embedded GGUF once, into the cache
+    backend = load_backend("hf", "smollm2-135m")  # converts the embedded GGUF once, into the cache
     path = str(backend.lm.config._name_or_path)  # type: ignore[attr-defined]
     assert Path(path, "config.json").is_file()
     code, n = re.subn(r'^path = ".*"', f"path = {path!r}", _outlines_block(), flags=re.M)
