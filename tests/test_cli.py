@@ -89,7 +89,8 @@ def test_validate_jsonl_json_output(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert main(["validate", path, "--agent", AGENT, "--json"]) == 1
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["valid"] for r in rows] == [True, False, False, False]
-    assert rows[1]["issues"][0]["code"] == "missing-node"
+    # an empty root breaks both the grammar (a child is missing) and BehaviorTree's one child
+    assert {issue["code"] for issue in rows[1]["issues"]} == {"missing-node", "too-few-children"}
     assert set(rows[1]["issues"][0]) >= {"code", "message", "line", "path"}
     assert rows[2]["issues"][0]["code"] == "input"
     assert rows[0]["source"].endswith("d.jsonl:1")
