@@ -92,7 +92,8 @@ def server_url() -> Iterator[str]:
 
 
 def test_grammar_is_sent_and_verified(server_url: str) -> None:
-    backend = load_backend("openai", "smollm2", base_url=server_url, timeout=60)
+    # the first request of the session warms a cold server: give a loaded machine time
+    backend = load_backend("openai", "smollm2", base_url=server_url, timeout=240)
     gen = TreeGenerator(backend, agent=ROBOT, shots=1, params=PARAMS)
     out = gen.generate("Find good parts and pick them up.")
     assert out.valid, (out.reason, out.text)
