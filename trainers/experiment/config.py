@@ -308,9 +308,11 @@ class ExperimentConfig:
             "top_p": p.top_p,
             "top_k": p.top_k,
             "max_tokens": p.max_tokens,
-            "repetition_penalty": self.repetition_penalty,
             "sample_seed": self.sample_seed,
         }
-        if self.prompt_format is not None:  # None: each model's own, recorded per row
+        # None: each model's own (a trained adapter decodes with its own), recorded per row
+        if self.repetition_penalty is not None:
+            settings["repetition_penalty"] = self.repetition_penalty
+        if self.prompt_format is not None:
             settings["prompt_format"] = self.prompt_format
         return settings

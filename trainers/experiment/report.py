@@ -11,6 +11,8 @@ from minions import MissingDependency
 from .store import load_trials, read_run
 from .tables import Table, build_tables, write_tables
 
+_OWN_PENALTY = "each model's own (1.3, or what a trained model's minions.json says)"
+
 
 def _seconds(runs: Sequence[Mapping[str, Any]]) -> float:
     return sum(float(r.get("seconds") or 0) for r in runs)
@@ -51,7 +53,7 @@ def summary(
         f"{len(settings.get('seeds', []))} simulation seeds per trial "
         f"({settings.get('steps')} steps, {settings.get('env')}); decoding temperature "
         f"{settings.get('temperature')} (0 = greedy), max {settings.get('max_tokens')} tokens, "
-        f"repetition penalty {settings.get('repetition_penalty')}, prompts "
+        f"repetition penalty {settings.get('repetition_penalty') or _OWN_PENALTY}, prompts "
         f"`{run.get('prompts', '?')}`.",
         "",
         f"Wall time of the runs: {_seconds(runs) / 60:.1f} min over {len(runs)} invocation(s) "
