@@ -11,7 +11,19 @@ from minions import MissingDependency
 from .store import load_trials, read_run
 from .tables import Table, build_tables, write_tables
 
-_OWN_PENALTY = "each model's own (1.3, or what a trained model's minions.json says)"
+
+def _penalties(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The repetition penalty each model decoded with (a trained model has its own)."""
+    by_model: dict[str, set[float]] = {}
+    for r in rows:
+        penalty = (r.get("decoding") or {}).get("repetition_penalty")
+        if penalty is not None:
+            by_model.setdefault(str(r["model"]), set()).add(float(penalty))
+    if not by_model:
+        return "?"
+    if len({p for ps in by_model.values() for p in ps}) == 1:
+        return f"{next(iter(next(iter(by_model.values()))))}"
+    return ", ".join(f"{m} {'/'.join(f'{p:g}' for p in sorted(ps))}" for m, ps in by_model.items())
 
 
 def _seconds(runs: Sequence[Mapping[str, Any]]) -> float:
@@ -53,7 +65,7 @@ def summary(
         f"{len(settings.get('seeds', []))} simulation seeds per trial "
         f"({settings.get('steps')} steps, {settings.get('env')}); decoding temperature "
         f"{settings.get('temperature')} (0 = greedy), max {settings.get('max_tokens')} tokens, "
-        f"repetition penalty {settings.get('repetition_penalty') or _OWN_PENALTY}, prompts "
+        f"repetition penalty {_penalties(rows)}, prompts "
         f"`{run.get('prompts', '?')}`.",
         "",
         f"Wall time of the runs: {_seconds(runs) / 60:.1f} min over {len(runs)} invocation(s) "
