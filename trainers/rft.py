@@ -22,6 +22,7 @@ rows kept, the dev score, and seconds per phase. ``DIR/model`` is the last itera
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import random
 import shutil
@@ -186,33 +187,20 @@ def merge(
     return sorted(rows.values(), key=lambda r: -r["reward"])[:limit]
 
 
+_NOT_SFT = frozenset({"data", "dev_trees", "dev_steps", "dev_seeds"})
+"""RFTConfig fields that mean something else in one iteration's SFT (its rows come from the
+loop; its dev evaluation is the loop's own)."""
+
+
 def _sft_config(cfg: RFTConfig, out: Path, model: str) -> SFTConfig:
+    """One iteration's SFT: every training field the two configs share, copied."""
+    shared = {
+        f.name: getattr(cfg, f.name)
+        for f in dataclasses.fields(SFTConfig)
+        if f.name not in _NOT_SFT and hasattr(cfg, f.name)
+    }
     return SFTConfig(
-        output_dir=str(out),
-        model=model,
-        prompt_format=cfg.prompt_format,
-        shots=cfg.shots,
-        epochs=cfg.epochs,
-        max_steps=cfg.max_steps,
-        batch_size=cfg.batch_size,
-        grad_accum=cfg.grad_accum,
-        learning_rate=cfg.learning_rate,
-        warmup_ratio=cfg.warmup_ratio,
-        weight_decay=cfg.weight_decay,
-        lora_r=cfg.lora_r,
-        lora_alpha=cfg.lora_alpha,
-        lora_dropout=cfg.lora_dropout,
-        target_modules=cfg.target_modules,
-        max_length=cfg.max_length,
-        seed=cfg.seed,
-        save_steps=cfg.save_steps,
-        save_total_limit=cfg.save_total_limit,
-        logging_steps=cfg.logging_steps,
-        threads=cfg.threads,
-        device=cfg.device,
-        qlora=cfg.qlora,
-        dev_fraction=0.0,
-        dev_trees=0,
+        **{**shared, "output_dir": str(out), "model": model, "dev_fraction": 0.0, "dev_trees": 0}
     )
 
 
