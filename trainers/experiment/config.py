@@ -23,6 +23,7 @@ from typing import Any
 
 from minions import ConfigError
 from minions.generation.backends import DecodingParams
+from minions.generation.generate import GENERATION_PARAMS
 from minions.generation.prompts import MAX_SHOTS, STYLES
 
 CONDITIONS: dict[str, dict[str, Any]] = {
@@ -292,7 +293,9 @@ class ExperimentConfig:
             max_tokens=self.max_tokens,
             repetition_penalty=self.repetition_penalty
             if self.repetition_penalty is not None
-            else (model_penalty if model_penalty is not None else 1.3),
+            else (
+                model_penalty if model_penalty is not None else GENERATION_PARAMS.repetition_penalty
+            ),
         )
 
     def settings(self) -> dict[str, Any]:
