@@ -4,7 +4,8 @@ Subcommands (the work is in :mod:`trainers.datasets`, imported when a subcommand
 
 * ``search --task TASK -n N -o FILE`` — simulator-guided search for N good trees for a task,
   each paired with prompts in the three styles;
-* ``recipe default -o DIR`` — the trainer's training set: every task, split train/dev by task;
+* ``recipe default -o DIR`` — the trainer's training set: every task, split train/dev by task
+  (``recipe compose``: readable trees composed from each task's goals instead of searched ones);
 * ``a`` / ``b`` — the paper's Method A and Method B, with the simulator filter;
 * ``enrich FILE --examples EXAMPLES.json -o FILE`` — user examples with generated prompts;
 * ``check FILE...`` — exit 1 when a row is invalid or prompts overlap (exact or near-duplicate,
@@ -48,7 +49,12 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_search)
 
     p = ds.add_parser("recipe", help="build a named dataset recipe (default: the training set)")
-    p.add_argument("name", choices=("default",), help="the recipe")
+    p.add_argument(
+        "name",
+        choices=("default", "compose"),
+        help="the recipe: default (searched trees) or compose (readable trees from each task's "
+        "goals, simulator-checked; the shipped model's training set)",
+    )
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--trees", type=int, default=3, metavar="N", help="distinct trees per task")
     p.add_argument("--prompts", type=int, default=2, metavar="K", help="prompts per style per tree")
@@ -321,6 +327,7 @@ def _recipe(args: argparse.Namespace) -> int:
 
     base = Recipe()
     recipe = Recipe(
+        source="compose" if args.name == "compose" else "search",
         seed=args.seed,
         trees=args.trees,
         prompts=args.prompts,

@@ -4,7 +4,9 @@
 three styles (:mod:`trainers.datasets.templates`; distinct prompts across the task's trees).
 
 :func:`build_default` is ``minions dataset recipe default -o DIR``: one search over every
-registered task of the environment except the excluded ones, a few distinct good trees per task,
+registered task of the environment except the excluded ones (or, with ``source="compose"``,
+``minions dataset recipe compose``, the readable trees of :mod:`.compose`), a few distinct good
+trees per task,
 several prompts per style, split into ``train.jsonl`` and ``dev.jsonl`` by task (dev tasks never
 appear in train), plus ``search.json`` (per task: best score, the hand-written reference tree's
 score on the same seeds, trees found) and ``cache.jsonl`` (every simulation, so a killed build
@@ -14,6 +16,7 @@ resumes without simulating again and writes the same files).
 from __future__ import annotations
 
 import json
+import time
 import zlib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -25,9 +28,10 @@ import numpy as np
 from minions import ConfigError
 
 from . import tasks as T
+from .compose import compose
 from .io import JsonlWriter
 from .rows import DEFAULT_AGENT, make_row, tree_id
-from .search import Found, Search, SearchConfig, reference_scores
+from .search import Found, Search, SearchConfig, Simulations, reference_scores
 from .templates import STYLES, task_prompts
 
 
@@ -93,6 +97,10 @@ class Recipe:
     exclude: tuple[str, ...] = ()
     """task compositions left out entirely (neither train nor dev)"""
     env: str = "Foraging-v0"
+    source: str = "search"
+    """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
+    composed from each task's goals, :mod:`trainers.datasets.compose`; simulated on the search's
+    final seeds and steps)"""
     search: SearchConfig = field(
         default_factory=lambda: SearchConfig(initial=600, generations=30, children=24, keep=3)
     )
@@ -134,28 +142,46 @@ def build_default(
     names = [t.name for t in T.list_tasks(recipe.env)]
     train, dev = split_tasks(names, recipe)
     config = replace(recipe.search, keep=recipe.trees)
-    search = Search(
-        [*train, *dev],
-        env=recipe.env,
-        config=config,
-        seed=recipe.seed,
-        cache=folder / "cache.jsonl",
-        progress=progress,
-    )
-    result = search.run()
+    if recipe.source not in ("search", "compose"):
+        raise ConfigError(f"recipe source must be search or compose, not {recipe.source!r}")
+    start = time.perf_counter()
+    if recipe.source == "compose":
+        sims = Simulations(env=recipe.env, steps=config.steps, cache=folder / "cache.jsonl")
+        found_by_task = compose(
+            [*train, *dev],
+            env=recipe.env,
+            seeds=config.final_seeds,
+            steps=config.steps,
+            keep=recipe.trees,
+            sims=sims,
+        )
+        evaluated, simulations = len(sims.memo) // len(config.final_seeds), sims.simulated
+        sims.close()
+    else:
+        search = Search(
+            [*train, *dev],
+            env=recipe.env,
+            config=config,
+            seed=recipe.seed,
+            cache=folder / "cache.jsonl",
+            progress=progress,
+        )
+        result = search.run()
+        found_by_task = result.found
+        evaluated, simulations = result.evaluated, result.simulations
     summary: dict[str, Any] = {
         "recipe": {**asdict(recipe), "search": asdict(config)},
         "train_tasks": train,
         "dev_tasks": dev,
-        "trees_evaluated": result.evaluated,
-        "simulations": result.simulations,
-        "search_seconds": round(result.seconds, 1),
+        "trees_evaluated": evaluated,
+        "simulations": simulations,
+        "search_seconds": round(time.perf_counter() - start, 1),
         "tasks": {},
     }
     for split, names_ in (("train", train), ("dev", dev)):
         rows: list[dict[str, Any]] = []
         for name in names_:
-            found = result.found.get(name, [])
+            found = found_by_task.get(name, [])
             rows += search_rows(
                 found,
                 name,
@@ -163,6 +189,7 @@ def build_default(
                 seed=recipe.seed,
                 env=recipe.env,
                 steps=config.steps,
+                method=recipe.source,
             )
             ref = reference_scores(name, config.final_seeds, steps=config.steps, env=recipe.env)
             summary["tasks"][name] = {

@@ -18,7 +18,7 @@ from typing import Any
 from minions import Validator, load_agent, load_grammar, parse_xml, to_xml
 
 STYLES = ("layman", "technical", "spoonfed")
-METHODS = ("a", "b", "search", "enrich", "hindsight")
+METHODS = ("a", "b", "search", "compose", "enrich", "hindsight")
 REQUIRED = ("tree", "task", "style", "prompt", "method", "env", "steps", "seeds", "metrics")
 DEFAULT_AGENT = "sim.robot:RobotAgent"
 

@@ -1,0 +1,106 @@
+"""Composed trees (``trainers.datasets.compose``) and the ``compose`` recipe."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from minions import ConfigError, Validator, default_grammar, parse_xml
+from minions.cli import main
+from minions.core.primitives import Primitive, PrimitiveSet, primitives_of
+from sim.envs.foraging.robot import RobotAgent
+from trainers.datasets import tasks
+from trainers.datasets.compose import candidates, compose
+from trainers.datasets.recipe import Recipe, build_default
+from trainers.datasets.search import SearchConfig, reference_scores
+
+SEEDS = (100, 101, 102, 103)
+
+
+def test_candidates_are_valid_and_the_canonical_one_first() -> None:
+    prims = primitives_of(RobotAgent)
+    validator = Validator(default_grammar(), prims)
+    for task in tasks.list_tasks():
+        trees = candidates(tasks.goals_of(task), prims)
+        assert trees, task.name
+        assert len(set(trees)) == len(trees)
+        for xml in trees:
+            assert validator.validate(parse_xml(xml)).valid, (task.name, xml)
+    clean = candidates(tasks.goals_of(tasks.get_task("clean")), prims)[0]
+    assert clean == (
+        "<BehaviorTree><Selector>"
+        "<Sequence><Condition>is_agent_holding_scrap_part</Condition>"
+        "<Condition>is_agent_in_waste_area</Condition><ActuatorAction>drop_part</ActuatorAction>"
+        "</Sequence><Sequence><Condition>is_agent_holding_scrap_part</Condition>"
+        "<StateAction>state_seek_waste_area</StateAction></Sequence>"
+        "<Sequence><Condition>is_scrap_part_detected</Condition>"
+        "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
+        "<StateAction>state_random_walk</StateAction></Selector></BehaviorTree>"
+    )
+
+
+def test_composed_trees_match_the_hand_written_ones_on_the_paper_tasks() -> None:
+    found = compose(["find", "clean", "maintain"], seeds=SEEDS, steps=500)
+    for name in ("find", "clean", "maintain"):
+        assert found[name], name
+        best = found[name][0]
+        ref = reference_scores(name, SEEDS, steps=500)
+        assert ref is not None
+        assert best.score >= ref - 1e-6, (name, best.score, ref)
+        assert best.seeds == SEEDS and len(best.metrics) == len(SEEDS)
+        assert best.success_rate >= 0.5
+
+
+def test_a_task_no_variant_solves_maps_to_nothing() -> None:
+    # one step: nothing can be delivered, so no composed tree succeeds
+    assert compose(["clean"], seeds=(0,), steps=1) == {"clean": []}
+
+
+def test_a_missing_primitive_is_a_clear_error() -> None:
+    # an agent defined here that picks parts up and wanders, but has no drop action
+    prims = PrimitiveSet(
+        [
+            Primitive("is_scrap_part_detected", "Condition"),
+            Primitive("is_agent_holding_scrap_part", "Condition"),
+            Primitive("is_agent_in_waste_area", "Condition"),
+            Primitive("state_seek_waste_area", "StateAction"),
+            Primitive("pick_up_part", "ActuatorAction"),
+            Primitive("state_random_walk", "StateAction"),
+        ]
+    )
+    with pytest.raises(ConfigError, match="drop_part"):
+        candidates((("scrap", "waste"),), prims)
+    # a pick-up task needs no drop
+    assert candidates((("scrap", None),), prims)
+    with pytest.raises(ConfigError, match="no goals"):
+        candidates((), prims)
+
+
+def test_compose_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
+    search = SearchConfig(steps=500, final_seeds=(1, 2))
+    recipe = Recipe(source="compose", trees=1, prompts=2, search=search, exclude=("maintain",))
+    summary = build_default(tmp_path / "ds", recipe, progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "ds" / "train.jsonl").read_text().splitlines()]
+    assert rows and {r["method"] for r in rows} == {"compose"}
+    assert "maintain" not in {r["task"] for r in rows} | set(summary["dev_tasks"])
+    assert {r["style"] for r in rows} == {"layman", "technical", "spoonfed"}
+    for r in rows:
+        assert r["seeds"] == [1, 2] and len(r["metrics"]) == 2 and r["steps"] == 500
+    before = (tmp_path / "ds" / "train.jsonl").read_bytes()
+    with pytest.raises(ConfigError, match="already holds"):
+        build_default(tmp_path / "ds", recipe, progress=False)
+    build_default(tmp_path / "ds", recipe, progress=False, resume=True)
+    assert (tmp_path / "ds" / "train.jsonl").read_bytes() == before
+    with pytest.raises(ConfigError, match="source"):
+        build_default(tmp_path / "bad", Recipe(source="magic"), progress=False)
+
+
+def test_compose_recipe_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ds"
+    args = ["dataset", "recipe", "compose", "-o", str(out), "--trees", "1", "--prompts", "1"]
+    assert main([*args, "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "maintain" in text and "train" in text
+    assert main(["dataset", "check", str(out / "train.jsonl"), str(out / "dev.jsonl")]) == 0
