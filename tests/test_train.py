@@ -98,15 +98,23 @@ def test_dev_split_is_by_prompt() -> None:
     assert {r.prompt for r in train}.isdisjoint({r.prompt for r in dev}) and dev
 
 
-def test_bootstrap_trees_do_their_composition() -> None:
-    from trainers.bootstrap import Composition, best_tree, near_evaluation
+def test_rft_default_prompts_are_new_phrasings_of_the_tasks() -> None:
     from trainers.data import evaluation_prompts
+    from trainers.datasets.recipe import search_rows
+    from trainers.datasets.search import Found
+    from trainers.rft import PROMPTS_PER_STYLE, _trainable_base, training_prompts
 
-    found = best_tree(Composition(None, "waste"), seeds=(0,), steps=600)
-    assert found is not None and "is_agent_in_waste_area" in found[0]
-    held = sorted(evaluation_prompts())
-    assert near_evaluation("Find a good part and pick it up!", held)
-    assert not near_evaluation("Sort the parts by colour and stack them.", held)
+    rows = training_prompts(RFTConfig(tasks=("clean", "maintain")))
+    assert len(rows) == 2 * 3 * PROMPTS_PER_STYLE
+    assert {r.task for r in rows} == {"clean", "maintain"}
+    assert {r.style for r in rows} == {"layman", "technical", "spoonfed"}
+    assert not {r.prompt for r in rows} & evaluation_prompts()
+    found = [Found("clean", FIND, 1.0, 1.0, (0,), ({},), 3)]
+    recipe = {r["prompt"] for r in search_rows(found, "clean", prompts_per_style=8)}
+    assert not {r.prompt for r in rows if r.task == "clean"} & recipe
+    assert len(training_prompts(RFTConfig())) >= 48  # issue 10: >= 48 prompts per iteration
+    assert _trainable_base("default") == "smollm2-135m"
+    assert _trainable_base("smollm2-135m") == "smollm2-135m"
 
 
 # ----- model: SFT, kill + resume, reload, GGUF export -------------------------------------------

@@ -89,13 +89,17 @@ class RFTConfig:
 
     output_dir: str = ""
     model: str = "smollm2-135m"
+    """The model sampled from first: a base model (trained from each iteration), or a trained
+    model (``default``, a trained directory: the loop goes on from its SFT; its base is
+    trained)."""
     prompts: str = ""
     """JSONL of training prompts (``prompt``, ``task``, optional ``style``); default: the
     prompts of ``data``, else prompts written from the tasks' descriptions."""
     data: str = ""
     """Seed rows trained on before the first iteration's sampling (optional)."""
     tasks: tuple[str, ...] = ()
-    """Task names to train on (default: every registered task but the paper's three)."""
+    """Task names to train on (default: every registered task; the paper's nine evaluation
+    prompts are never among the prompts)."""
     iterations: int = 2
     k: int = 8
     temperature: float = 1.0

@@ -38,23 +38,36 @@ from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
 
+PROMPTS_PER_STYLE = 2
+"""Prompts per style and task written when no prompt file is given."""
+
+
 def training_prompts(cfg: RFTConfig) -> list[Row]:
-    """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else the bootstrap's."""
+    """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else ``PROMPTS_PER_STYLE``
+    per style for every task (``cfg.tasks``, default every registered Foraging-v0 task), written
+    from the templates (:mod:`trainers.datasets.templates`) with seeds of their own, so they are
+    not the default dataset recipe's prompts."""
     if cfg.prompts:
         rows = read_rows_loose(cfg.prompts)
     elif cfg.data:
         rows = read_rows(cfg.data)
     else:
-        from .bootstrap import COMPOSITIONS, prompts_for
+        from .datasets import tasks as T
+        from .datasets.recipe import _task_seed
+        from .datasets.templates import STYLES, task_prompts
 
-        rng = random.Random(cfg.seed)
-        rows = [
-            Row(prompt=p, tree="<BehaviorTree><Sequence/></BehaviorTree>", style=s, task=c.name)
-            for c in COMPOSITIONS
-            for s, p in prompts_for(c, rng)
-        ]
+        names = list(cfg.tasks) or [t.name for t in T.list_tasks()]
+        rows = []
+        for name in names:
+            task = T.get_task(name)
+            for style in STYLES:
+                seed = _task_seed(cfg.seed, f"rft/{task.name}/{style}")
+                for p in task_prompts(T.goals_of(task), style, PROMPTS_PER_STYLE, seed=seed):
+                    rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:
-        wanted = set(cfg.tasks)
+        from .datasets import tasks as T
+
+        wanted = {T.get_task(t).name for t in cfg.tasks}
         rows = [r for r in rows if r.task in wanted]
     seen: set[str] = set()
     unique = []
@@ -68,6 +81,9 @@ def training_prompts(cfg: RFTConfig) -> list[Row]:
     return unique
 
 
+_EMPTY = "<BehaviorTree><Sequence/></BehaviorTree>"
+
+
 def read_rows_loose(path: str) -> list[Row]:
     """Prompt rows: ``prompt`` and ``task`` needed, ``tree`` optional."""
     out = []
@@ -79,7 +95,7 @@ def read_rows_loose(path: str) -> list[Row]:
             out.append(
                 Row(
                     prompt=" ".join(str(item["prompt"]).split()),
-                    tree=item.get("tree") or "<BehaviorTree><Sequence/></BehaviorTree>",
+                    tree=item.get("tree") or _EMPTY,
                     style=str(item.get("style") or "layman"),
                     task=str(item["task"]),
                 )
@@ -228,14 +244,15 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
     )
     done = {r["iteration"] for r in table["rows"]}
     kept_all: list[dict[str, Any]] = []
-    current = cfg.model
+    current = cfg.model  # sampled from; a trained model starts the loop where its SFT ended
+    base = _trainable_base(cfg.model)  # trained from
     if cfg.data:  # seed rows: an SFT before the first sampling
         seed_dir = out / "iter-0" / "model"
         if not (seed_dir / "minions.json").is_file():
             from .sft import train_sft
 
             train_sft(
-                _sft_config(cfg, seed_dir, cfg.model),
+                _sft_config(cfg, seed_dir, base),
                 rows=read_rows(cfg.data),
                 dev_rows=[],
                 resume=resume,
@@ -269,9 +286,9 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 
-            base = cfg.model if cfg.restart_from_base else _base_of(current, cfg.model)
+            start = base if cfg.restart_from_base else _base_of(current, base)
             train_sft(
-                _sft_config(cfg, model_dir, base),
+                _sft_config(cfg, model_dir, start),
                 rows=_rows(kept_all),
                 dev_rows=[],
                 resume=resume,
@@ -326,6 +343,15 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         shutil.rmtree(out / "model", ignore_errors=True)
         shutil.copytree(final, out / "model", ignore=shutil.ignore_patterns("checkpoints"))
     return table
+
+
+def _trainable_base(model: str) -> str:
+    """The base model a trained model (``default``, a trained directory) was trained from; any
+    other model is its own base."""
+    from minions.generation.models import resolve_model
+
+    ref = resolve_model(model)
+    return str(ref.base_name) if ref.adapter is not None and ref.base_name else model
 
 
 def _base_of(current: str, default: str) -> str:
