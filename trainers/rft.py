@@ -37,7 +37,6 @@ from .config import RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
-
 PROMPTS_PER_STYLE = 2
 """Prompts per style and task written when no prompt file is given."""
 
