@@ -104,3 +104,20 @@ def test_compose_recipe_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     text = capsys.readouterr().out
     assert "maintain" in text and "train" in text
     assert main(["dataset", "check", str(out / "train.jsonl"), str(out / "dev.jsonl")]) == 0
+
+
+def test_search_starts_from_the_composed_trees_and_refuses_invalid_ones() -> None:
+    from trainers.datasets.recipe import composed_candidates
+    from trainers.datasets.search import Search
+
+    tiny = SearchConfig(
+        steps=250, seeds=(0,), final_seeds=(1,), initial=20, generations=1, children=4, keep=1
+    )
+    trees = composed_candidates(["maintain"], "Foraging-v0")
+    assert trees and all("is_agent_in_storage_area" in t for t in trees)
+    search = Search(["maintain"], config=tiny, progress=False, initial_trees=trees)
+    search.run()
+    assert set(trees) <= search.seen
+    bad = "<BehaviorTree><Selector><Condition>no_such_thing</Condition></Selector></BehaviorTree>"
+    with pytest.raises(ConfigError, match="initial tree"):
+        Search(["maintain"], config=tiny, progress=False, initial_trees=[bad])

@@ -150,6 +150,11 @@ def _search_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--search-seeds", default=None, metavar="S,S", help="seeds every candidate runs on (0)"
     )
+    p.add_argument(
+        "--from-scratch",
+        action="store_true",
+        help="start from sampled trees only (default: the composed trees of the tasks too)",
+    )
 
 
 def _common_args(p: argparse.ArgumentParser) -> None:
@@ -178,7 +183,7 @@ def _search(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from trainers.datasets.io import JsonlWriter
-    from trainers.datasets.recipe import search_rows
+    from trainers.datasets.recipe import composed_candidates, search_rows
     from trainers.datasets.search import Search, SearchConfig, reference_scores
 
     if args.n < 1:
@@ -197,6 +202,9 @@ def _search(args: argparse.Namespace) -> int:
             cache=out.with_name(out.name + ".cache.jsonl"),
             progress=not args.quiet,
             helpers=args.helpers,
+            initial_trees=()
+            if args.from_scratch
+            else composed_candidates([args.task], args.env, args.agent, args.grammar),
         )
         result = search.run()
         name = search.tasks[0].name
@@ -328,6 +336,7 @@ def _recipe(args: argparse.Namespace) -> int:
     base = Recipe()
     recipe = Recipe(
         source="compose" if args.name == "compose" else "search",
+        seed_composed=not args.from_scratch,
         seed=args.seed,
         trees=args.trees,
         prompts=args.prompts,

@@ -28,7 +28,7 @@ import numpy as np
 from minions import ConfigError
 
 from . import tasks as T
-from .compose import compose
+from .compose import candidates, compose
 from .io import JsonlWriter
 from .rows import DEFAULT_AGENT, make_row, tree_id
 from .search import Found, Search, SearchConfig, Simulations, reference_scores
@@ -101,9 +101,31 @@ class Recipe:
     """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
     composed from each task's goals, :mod:`trainers.datasets.compose`; simulated on the search's
     final seeds and steps)"""
+    seed_composed: bool = True
+    """with ``source="search"``: start the search from the composed trees too"""
     search: SearchConfig = field(
         default_factory=lambda: SearchConfig(initial=600, generations=30, children=24, keep=3)
     )
+
+
+def composed_candidates(
+    tasks: Sequence[str], env: str, agent: Any = None, grammar: Any = None
+) -> list[str]:
+    """Every composed tree (:func:`.compose.candidates`) of ``tasks`` that the grammar accepts;
+    none for an agent that lacks the primitives they are made of."""
+    from minions import Validator, parse_xml
+
+    from .search import resolve
+
+    _, gram, prims = resolve(agent, grammar, env)
+    validator = Validator(gram, prims)
+    out: list[str] = []
+    for name in tasks:
+        try:
+            out += candidates(T.goals_of(T.get_task(name, env)), prims)
+        except ConfigError:
+            continue
+    return [x for x in dict.fromkeys(out) if validator.validate(parse_xml(x)).valid]
 
 
 def split_tasks(names: Sequence[str], recipe: Recipe) -> tuple[list[str], list[str]]:
@@ -165,6 +187,9 @@ def build_default(
             seed=recipe.seed,
             cache=folder / "cache.jsonl",
             progress=progress,
+            initial_trees=composed_candidates([*train, *dev], recipe.env)
+            if recipe.seed_composed
+            else (),
         )
         result = search.run()
         found_by_task = result.found

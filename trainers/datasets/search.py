@@ -235,10 +235,13 @@ class Search:
         progress: bool = True,
         sampling: GenotypeParams | None = None,
         helpers: str = "goals",
+        initial_trees: Sequence[str] = (),
     ) -> None:
         """``helpers``: ``"goals"`` tracks each goal of a composed task as a task of its own;
         ``"all"`` tracks every task the environment registers too (more donors, more diverse
-        elites; each helper gets a quarter of a task's mutants)."""
+        elites; each helper gets a quarter of a task's mutants). ``initial_trees``: XML trees
+        added to the sampled initial population (e.g. :func:`.compose.candidates`, so the search
+        starts from the readable trees and mutates them); an invalid one is a ConfigError."""
         if not tasks:
             raise ConfigError("search needs at least one task")
         if helpers not in ("goals", "all"):
@@ -266,6 +269,12 @@ class Search:
         self.progress = progress
         self.sampling = sampling or GenotypeParams(max_nodes=self.config.max_nodes)
         self.mutator = Mutator(self.grammar, self.primitives)
+        self.initial_trees: list[Node] = []
+        for xml in initial_trees:
+            node = parse_xml(xml)
+            if not self.mutator.valid(node):
+                raise ConfigError(f"initial tree is not valid for this agent and grammar: {xml}")
+            self.initial_trees.append(node)
         self.sims = Simulations(
             env=env,
             steps=self.config.steps,
@@ -339,7 +348,7 @@ class Search:
             params=self.sampling,
             primitives=self.primitives,
         )
-        xmls, nodes = self._new([s.tree for s in samples])
+        xmls, nodes = self._new([*self.initial_trees, *(s.tree for s in samples)])
         bar = _bar(cfg.generations + 1 + cfg.prune_rounds + 2, self.progress)
         self._bar = bar
         history: dict[str, list[float]] = {t.name: [] for t in self.tasks}
