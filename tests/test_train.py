@@ -402,3 +402,36 @@ def test_the_shipped_default_is_the_trained_adapter() -> None:
     assert g.valid, g.reason
     metrics = sim.simulate(g.xml, env="Foraging-v0", seed=0, steps=1000)
     assert metrics["scrap_parts_in_waste"] > 0, g.xml
+
+
+@pytest.mark.slow
+def test_sft_goes_on_from_a_trained_adapter(tmp_path: Path) -> None:
+    pytest.importorskip("peft")
+    import numpy as np
+    from safetensors.numpy import load_file
+
+    from minions.cli import main
+    from minions.generation.backends.lora import read_lora_gguf
+    from minions.generation.models import SHIPPED_ADAPTER
+    from trainers.sft import train_sft
+
+    data = _tiny_rows(tmp_path / "rows.jsonl")
+    out = tmp_path / "more"
+    args = _tiny_args(data, out, 1)
+    args[args.index("--learning-rate") + 1] = "1e-12"  # one step that moves nothing
+    assert main([*args, "--init-adapter", "default", "--lora-r", "4"]) == 0
+    # the shipped adapter carries its weights as GGUF only
+    heads = json.loads((SHIPPED_ADAPTER / "minions.json").read_text())["heads"]
+    shipped, _ = read_lora_gguf(
+        SHIPPED_ADAPTER / "adapter.gguf", n_head=heads[0], n_head_kv=heads[1]
+    )
+    again = load_file(str(out / "adapter_model.safetensors"))
+    assert {k.replace(".default", "") for k in shipped} == set(again)
+    for key, value in shipped.items():
+        np.testing.assert_allclose(again[key.replace(".default", "")], value, atol=1e-6)
+    info = json.loads((out / "minions.json").read_text())
+    assert info["lora_r"] == json.loads((SHIPPED_ADAPTER / "minions.json").read_text())["lora_r"]
+    with pytest.raises(ConfigError, match="not a trained model"):
+        train_sft(
+            SFTConfig(data=str(data), output_dir=str(tmp_path / "x"), init_adapter="smollm2-135m")
+        )

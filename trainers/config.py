@@ -34,6 +34,9 @@ class SFTConfig:
     model: str = "smollm2-135m"
     """Base model: an embedded name (its GGUF dequantised into transformers), a transformers
     directory, or hf:owner/name."""
+    init_adapter: str = ""
+    """A trained model (``default`` or a trained directory) of the same base whose LoRA weights
+    start this run (its rank, alpha and target modules are used); empty: a fresh adapter."""
     prompt_format: str = "compact"
     shots: tuple[int, ...] = (0, 1, 2)
     """Row ``i`` is trained with ``shots[i % len(shots)]`` examples in its prompt."""
@@ -111,6 +114,8 @@ class RFTConfig:
     threshold: float = 0.3
     keep_per_prompt: int = 2
     restart_from_base: bool = True
+    """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
+    False: it goes on training the current model's adapter on them (cheaper per iteration)."""
     prompt_format: str = "compact"
     shots: tuple[int, ...] = (0, 1, 2)
     epochs: float = 2.0

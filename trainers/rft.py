@@ -11,8 +11,9 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
 3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
    ``threshold`` and above that prompt's mean (at most ``keep_per_prompt``), merged with what
    earlier iterations kept (deduplicated: replay), at most ``max_rows``;
-4. **train** (``model/``) — LoRA SFT on the merged rows, from the base model each iteration
-   (``restart_from_base``, as in ReST-EM) or from the previous adapter's rows;
+4. **train** (``model/``) — LoRA SFT on the merged rows: a fresh adapter on the base model each
+   iteration (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
+   (``restart_from_base = false``: cheaper, and what a loop started from a trained model wants);
 5. **evaluate** (``eval.json``) — greedy trees for the dev prompts: validity, score, success.
 
 ``DIR/iterations.json``, ``iterations.md`` and ``iterations.png`` hold the table: per iteration,
@@ -207,15 +208,23 @@ _NOT_SFT = frozenset({"data", "dev_trees", "dev_steps", "dev_seeds"})
 loop; its dev evaluation is the loop's own)."""
 
 
-def _sft_config(cfg: RFTConfig, out: Path, model: str) -> SFTConfig:
-    """One iteration's SFT: every training field the two configs share, copied."""
+def _sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") -> SFTConfig:
+    """One iteration's SFT: every training field the two configs share, copied; from a fresh
+    adapter on ``model`` or from ``init_adapter``'s."""
     shared = {
         f.name: getattr(cfg, f.name)
         for f in dataclasses.fields(SFTConfig)
         if f.name not in _NOT_SFT and hasattr(cfg, f.name)
     }
     return SFTConfig(
-        **{**shared, "output_dir": str(out), "model": model, "dev_fraction": 0.0, "dev_trees": 0}
+        **{
+            **shared,
+            "output_dir": str(out),
+            "model": model,
+            "init_adapter": init_adapter,
+            "dev_fraction": 0.0,
+            "dev_trees": 0,
+        }
     )
 
 
@@ -285,9 +294,9 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 
-            start = base if cfg.restart_from_base else _base_of(current, base)
+            goes_on = not cfg.restart_from_base and current != base
             train_sft(
-                _sft_config(cfg, model_dir, start),
+                _sft_config(cfg, model_dir, base, current if goes_on else ""),
                 rows=_rows(kept_all),
                 dev_rows=[],
                 resume=resume,
@@ -351,13 +360,6 @@ def _trainable_base(model: str) -> str:
 
     ref = resolve_model(model)
     return str(ref.base_name) if ref.adapter is not None and ref.base_name else model
-
-
-def _base_of(current: str, default: str) -> str:
-    from minions.generation.backends.lora import AdapterInfo
-
-    path = Path(current)
-    return AdapterInfo.load(path).base if (path / "minions.json").is_file() else default
 
 
 def _write_table(out: Path, table: dict[str, Any]) -> None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -223,6 +223,9 @@ def train_sft(
     check_not_evaluation([*train_rows, *dev_rows])
     if not train_rows:
         raise ConfigError("no training rows left after the dev split")
+    start: Path | None = None
+    if cfg.init_adapter:
+        start, cfg = _init_adapter(cfg)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(dump_toml(cfg))
 
@@ -239,15 +242,20 @@ def train_sft(
     tokens = sum(len(e["input_ids"]) for e in encoded)
     dataset = datasets.Dataset.from_list(encoded)
 
-    lora = peft.LoraConfig(
-        r=cfg.lora_r,
-        lora_alpha=cfg.lora_alpha,
-        lora_dropout=cfg.lora_dropout,
-        target_modules=list(cfg.target_modules),
-        task_type="CAUSAL_LM",
-        bias="none",
-    )
-    model = peft.get_peft_model(base, lora)
+    if start is not None:
+        from minions.generation.backends.hf import lora_model
+
+        model = lora_model(base, start, trainable=True)
+    else:
+        lora = peft.LoraConfig(
+            r=cfg.lora_r,
+            lora_alpha=cfg.lora_alpha,
+            lora_dropout=cfg.lora_dropout,
+            target_modules=list(cfg.target_modules),
+            task_type="CAUSAL_LM",
+            bias="none",
+        )
+        model = peft.get_peft_model(base, lora)
     gpu = device != "cpu"
     args = trl.SFTConfig(
         output_dir=str(out / "checkpoints"),
@@ -338,6 +346,33 @@ def train_sft(
         first_loss=losses[0] if losses else None,
         last_loss=losses[-1] if losses else None,
         dev=dev,
+    )
+
+
+def _init_adapter(cfg: SFTConfig) -> tuple[Path, SFTConfig]:
+    """The peft directory ``cfg.init_adapter`` names, and ``cfg`` with its rank, alpha and
+    target modules (an adapter of another base is a ConfigError)."""
+    from minions.generation.models import resolve_model
+
+    ref = resolve_model(cfg.init_adapter)
+    if ref.adapter is None:
+        raise ConfigError(f"init_adapter {cfg.init_adapter!r} is not a trained model")
+    directory = Path(ref.adapter)
+    config_file = directory / "adapter_config.json"
+    if not config_file.is_file():
+        raise ConfigError(f"init_adapter {cfg.init_adapter!r}: {config_file} is missing")
+    if ref.base_name != cfg.model and resolve_model(cfg.model).path != ref.path:
+        raise ConfigError(
+            f"init_adapter {cfg.init_adapter!r} was trained on {ref.base_name!r}, not on "
+            f"{cfg.model!r}"
+        )
+    peft_cfg = json.loads(config_file.read_text(encoding="utf-8"))
+    modules = peft_cfg.get("target_modules") or cfg.target_modules
+    return directory, replace(
+        cfg,
+        lora_r=int(peft_cfg.get("r", cfg.lora_r)),
+        lora_alpha=int(peft_cfg.get("lora_alpha", cfg.lora_alpha)),
+        target_modules=tuple(sorted(modules)),
     )
 
 

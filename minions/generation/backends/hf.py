@@ -64,12 +64,19 @@ def _load(ref: ModelRef, transformers: Any, dtype: Any, cache: bool) -> tuple[An
 
 def _apply_adapter(lm: Any, directory: Path) -> Any:
     """The base with a trained LoRA adapter merged in (peft files, or the adapter's GGUF)."""
+    return lora_model(lm, directory).merge_and_unload()
+
+
+def lora_model(lm: Any, directory: str | Path, *, trainable: bool = False) -> Any:
+    """``lm`` wrapped in the peft model of a trained adapter directory, not merged: from its peft
+    files, or from its GGUF (``adapter.gguf``, the only weights the shipped adapter carries)."""
     try:
         import peft
     except ImportError as exc:
         raise MissingDependency("peft", "train") from exc
+    directory = Path(directory)
     if (directory / "adapter_model.safetensors").is_file():
-        return peft.PeftModel.from_pretrained(lm, str(directory)).merge_and_unload()
+        return peft.PeftModel.from_pretrained(lm, str(directory), is_trainable=trainable)
     import json
 
     from .lora import GGUF_FILE, read_lora_gguf
@@ -84,7 +91,9 @@ def _apply_adapter(lm: Any, directory: Path) -> Any:
     missing = peft.set_peft_model_state_dict(model, tensors)
     if getattr(missing, "unexpected_keys", None):
         raise BackendError(f"{directory}: adapter weights do not fit the base model")
-    return model.merge_and_unload()
+    if not trainable:
+        model.eval()
+    return model
 
 
 def _lora_kwargs(config: dict[str, Any]) -> dict[str, Any]:
