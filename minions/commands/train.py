@@ -55,14 +55,21 @@ def register(sub: Any) -> None:
 
     export = tsub.add_parser(
         "export",
-        help="export a trained model (LoRA GGUF, merged transformers dir)",
+        help="export a trained model (LoRA GGUF, merged GGUF, merged transformers dir)",
         description="lora-gguf: the adapter as llama.cpp's LoRA GGUF (runs over the shipped "
-        "quantised base); hf: base and adapter merged into a transformers directory. "
-        "--model accepts either.",
+        "quantised base); gguf: base and adapter merged into one quantised GGUF file that "
+        "carries its prompt format; hf: base and adapter merged into a transformers "
+        "directory. --model accepts each.",
     )
     export.add_argument("dir", metavar="DIR", help="a trained model directory")
     export.add_argument("-o", "--out", required=True, metavar="OUT")
-    export.add_argument("--format", default="lora-gguf", choices=("lora-gguf", "hf"))
+    export.add_argument("--format", default="lora-gguf", choices=("lora-gguf", "gguf", "hf"))
+    export.add_argument(
+        "--quant",
+        choices=("q8_0", "f16", "q4_1"),
+        help="--format gguf: the merged weights' type (default q8_0; q4_1, the base's own, "
+        "is refused when it would round the adapter's update away)",
+    )
     export.set_defaults(func=run_export)
     parser.set_defaults(func=lambda args: _usage(parser))
 
@@ -110,6 +117,6 @@ def run_rft(args: argparse.Namespace) -> int:
 def run_export(args: argparse.Namespace) -> int:
     from trainers.export import export
 
-    out = export(args.dir, args.out, format=args.format)
+    out = export(args.dir, args.out, format=args.format, quant=args.quant)
     print(f"wrote {out}")
     return 0
