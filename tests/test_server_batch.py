@@ -92,3 +92,14 @@ def test_sampled_requests_keep_their_own_call(batched: TreeGenerator) -> None:
     finally:
         worker.stop()
     assert worker.stats.calls == 2 and worker.stats.largest_batch == 1
+
+
+def test_batch_applies_a_trained_adapter() -> None:
+    # llama.cpp sets a LoRA adapter per context: the batch's own context must get it too, or a
+    # trained model's batch is decoded by the untrained base (0 of 3 trees alike, before the fix)
+    trained = TreeGenerator(load_backend("llama", "default"))
+    batched = copy.copy(trained)
+    batched.backend = trained.backend.batching(max_batch=4)
+    alone = [trained.generate(t).xml for t in TASKS]
+    together = [g.xml for g in batched.generate_many(TASKS)]
+    assert sum(a == b for a, b in zip(alone, together, strict=True)) >= 2  # not batch-invariant

@@ -5,7 +5,7 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
 
 1. **sample** (``samples.jsonl``) — K trees per training prompt from the current model under the
    grammar (the llama.cpp backend: the adapter over the shipped quantised base, the serving
-   path), temperature sampling, one seed per sample;
+   path; ``sample_batch`` samples decoded together), temperature sampling, one seed per sample;
 2. **simulate** (``scored.jsonl``) — every valid tree on every seed, one batch; the reward is
    the task's score (invalid: 0);
 3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
@@ -120,9 +120,13 @@ def sample(
 ) -> list[dict[str, Any]]:
     """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
     from minions.generation.backends import DecodingParams, load_backend
+    from minions.generation.backends.llamacpp import LlamaCppBackend
     from minions.generation.generate import TreeGenerator
 
-    gen = TreeGenerator(load_backend("llama", model))
+    backend = load_backend("llama", model)
+    gen = TreeGenerator(backend)  # the prompt format and decoding defaults are the model's
+    if cfg.sample_batch > 1 and isinstance(backend, LlamaCppBackend):
+        gen.backend = backend.batching(max_batch=cfg.sample_batch)  # K samples decoded together
     rng = random.Random(cfg.seed * 1000 + iteration)
     out = []
     for i, row in enumerate(prompts):

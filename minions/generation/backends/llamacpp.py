@@ -222,6 +222,15 @@ class LlamaCppBackend:
             raise BackendError(
                 f"llama.cpp could not create a context of {n_seq_max} sequences in {n_ctx} cells"
             )
+        adapter = getattr(self.llm, "_lora_adapter", None)
+        if adapter is not None:  # llama.cpp applies a LoRA adapter per context, not per model
+            import ctypes
+
+            adapters = (self._lc.llama_adapter_lora_p_ctypes * 1)(adapter)
+            scales = (ctypes.c_float * 1)(float(self.llm.lora_scale))
+            if self._lc.llama_set_adapters_lora(ctx, adapters, 1, scales):
+                self._lc.llama_free(ctx)
+                raise BackendError(f"llama.cpp could not apply {self.lora_path} to a new context")
         return ctx
 
     def batching(self, *, max_batch: int = 16, seq_ctx: int = 1536) -> BatchedLlama:
