@@ -116,9 +116,11 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 
 def sample(
-    model: str, prompts: Sequence[Row], cfg: RFTConfig, iteration: int
+    model: str, prompts: Sequence[Row], cfg: RFTConfig, iteration: int, *, progress: bool = False
 ) -> list[dict[str, Any]]:
     """K constrained samples per prompt (shots drawn from ``cfg.shots``)."""
+    from tqdm import tqdm
+
     from minions.generation.backends import DecodingParams, load_backend
     from minions.generation.backends.llamacpp import LlamaCppBackend
     from minions.generation.generate import TreeGenerator
@@ -128,7 +130,9 @@ def sample(
     if cfg.sample_batch > 1 and isinstance(backend, LlamaCppBackend):
         gen.backend = backend.batching(max_batch=cfg.sample_batch)  # K samples decoded together
     rng = random.Random(cfg.seed * 1000 + iteration)
-    out = []
+    out: list[dict[str, Any]] = []
+    valid = 0
+    bar = tqdm(total=len(prompts) * cfg.k, desc=f"sample {iteration}", disable=not progress)
     for i, row in enumerate(prompts):
         shots = rng.choice(list(cfg.shots))
         params = DecodingParams(
@@ -153,6 +157,10 @@ def sample(
                     "seconds": g.seconds,
                 }
             )
+        valid += sum(g.valid for g in made)
+        bar.update(len(made))
+        bar.set_postfix_str(f"valid {valid}/{len(out)}", refresh=False)
+    bar.close()
     return out
 
 
@@ -282,7 +290,9 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             continue
         t = time.perf_counter()
         if not (folder / "samples.jsonl").is_file():
-            _write_jsonl(folder / "samples.jsonl", sample(current, train_prompts, cfg, it))
+            _write_jsonl(
+                folder / "samples.jsonl", sample(current, train_prompts, cfg, it, progress=progress)
+            )
         samples = _read_jsonl(folder / "samples.jsonl")
         times["sample"] = time.perf_counter() - t
         t = time.perf_counter()
