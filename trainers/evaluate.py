@@ -177,6 +177,10 @@ def evaluate_paper(
         chosen = [r[key] for r in rows if not where or r[where] == equals]
         return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
 
+    def asked(key: str, metric: str) -> float:
+        chosen = [r[key] for r in rows if metric in data["tasks"][r["task"]]["success"]]
+        return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
+
     return {
         "model": model,
         "trials": n,
@@ -186,8 +190,10 @@ def evaluate_paper(
         "success": mean("success"),
         "by_task": {task: mean("success", "task", task) for task in data["tasks"]},
         "by_shots": {str(k): mean("success", "shots", k) for k in shots},
-        "good_in_storage": mean("good_in_storage"),
-        "scrap_in_waste": mean("scrap_in_waste"),
+        # the share of the trials whose task asks for it (maintain; clean and maintain), the
+        # paper's per-task metric; a find trial has no reason to store anything
+        "good_in_storage": asked("good_in_storage", "good_parts_in_storage"),
+        "scrap_in_waste": asked("scrap_in_waste", "scrap_parts_in_waste"),
         "distinct_trees": len({r["tree"] for r in rows if r["valid"]}),
         "generation_seconds": round(gen_seconds, 2),
         "sampling_tokens_per_second": round(tokens / gen_seconds, 2) if gen_seconds else 0.0,
@@ -199,7 +205,7 @@ def format_table(results: Sequence[dict[str, Any]]) -> str:
     """A Markdown table: one line per model."""
     head = (
         "| model | trials | valid | success | find | clean | maintain | 0-shot | 1-shot | 2-shot "
-        "| good→storage | scrap→waste | distinct trees |"
+        "| good→storage (maintain) | scrap→waste (clean, maintain) | distinct trees |"
     )
     lines = [head, "|" + "---|" * 13]
     for r in results:
