@@ -13,7 +13,7 @@ LLAMA_CMAKE_ARGS := -DGGML_NATIVE=OFF -DGGML_AVX=ON -DGGML_AVX2=ON -DGGML_FMA=ON
 	-DGGML_AVX512=OFF -DGGML_AMX_INT8=OFF -DGGML_AMX_TILE=OFF
 TASK ?= Find the good parts, bring them to the storage, and take any scrap to the waste.
 
-.PHONY: venv test lint typecheck pytest demo bench clean
+.PHONY: venv test lint typecheck pytest demo bench train-default clean
 
 venv: $(STAMP)
 
@@ -50,6 +50,16 @@ test: lint typecheck pytest
 
 demo: $(STAMP)
 	$(VENV)/bin/minions run "$(TASK)" --out runs/demo
+
+# the shipped model from nothing: the composed dataset (seconds), then SFT with the shipped
+# adapter's own config (about 75 minutes on 2 cores); resumable. Ship with:
+#   cp runs/foraging-smollm2/{adapter.gguf,adapter_config.json,minions.json,config.toml,history.json,loss.png} minions/data/adapters/foraging-smollm2/
+train-default: $(STAMP)
+	$(VENV)/bin/minions dataset recipe compose -o runs/ds-compose --trees 1 --prompts 8 \
+		--steps 1000 --quiet --resume
+	$(VENV)/bin/minions train sft --config minions/data/adapters/foraging-smollm2/config.toml \
+		--data runs/ds-compose/train.jsonl --dev-data runs/ds-compose/dev.jsonl \
+		-o runs/foraging-smollm2 --resume
 
 bench: $(STAMP)
 	$(PY) scripts/bench_grammar.py
