@@ -12,6 +12,12 @@ untrained base in the chat format, a trained model in the compact format it was 
 
 ``--dev-data`` splits the dataset as training did (10% of its prompts, seed 0) and evaluates the
 dev rows 0-shot (validity, mean task score, success) instead of the paper's prompts.
+``--dev-file`` evaluates the first ``--dev-trees`` rows of a dev file as ``minions train sft``
+does at its end (shots cycling through ``--dev-shots``), so the untrained base gets the SFT
+run's own dev figure:
+
+    python scripts/eval_trained.py --models smollm2-135m --dev-file runs/ds-compose/dev.jsonl \
+        --dev-trees 24 --dev-shots 0 0 1 2 --seeds 0 1
 """
 
 from __future__ import annotations
@@ -34,7 +40,29 @@ def main() -> int:
     parser.add_argument("--shots", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", default=None, help="write the full results as JSON")
     parser.add_argument("--dev-data", default=None, metavar="FILE", help="dataset to split")
+    parser.add_argument("--dev-file", default=None, metavar="FILE", help="dev rows to evaluate")
+    parser.add_argument("--dev-trees", type=int, default=24, help="rows of --dev-file (24)")
+    parser.add_argument("--dev-shots", type=int, nargs="+", default=[0, 0, 1, 2])
     args = parser.parse_args()
+    if args.dev_file:
+        from trainers.data import read_rows
+        from trainers.evaluate import evaluate_rows
+
+        rows = read_rows(args.dev_file)[: args.dev_trees]
+        for model in args.models:
+            r = evaluate_rows(
+                model,
+                rows,
+                shots=args.dev_shots,
+                steps=args.steps,
+                seeds=args.seeds,
+                progress=False,
+            )
+            print(
+                f"{model}: {r['n']} dev prompts, valid {r['validity']:.0%}, "
+                f"success {r['success']:.1%}, score {r['score']:.3f}"
+            )
+        return 0
     if args.dev_data:
         from trainers.data import read_rows, split_dev
         from trainers.evaluate import evaluate_rows

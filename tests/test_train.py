@@ -294,8 +294,9 @@ def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
         "".join(
             json.dumps(r) + "\n"
             for r in [
-                {"prompt": "Grab the good parts you see.", "task": "good"},
-                {"prompt": "Grab the scrap parts you see.", "task": "scrap"},
+                {"prompt": f"Grab the {kind} parts you {verb}.", "task": kind}
+                for kind in ("good", "scrap")
+                for verb in ("see", "find", "meet", "spot")
             ]
         )
     )
@@ -316,12 +317,16 @@ def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
     )
     table = run_rft(cfg, progress=False)
     (row,) = table["rows"]
-    assert row["samples"] == 4 and row["validity"] == 1.0
+    assert row["samples"] == 14 and row["validity"] == 1.0  # 8 prompts: 7 to train, 1 for dev
     for name in ("iterations.json", "iterations.md", "iterations.png"):
         assert (tmp_path / "rft" / name).is_file()
     for name in ("samples.jsonl", "scored.jsonl", "kept.jsonl"):
         assert (tmp_path / "rft" / "iter-1" / name).is_file()
     assert set(row["seconds"]) == {"sample", "simulate", "train", "evaluate"}
+    assert (tmp_path / "rft" / "iter-1" / "model" / "minions.json").is_file() == (row["rows"] > 0)
+    # the curve starts from the untrained model (here also the start model: one baseline)
+    assert [b["label"] for b in table["baselines"]] == ["untrained base"]
+    assert "untrained base" in (tmp_path / "rft" / "iterations.md").read_text()
     # a finished run resumes to the same table without redoing anything
     assert run_rft(cfg, resume=True, progress=False)["rows"] == table["rows"]
     with pytest.raises(ConfigError, match="not empty"):

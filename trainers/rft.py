@@ -280,6 +280,28 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
                 progress=progress,
             )
         current = str(seed_dir)
+    if dev and "baselines" not in table:  # the curve starts from the untrained and start models
+        starts = [("untrained base", base)] + ([("start", current)] if current != base else [])
+        table["baselines"] = []
+        for label, model in starts:
+            start_ev = evaluate_rows(
+                model,
+                dev,
+                shots=cfg.shots,
+                steps=cfg.dev_steps,
+                seeds=cfg.dev_seeds,
+                progress=progress,
+            )
+            table["baselines"].append(
+                {
+                    "label": label,
+                    "model": model,
+                    "dev_score": start_ev["score"],
+                    "dev_success": start_ev["success"],
+                    "dev_validity": start_ev["validity"],
+                }
+            )
+        _write_table(out, table)
     for it in range(1, cfg.iterations + 1):
         folder = out / f"iter-{it}"
         folder.mkdir(exist_ok=True)
@@ -290,9 +312,10 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             continue
         t = time.perf_counter()
         if not (folder / "samples.jsonl").is_file():
-            _write_jsonl(
-                folder / "samples.jsonl", sample(current, train_prompts, cfg, it, progress=progress)
-            )
+            made = sample(current, train_prompts, cfg, it, progress=progress)
+            # wall time of the phase: a batch's samples each carry the whole batch's seconds
+            (folder / "sample.json").write_text(json.dumps({"seconds": time.perf_counter() - t}))
+            _write_jsonl(folder / "samples.jsonl", made)
         samples = _read_jsonl(folder / "samples.jsonl")
         times["sample"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -338,7 +361,10 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         times["evaluate"] = time.perf_counter() - t
         n = max(1, len(scored))
         tokens = sum(s["tokens"] for s in samples)
-        sample_seconds = sum(s["seconds"] for s in samples)
+        wall = folder / "sample.json"
+        sample_seconds = (
+            float(json.loads(wall.read_text())["seconds"]) if wall.is_file() else times["sample"]
+        )
         table["rows"].append(
             {
                 "iteration": it,
@@ -383,6 +409,11 @@ def _write_table(out: Path, table: dict[str, Any]) -> None:
         "| rows | dev score | dev success | sample s | simulate s | train s | eval s |"
     )
     lines = [head, "|" + "---|" * 14]
+    for b in table.get("baselines", []):
+        lines.append(
+            f"| {b['label']} ({b['model']}) | | | | | | | | {b['dev_score']:.3f} "
+            f"| {b['dev_success']:.0%} | | | | |"
+        )
     for r in table["rows"]:
         s = r["seconds"]
         dev_score = "" if r["dev_score"] is None else f"{r['dev_score']:.3f}"
@@ -394,10 +425,12 @@ def _write_table(out: Path, table: dict[str, Any]) -> None:
             f"| {s.get('train', 0)} | {s.get('evaluate', 0)} |"
         )
     (out / "iterations.md").write_text("\n".join(lines) + "\n")
-    _plot(out / "iterations.png", table["rows"])
+    _plot(out / "iterations.png", table["rows"], table.get("baselines", []))
 
 
-def _plot(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+def _plot(
+    path: Path, rows: Sequence[dict[str, Any]], baselines: Sequence[dict[str, Any]] = ()
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -412,9 +445,16 @@ def _plot(path: Path, rows: Sequence[dict[str, Any]]) -> None:
         ("dev_score", "dev: score"),
     ):
         ys = [r[key] for r in rows]
-        if all(y is not None for y in ys):
-            ax.plot(its, ys, marker="o", label=label)
-    ax.set_xlabel("iteration")
+        xs = list(its)
+        start = [b for b in baselines if b["label"] == "start"]
+        if key == "dev_score" and start:  # iteration 0: the model the loop started from
+            xs, ys = [0, *xs], [start[0]["dev_score"], *ys]
+        if ys and all(y is not None for y in ys):
+            ax.plot(xs, ys, marker="o", label=label)
+    for b in baselines:
+        if b["label"] == "untrained base":
+            ax.axhline(b["dev_score"], ls="--", color="grey", label="dev: untrained base")
+    ax.set_xlabel("iteration (0: the start model)")
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
