@@ -53,7 +53,7 @@ def training_prompts(cfg: RFTConfig) -> list[Row]:
         rows = read_rows(cfg.data)
     else:
         from .datasets import tasks as T
-        from .datasets.recipe import _task_seed
+        from .datasets.recipe import task_seed
         from .datasets.templates import STYLES, task_prompts
 
         names = list(cfg.tasks) or [t.name for t in T.list_tasks()]
@@ -61,7 +61,7 @@ def training_prompts(cfg: RFTConfig) -> list[Row]:
         for name in names:
             task = T.get_task(name)
             for style in STYLES:
-                seed = _task_seed(cfg.seed, f"rft/{task.name}/{style}")
+                seed = task_seed(cfg.seed, f"rft/{task.name}/{style}")
                 for p in task_prompts(T.goals_of(task), style, PROMPTS_PER_STYLE, seed=seed):
                     rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:

@@ -35,7 +35,8 @@ from .search import Found, Search, SearchConfig, Simulations, reference_scores
 from .templates import STYLES, task_prompts
 
 
-def _task_seed(seed: int, name: str) -> int:
+def task_seed(seed: int, name: str) -> int:
+    """A seed of its own for each (run seed, name): prompts for a task and style, e.g."""
     return (seed * 1_000_003 + zlib.crc32(name.encode("utf-8"))) % 2**31
 
 
@@ -57,7 +58,7 @@ def search_rows(
     rows = []
     k = max(1, prompts_per_style)
     for style in STYLES:
-        pool = task_prompts(goals, style, k * len(found), seed=_task_seed(seed, f"{task}/{style}"))
+        pool = task_prompts(goals, style, k * len(found), seed=task_seed(seed, f"{task}/{style}"))
         if not pool:
             raise ConfigError(f"no {style} prompt for task {task!r} passes the leakage check")
         for i, f in enumerate(found):
