@@ -174,12 +174,14 @@ def evaluate_paper(
     tokens = sum(t["gen"].tokens_generated for t in trials)
 
     def mean(key: str, where: str = "", equals: Any = None) -> float:
-        chosen = [r[key] for r in rows if not where or r[where] == equals]
+        """The mean of ``key`` over the rows whose ``where`` is ``equals`` (or one of a list)."""
+        wanted = equals if isinstance(equals, list) else [equals]
+        chosen = [r[key] for r in rows if not where or r[where] in wanted]
         return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
 
     def asked(key: str, metric: str) -> float:
-        chosen = [r[key] for r in rows if metric in data["tasks"][r["task"]]["success"]]
-        return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
+        tasks = [t for t, spec in data["tasks"].items() if metric in spec["success"]]
+        return mean(key, "task", tasks)
 
     return {
         "model": model,

@@ -280,18 +280,17 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
                 progress=progress,
             )
         current = str(seed_dir)
+
+    def dev_eval(model: str) -> dict[str, Any]:
+        return evaluate_rows(
+            model, dev, shots=cfg.shots, steps=cfg.dev_steps, seeds=cfg.dev_seeds, progress=progress
+        )
+
     if dev and "baselines" not in table:  # the curve starts from the untrained and start models
         starts = [("untrained base", base)] + ([("start", current)] if current != base else [])
         table["baselines"] = []
         for label, model in starts:
-            start_ev = evaluate_rows(
-                model,
-                dev,
-                shots=cfg.shots,
-                steps=cfg.dev_steps,
-                seeds=cfg.dev_seeds,
-                progress=progress,
-            )
+            start_ev = dev_eval(model)
             table["baselines"].append(
                 {
                     "label": label,
@@ -344,18 +343,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         if kept_all:
             current = str(model_dir)
         t = time.perf_counter()
-        ev = (
-            evaluate_rows(
-                current,
-                dev,
-                shots=cfg.shots,
-                steps=cfg.dev_steps,
-                seeds=cfg.dev_seeds,
-                progress=progress,
-            )
-            if dev
-            else None
-        )
+        ev = dev_eval(current) if dev else None
         if ev is not None:
             (folder / "eval.json").write_text(json.dumps(ev, indent=2))
         times["evaluate"] = time.perf_counter() - t

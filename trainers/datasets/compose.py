@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from minions import ConfigError
+from minions import ConfigError, parse_xml
 
 from . import tasks as T
 from .search import Found, Simulations, resolve
@@ -156,7 +156,7 @@ def compose(
                 success_rate=rate,
                 seeds=tuple(seeds),
                 metrics=tuple(metrics),
-                nodes=xml.count("</") - 1,
+                nodes=parse_xml(xml).size,  # as the search counts them
                 search_score=score,
             )
             kept.append((-round(score, 3), rank, found))
