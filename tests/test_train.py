@@ -368,7 +368,7 @@ def test_qlora_needs_a_gpu(tmp_path: Path) -> None:
         train_sft(cfg, evaluate=False, progress=False)
 
 
-@pytest.mark.parametrize("step", ["sft", "rft", "export"])
+@pytest.mark.parametrize("step", ["sft", "rft", "grpo", "export"])
 def test_train_help(step: str, capsys: pytest.CaptureFixture[str]) -> None:
     from minions.cli import main
 

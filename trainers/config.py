@@ -1,9 +1,10 @@
 """Training configs: one frozen dataclass per command that is also its command line and a TOML file.
 
-Every field of :class:`SFTConfig` / :class:`RFTConfig` is a ``--flag`` of ``minions train sft`` /
-``minions train rft`` (underscores become dashes) and a key of the ``--config`` TOML file. The
-file is read first, the flags given on the command line override it; unknown keys, wrong types
-and bad values are :class:`~minions.core.errors.ConfigError` naming the key and the allowed ones.
+Every field of :class:`SFTConfig` / :class:`RFTConfig` / :class:`GRPOConfig` is a ``--flag`` of
+``minions train sft`` / ``rft`` / ``grpo`` (underscores become dashes) and a key of the
+``--config`` TOML file. The file is read first, the flags given on the command line override
+it; unknown keys, wrong types and bad values are :class:`~minions.core.errors.ConfigError`
+naming the key and the allowed ones.
 """
 
 from __future__ import annotations
@@ -151,6 +152,89 @@ class RFTConfig:
             raise ConfigError(f"threshold must be in [0, 1], got {self.threshold}")
 
 
+GRPO_LOSSES = ("dapo", "grpo", "dr_grpo", "bnpo")
+GRPO_SCALES = ("group", "batch", "none")
+
+
+@dataclass(frozen=True)
+class GRPOConfig:
+    """GRPO (trl's ``GRPOTrainer``) with the simulator as the reward, sampling under the grammar."""
+
+    output_dir: str = ""
+    model: str = "smollm2-135m"
+    """The policy it starts from: a base model (a fresh LoRA adapter) or a trained model
+    (``default``, a trained directory: its adapter is trained on)."""
+    prompts: str = ""
+    """JSONL of training prompts (``prompt``, ``task``, optional ``style``); default: as
+    ``minions train rft`` writes them (the same split into training and dev prompts)."""
+    data: str = ""
+    """A dataset whose prompts are the training prompts (used when ``prompts`` is empty)."""
+    tasks: tuple[str, ...] = ()
+    num_generations: int = 8
+    """G: completions per prompt (the group whose rewards are normalised)."""
+    prompts_per_step: int = 1
+    """Prompts per optimizer step (each its G completions, one generation batch)."""
+    max_steps: int = 40
+    time_budget: float = 0.0
+    """Seconds of training after which it stops at the next step (0: no limit), so it can be
+    compared with ``rft`` at equal wall-clock."""
+    constrained: bool = True
+    """Generate under the grammar (forced tokens carry no loss); false: free decoding, an
+    invalid tree's reward is 0."""
+    temperature: float = 1.0
+    top_p: float = 0.95
+    max_tokens: int = 320
+    steps: int = 1000
+    """Simulation steps per reward."""
+    seeds: tuple[int, ...] = (0, 1)
+    beta: float = 0.0
+    """KL coefficient against the start policy (0: no reference model, trl's default)."""
+    epsilon: float = 0.2
+    loss_type: str = "dapo"
+    scale_rewards: str = "group"
+    prompt_format: str = "compact"
+    """Used for a base model; a trained model is prompted in its own format."""
+    shots: tuple[int, ...] = (0, 1, 2)
+    learning_rate: float = 1e-4
+    warmup_ratio: float = 0.0
+    weight_decay: float = 0.0
+    lora_r: int = 8
+    lora_alpha: int = 16
+    lora_dropout: float = 0.0
+    target_modules: tuple[str, ...] = SFTConfig.target_modules
+    max_length: int = 1024
+    seed: int = 0
+    save_steps: int = 5
+    save_total_limit: int = 2
+    logging_steps: int = 1
+    threads: int = 1
+    device: str = "auto"
+    qlora: bool = False
+    dev_trees: int = 12
+    dev_steps: int = 500
+    dev_seeds: tuple[int, ...] = (0,)
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        for name in ("num_generations", "prompts_per_step", "max_steps", "max_tokens"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.num_generations < 2:
+            raise ConfigError("num_generations must be >= 2 (GRPO compares a prompt's samples)")
+        if self.time_budget < 0:
+            raise ConfigError(f"time_budget must be >= 0 seconds, got {self.time_budget}")
+        if self.loss_type not in GRPO_LOSSES:
+            raise ConfigError(
+                f"loss_type must be one of {', '.join(GRPO_LOSSES)}, got {self.loss_type!r}"
+            )
+        if self.scale_rewards not in GRPO_SCALES:
+            raise ConfigError(
+                f"scale_rewards must be one of {', '.join(GRPO_SCALES)}, got {self.scale_rewards!r}"
+            )
+        if not self.seeds:
+            raise ConfigError("seeds must name at least one simulation seed")
+
+
 def _check_common(cfg: Any) -> None:
     from minions.generation.prompts import FORMATS, MAX_SHOTS
 
@@ -163,7 +247,7 @@ def _check_common(cfg: Any) -> None:
     if cfg.device not in DEVICES:
         raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {cfg.device!r}")
     for name in ("batch_size", "grad_accum", "lora_r", "lora_alpha", "max_length", "threads"):
-        if getattr(cfg, name) < 1:
+        if getattr(cfg, name, 1) < 1:
             raise ConfigError(f"{name} must be >= 1, got {getattr(cfg, name)}")
     if cfg.learning_rate <= 0:
         raise ConfigError(f"learning_rate must be positive, got {cfg.learning_rate}")

@@ -34,15 +34,17 @@ from typing import Any
 
 from minions.core.errors import ConfigError
 
-from .config import RFTConfig, SFTConfig, dump_toml
+from .config import GRPOConfig, RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
 PROMPTS_PER_STYLE = 2
 """Prompts per style and task written when no prompt file is given."""
+DEV_FRACTION = 0.15
+"""Share of the training prompts kept for the dev evaluation (split by prompt text)."""
 
 
-def training_prompts(cfg: RFTConfig) -> list[Row]:
+def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
     """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else ``PROMPTS_PER_STYLE``
     per style for every task (``cfg.tasks``, default every registered Foraging-v0 task), written
     from the templates (:mod:`trainers.datasets.templates`) with seeds of their own, so they are
@@ -256,7 +258,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(dump_toml(cfg))
     prompts = training_prompts(cfg)
-    train_prompts, dev = split_dev(prompts, 0.15 if len(prompts) > 6 else 0.0, cfg.seed)
+    train_prompts, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
     dev = dev[: cfg.dev_trees]
     table_path = out / "iterations.json"
     table: dict[str, Any] = (

@@ -1,8 +1,8 @@
-"""``minions train sft|rft|export``: LoRA fine-tuning, the rejection-sampling loop, export.
+"""``minions train sft|rft|grpo|export``: LoRA fine-tuning, rejection sampling, GRPO, export.
 
-Every option of ``sft`` and ``rft`` is a field of :class:`trainers.config.SFTConfig` /
-:class:`trainers.config.RFTConfig`; ``--config FILE`` reads the same keys from TOML, and
-options given on the command line override the file.
+Every option of ``sft``, ``rft`` and ``grpo`` is a field of :class:`trainers.config.SFTConfig` /
+:class:`~trainers.config.RFTConfig` / :class:`~trainers.config.GRPOConfig`; ``--config FILE``
+reads the same keys from TOML, and options given on the command line override the file.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 
 def register(sub: Any) -> None:
-    from trainers.config import RFTConfig, SFTConfig, add_config_args
+    from trainers.config import GRPOConfig, RFTConfig, SFTConfig, add_config_args
 
     parser = sub.add_parser(
         "train",
@@ -52,6 +52,21 @@ def register(sub: Any) -> None:
     rft.add_argument("--resume", action="store_true", help="continue after the last iteration")
     add_config_args(rft, RFTConfig, skip=("output_dir", "k"))
     rft.set_defaults(func=run_rft)
+
+    grpo = tsub.add_parser(
+        "grpo",
+        help="GRPO (trl) with the simulator as reward, sampling under the grammar",
+        description="Each step: G trees per prompt from the policy being trained, decoded "
+        "under the grammar (forced tokens carry no loss), simulated; the rewards normalised "
+        "per prompt drive trl's GRPO update of the LoRA adapter. --time-budget stops it at a "
+        "wall-clock limit. Writes steps.jsonl, grpo.png, model/, eval.json, summary.json "
+        "into DIR.",
+    )
+    grpo.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
+    grpo.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
+    grpo.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    add_config_args(grpo, GRPOConfig, skip=("output_dir",))
+    grpo.set_defaults(func=run_grpo)
 
     export = tsub.add_parser(
         "export",
@@ -111,6 +126,15 @@ def run_rft(args: argparse.Namespace) -> int:
     cfg = config_from_args(RFTConfig, args, output_dir=args.output_dir, k=args.k)
     table = loop(cfg, resume=args.resume)
     print(json.dumps(table, indent=2))
+    return 0
+
+
+def run_grpo(args: argparse.Namespace) -> int:
+    from trainers.config import GRPOConfig, config_from_args
+    from trainers.grpo import run_grpo as train
+
+    cfg = config_from_args(GRPOConfig, args, output_dir=args.output_dir)
+    print(json.dumps(train(cfg, resume=args.resume), indent=2))
     return 0
 
 

@@ -193,7 +193,7 @@ class TreeGenerator:
         grammar = self.constraint if self.constrain else None
         started = time.perf_counter()
         completion = self.backend.generate(prompt, grammar=grammar, params=p)
-        gen = self._finish(task, completion, p, style, shots)
+        gen = self.finish(task, completion, p, style, shots)
         if self.constrain and not completion.constrained:
             gen = self._retry(task, prompt, gen, p, style, shots, started)
         return gen
@@ -215,7 +215,7 @@ class TreeGenerator:
         out = []
         for i, (task, prompt, comp) in enumerate(zip(tasks, prompts, completions, strict=True)):
             seeded = p if p.seed is None else replace(p, seed=p.seed + i)
-            gen = self._finish(task, comp, seeded, style, shots)
+            gen = self.finish(task, comp, seeded, style, shots)
             if self.constrain and not comp.constrained:
                 gen = self._retry(task, prompt, gen, seeded, style, shots, time.perf_counter())
             out.append(gen)
@@ -223,7 +223,7 @@ class TreeGenerator:
 
     # ----- turning text into a checked tree ------------------------------------------------
 
-    def _finish(
+    def finish(
         self,
         task: str,
         completion: Completion,
@@ -232,6 +232,8 @@ class TreeGenerator:
         shots: int | None,
         attempts: int = 1,
     ) -> Generation:
+        """The checked tree of one of the backend's completions for ``task`` (what
+        :meth:`generate` returns; a trainer decoding with the backend itself calls it)."""
         text = completion.text
         reason: str | None = None
         found = extract_tree(text) if not completion.constrained else text.strip()
@@ -310,7 +312,7 @@ class TreeGenerator:
                     {"role": "user", "content": feedback},
                 ]
             completion = self.backend.generate(prompt, grammar=self.constraint, params=params)
-            gen = self._finish(task, completion, params, style, shots, attempts=attempt)
+            gen = self.finish(task, completion, params, style, shots, attempts=attempt)
             tokens += gen.tokens_generated
             forced += gen.tokens_forced
             seconds += gen.seconds

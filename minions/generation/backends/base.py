@@ -40,6 +40,11 @@ class Completion:
     the number of sampling steps (one forward pass, one mask, one pick each; the end token
     included), ``prefill_seconds`` the prompt's evaluation and ``mask_seconds`` the grammar's
     masks, all within ``seconds``.
+
+    ``token_ids`` are the text's tokens and ``sampled`` says for each whether it was sampled
+    (True) or forced by the grammar (False), where the backend runs its own loop (the
+    transformers backend: what a trainer needs to keep forced tokens out of a loss); both are
+    empty where it does not.
     """
 
     text: str
@@ -52,10 +57,14 @@ class Completion:
     tokens_sampled: int = 0
     prefill_seconds: float = 0.0
     mask_seconds: float = 0.0
+    token_ids: tuple[int, ...] = ()
+    sampled: tuple[bool, ...] = ()
 
     def __post_init__(self) -> None:
         if self.tokens_generated < 0 or not 0 <= self.tokens_forced <= self.tokens_generated:
             raise ConfigError("token counts must satisfy 0 <= tokens_forced <= tokens_generated")
+        if len(self.sampled) != len(self.token_ids):
+            raise ConfigError("sampled must give one flag per token of token_ids")
         if self.finish_reason not in ("stop", "length"):
             raise ConfigError(
                 f"finish_reason must be 'stop' or 'length', got {self.finish_reason!r}"

@@ -653,6 +653,8 @@ class TransformersBackend:
                     tokens_sampled=row.sampled,
                     prefill_seconds=prefill,
                     mask_seconds=row.mask_seconds,
+                    token_ids=tuple(out),
+                    sampled=tuple(row.sampled_flags),
                 )
             )
         return results

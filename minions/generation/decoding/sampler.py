@@ -108,6 +108,8 @@ class SequenceDecoder:
         self.max_tokens = params.max_tokens if max_tokens is None else max_tokens
         self.rng = np.random.default_rng(params.seed if seed is None else seed)
         self.out: list[int] = []
+        self.sampled_flags: list[bool] = []
+        """Per token of :attr:`out`: sampled (True) or forced by the grammar (False)."""
         self.seen: set[int] = set()
         last_n = params.repetition_last_n
         self._recent: deque[int] | None = deque(maxlen=last_n) if last_n > 0 else None
@@ -123,6 +125,11 @@ class SequenceDecoder:
     def _end(self, reason: Literal["stop", "length"]) -> list[int]:
         self.finish = reason
         return []
+
+    def _append(self, new: list[int]) -> None:
+        """``new[0]`` was sampled, the rest forced."""
+        self.out.extend(new)
+        self.sampled_flags.extend([True] + [False] * (len(new) - 1))
 
     def step(self, logits: FloatArray) -> list[int]:
         """The tokens to evaluate next; ``[]`` once the sequence has finished."""
@@ -153,6 +160,7 @@ class SequenceDecoder:
             if matcher.is_stopped():
                 if not self.is_end(token):
                     self.out.append(token)
+                    self.sampled_flags.append(True)
                 return self._end("stop")
             new = [token]
             started = time.perf_counter()
@@ -164,9 +172,9 @@ class SequenceDecoder:
                 new.extend(forced)
                 self.forced += len(forced)
                 if matcher.is_stopped():
-                    self.out.extend(new)
+                    self._append(new)
                     return self._end("stop")
-        self.out.extend(new)
+        self._append(new)
         if self._recent is not None:
             self._recent.extend(new)
         if len(self.out) >= self.max_tokens:
