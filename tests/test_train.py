@@ -55,6 +55,12 @@ def test_bad_config_is_a_clear_error(values: dict[str, Any], message: str) -> No
         make_config(SFTConfig, values)
 
 
+def test_list_flags_split_on_semicolons_when_an_item_has_commas() -> None:
+    cfg = make_config(RFTConfig, {"tasks": "find; good:construction,scrap:waste"})
+    assert cfg.tasks == ("find", "good:construction,scrap:waste")
+    assert make_config(RFTConfig, {"tasks": "find,clean"}).tasks == ("find", "clean")
+
+
 def test_rft_config_checks_its_own_fields() -> None:
     with pytest.raises(ConfigError, match="k must be >= 1"):
         make_config(RFTConfig, {"k": 0})

@@ -268,8 +268,9 @@ def _coerce(cls: type, key: str, value: Any) -> Any:
     try:
         if origin is tuple:
             (item,) = {a for a in typing.get_args(hint) if a is not Ellipsis}
-            if isinstance(value, str):
-                value = [v for v in value.split(",") if v.strip()]
+            if isinstance(value, str):  # "a,b"; "a;b" where an item has commas (a composition)
+                sep = ";" if ";" in value else ","
+                value = [v.strip() for v in value.split(sep) if v.strip()]
             if not isinstance(value, Sequence):
                 raise TypeError
             return tuple(item(v) if not isinstance(v, item) else v for v in value)
