@@ -132,7 +132,10 @@ def test_grpo_stops_at_its_time_budget_resumes_and_serves(tmp_path: Path) -> Non
     assert json.loads((out / "model" / "minions.json").read_text())["trained_by"] == "grpo"
     with pytest.raises(ConfigError, match="not empty"):
         run_grpo(_cfg(tmp_path, max_steps=2), progress=False)
-    # resume (as after a kill): from checkpoint-1 on to step 2; the step log goes on
+    # resume (as after a kill during step 2, its reward logged, its checkpoint not written):
+    # from checkpoint-1 on to step 2; step 2 is redone and logged once
+    with (out / "steps.jsonl").open("a") as fh:
+        fh.write(json.dumps({**steps[0], "step": 2}) + "\n" + '{"step": 3, "cut')
     second = run_grpo(_cfg(tmp_path, max_steps=2), resume=True, progress=False)
     assert second["steps"] == 2
     steps = [json.loads(line) for line in (out / "steps.jsonl").read_text().splitlines()]

@@ -203,6 +203,17 @@ def _read_steps(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def _checkpoint_step(checkpoint: str | None) -> int:
+    """The optimizer steps a checkpoint holds (0 for none)."""
+    if checkpoint is None:
+        return 0
+    try:
+        state = json.loads((Path(checkpoint) / "trainer_state.json").read_text())
+        return int(state.get("global_step") or 0)
+    except (OSError, json.JSONDecodeError, ValueError):
+        return 0
+
+
 def _time_budget_callback(budget: float, started: float) -> Any:
     from transformers import TrainerCallback
 
@@ -270,10 +281,13 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     generator = TreeGenerator(backend, prompt_format=prompt_format)
     rollout = Rollout(generator, train_rows, cfg)
     steps_log = out / "steps.jsonl"
-    done = _read_steps(steps_log) if resume else []
-    if not resume:
-        steps_log.unlink(missing_ok=True)
+    checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
+    reached = _checkpoint_step(checkpoint)
+    # the steps after the last checkpoint are redone: their lines go
+    done = [s for s in _read_steps(steps_log) if s["step"] <= reached]
+    steps_log.write_text("".join(json.dumps(s) + "\n" for s in done), encoding="utf-8")
     offset = float(done[-1]["seconds"]) if done else 0.0
+    rollout.calls = len(done)  # a resumed run draws new sampling seeds, not the first steps'
     reward = SimulatorReward(cfg, steps_log, rollout, offset=offset)
     dataset = datasets.Dataset.from_list(
         [{"prompt": r.prompt, "task": r.task, "style": r.style} for r in train_rows]
@@ -321,7 +335,6 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
         rollout_func=rollout,
         callbacks=[_time_budget_callback(cfg.time_budget, reward.started)],
     )
-    checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
     began = time.perf_counter()
     trainer.train(resume_from_checkpoint=checkpoint)
     seconds = offset + time.perf_counter() - began
