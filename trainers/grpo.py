@@ -22,11 +22,11 @@ loops train on the same prompts and are evaluated on the same dev prompts; ``tim
 stops training at a wall-clock limit for comparing them at equal time.
 
 Files in ``DIR``: ``config.toml``; ``checkpoints/`` (trl's; ``resume=True`` continues from the
-last one after a kill); ``steps.jsonl`` (per generation step: seconds since the start, mean
-reward, success, validity, distinct trees, tokens sampled and forced); ``model/`` (the trained
-model, as ``minions train sft`` writes it, so ``--model DIR/model`` serves it on both backends);
-``grpo.png`` (reward and success per step); ``eval.json`` (greedy dev trees of the trained
-model); ``summary.json``.
+last one after a kill); ``steps.jsonl`` (per generation step: seconds since the start, its
+tasks, mean reward, success, validity, distinct trees, tokens sampled and forced); ``model/``
+(the trained model, as ``minions train sft`` writes it, so ``--model DIR/model`` serves it on
+both backends); ``grpo.png`` (reward and success per step); ``eval.json`` (greedy dev trees of
+the trained model); ``summary.json``.
 """
 
 from __future__ import annotations
@@ -176,6 +176,7 @@ class SimulatorReward:
             "step": int(getattr(trainer_state, "global_step", 0) or 0) + 1,
             "seconds": round(time.perf_counter() - self.started, 1),
             "samples": len(rewards),
+            "tasks": sorted(set(task)),
             "mean_reward": round(sum(rewards) / n, 4),
             "best_reward": round(max(rewards, default=0.0), 4),
             "success": round(sum(success) / n, 4),
@@ -399,7 +400,7 @@ def _plot(path: Path, steps: Sequence[dict[str, Any]]) -> None:
         ax.plot(xs, [s[key] for s in steps], marker="o", markersize=3, label=label)
     ax.set_xlabel("minutes of training")
     ax.set_ylim(0, 1.05)
-    ax.set_title("GRPO: each generation step's samples", fontsize=10)
+    ax.set_title("GRPO: each step's samples (one step: G trees for one prompt)", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
