@@ -114,6 +114,8 @@ def _cfg(tmp_path: Path, **kw: Any) -> GRPOConfig:
 
 
 @pytest.mark.slow
+# trl's GRPO computes log-probs through the model with transformers' old keyword
+@pytest.mark.filterwarnings("ignore:`past_key_values` is deprecated:FutureWarning")
 def test_grpo_stops_at_its_time_budget_resumes_and_serves(tmp_path: Path) -> None:
     pytest.importorskip("trl")
     from trainers.grpo import run_grpo
