@@ -446,3 +446,67 @@ def test_sft_goes_on_from_a_trained_adapter(tmp_path: Path) -> None:
         train_sft(
             SFTConfig(data=str(data), output_dir=str(tmp_path / "x"), init_adapter="smollm2-135m")
         )
+
+
+@pytest.mark.slow
+# peft looks for the base's config.json beside the GGUF to see whether the vocabulary changed
+@pytest.mark.filterwarnings("ignore:Could not find a config file:UserWarning")
+def test_gemma_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
+    """Gemma 3's conversion keeps transformers' Q/K row order: its adapter is written unpermuted
+    under its own architecture, and llama.cpp over the Q4_K_M base then gives the logits
+    transformers + peft give."""
+    peft = pytest.importorskip("peft")
+    import numpy as np
+    import torch
+
+    import minions.generation.backends.lora as lora
+    from minions.generation.backends.hf import load_pretrained
+    from minions.generation.backends.llamacpp import LlamaCppBackend
+    from minions.generation.models import gemma3_270m_path
+
+    torch.set_num_threads(1)
+    tok, lm = load_pretrained("gemma3-270m")
+    assert lora.gguf_arch(lm.config.model_type) == "gemma3"
+    config = peft.LoraConfig(
+        r=4, lora_alpha=8, target_modules=["q_proj", "k_proj", "down_proj"], init_lora_weights=False
+    )
+    torch.manual_seed(0)
+    model = peft.get_peft_model(lm, config)
+    with torch.no_grad():
+        for name, param in model.named_parameters():
+            if "lora_" in name:
+                param.normal_(0, 0.03)
+    ids = tok("Take the scrap to the waste. <", add_special_tokens=True)["input_ids"]
+    with torch.no_grad():
+        adapted = model(torch.tensor([ids])).logits[0, -1].numpy()
+        with model.disable_adapter():
+            base = model(torch.tensor([ids])).logits[0, -1].numpy()
+    state = peft.get_peft_model_state_dict(model)
+    heads = int(lm.config.num_attention_heads), int(lm.config.num_key_value_heads)
+
+    def llama_logits(path: str | None) -> Any:
+        b = LlamaCppBackend(str(gemma3_270m_path()), lora_path=path)
+        b.llm.reset()
+        b.llm.eval(ids)
+        return np.array(b._logits()).copy()
+
+    good = lora.write_lora_gguf(
+        state, tmp_path / "g.gguf", alpha=8, n_head=heads[0], n_head_kv=heads[1], arch="gemma3"
+    )
+    saved = lora.PERMUTED_ARCHS
+    lora.PERMUTED_ARCHS = frozenset({"llama", "gemma3"})  # Q/K permuted as for llama: wrong
+    try:
+        wrong = lora.write_lora_gguf(
+            state, tmp_path / "w.gguf", alpha=8, n_head=heads[0], n_head_kv=heads[1], arch="gemma3"
+        )
+    finally:
+        lora.PERMUTED_ARCHS = saved
+    noise = np.abs(base - llama_logits(None)).max()  # Q4_K_M in llama.cpp vs dequantised floats
+    effect = np.abs(adapted - base).max()
+    ok = np.abs(adapted - llama_logits(str(good))).max()
+    assert effect > 3 * noise  # the adapter matters
+    bad = np.abs(adapted - llama_logits(str(wrong))).max()
+    assert ok < 1.5 * noise < bad
+    back, _ = lora.read_lora_gguf(good, n_head=heads[0], n_head_kv=heads[1])
+    for key, value in state.items():
+        np.testing.assert_allclose(back[key], value.numpy(), atol=1e-3)

@@ -110,6 +110,16 @@ def split_dev(rows: Sequence[Row], fraction: float, seed: int) -> tuple[list[Row
     return [r for r in rows if r.prompt not in dev], [r for r in rows if r.prompt in dev]
 
 
+def turn_end_id(tokenizer: Any) -> int:
+    """The token that ends the assistant's turn in the model's chat template (SmolLM2's
+    ``<|im_end|>``, Gemma's ``<end_of_turn>``), else the end-of-sequence token."""
+    for text in ("<|im_end|>", "<end_of_turn>"):
+        tid = tokenizer.convert_tokens_to_ids(text)
+        if isinstance(tid, int) and tid >= 0 and tid != tokenizer.unk_token_id:
+            return tid
+    return int(tokenizer.eos_token_id)
+
+
 class RowEncoder:
     """Encodes rows as ``input_ids`` + ``completion_mask`` with one tokenizer and prompt format."""
 
@@ -128,10 +138,7 @@ class RowEncoder:
         self.agent = load_agent(agent)
         self.examples = examples or ExampleSet.load()
         self._builders: dict[tuple[str, int], PromptBuilder] = {}
-        end = tokenizer.convert_tokens_to_ids("<|im_end|>")
-        if not isinstance(end, int) or end == tokenizer.unk_token_id:
-            end = tokenizer.eos_token_id
-        self.end_id = int(end)
+        self.end_id = turn_end_id(tokenizer)
 
     def builder(self, style: str, shots: int) -> PromptBuilder:
         key = (style, shots)

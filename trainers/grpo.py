@@ -42,7 +42,7 @@ from typing import Any
 from minions.core.errors import ConfigError
 
 from .config import GRPOConfig, dump_toml
-from .data import Row, split_dev
+from .data import Row, split_dev, turn_end_id
 
 
 def prompt_split(cfg: GRPOConfig) -> tuple[list[Row], list[Row]]:
@@ -70,11 +70,7 @@ class Rollout:
         self.tokens_sampled = 0
         self.tokens_forced = 0
         self.seconds = 0.0
-        tokenizer = generator.backend.tokenizer
-        end = tokenizer.convert_tokens_to_ids("<|im_end|>")
-        if not isinstance(end, int) or end == tokenizer.unk_token_id:
-            end = tokenizer.eos_token_id
-        self.end_id = int(end)
+        self.end_id = turn_end_id(generator.backend.tokenizer)
 
     def __call__(self, prompts: list[Any], trainer: Any = None) -> dict[str, list[Any]]:
         from minions.generation.backends import DecodingParams

@@ -26,7 +26,7 @@ from typing import Any
 
 import minions
 from minions.core.errors import ConfigError, MissingDependency
-from minions.generation.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir
+from minions.generation.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir, gguf_arch
 
 from .config import SFTConfig, dump_toml
 from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
@@ -131,6 +131,7 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
         version=minions.__version__,
         extra={
             "heads": _heads(base_model),
+            "arch": gguf_arch(str(base_model.config.model_type)),
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),
@@ -169,6 +170,7 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
         version=minions.__version__,
         extra={
             "heads": _heads(type("M", (), {"config": config})()),
+            "arch": gguf_arch(str(config.model_type)),
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),

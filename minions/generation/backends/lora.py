@@ -9,7 +9,9 @@ adapted weight ``blk.{i}.{attn_q,attn_k,attn_v,attn_output,ffn_gate,ffn_up,ffn_d
 llama.cpp's conversion of a llama-architecture model permutes the rows of the Q and K
 projections (its rotary layout) and transformers' GGUF loader undoes that, so an adapter trained
 in transformers has its Q/K ``lora_B`` permuted the same way on the way out (and back on the way
-in); the test suite checks that llama.cpp and transformers then give the same logits.
+in); the test suite checks that llama.cpp and transformers then give the same logits. Gemma 3's
+conversion keeps transformers' row order (``PERMUTED_ARCHS``): its adapters are written as they
+are, under ``general.architecture = gemma3``.
 """
 
 from __future__ import annotations
@@ -37,6 +39,23 @@ _MODULES = {
     "up_proj": "ffn_up",
     "down_proj": "ffn_down",
 }
+GGUF_ARCHS = {"llama": "llama", "gemma3": "gemma3", "gemma3_text": "gemma3"}
+"""transformers' ``model_type`` → llama.cpp's architecture name, for the bases adapters fit."""
+PERMUTED_ARCHS = frozenset({"llama"})
+"""Architectures whose GGUF conversion permutes the Q/K rows."""
+
+
+def gguf_arch(model_type: str) -> str:
+    """llama.cpp's architecture for a transformers ``model_type``; others are a ConfigError."""
+    try:
+        return GGUF_ARCHS[model_type]
+    except KeyError:
+        raise ConfigError(
+            f"LoRA adapters for llama.cpp are written for {', '.join(sorted(GGUF_ARCHS))} "
+            f"models, not {model_type!r}"
+        ) from None
+
+
 _PEFT_KEY = re.compile(r"(?:.*\.)?layers\.(\d+)\.(?:self_attn|mlp)\.(\w+)\.lora_([AB])\.weight$")
 _GGUF_KEY = re.compile(r"blk\.(\d+)\.(\w+)\.weight\.lora_([ab])$")
 
@@ -115,8 +134,12 @@ def write_lora_gguf(
     name: str = "minions adapter",
 ) -> Path:
     """Write a peft LoRA state dict (``...layers.N.self_attn.q_proj.lora_A.weight`` → array) as
-    llama.cpp's LoRA GGUF. Returns the path."""
+    llama.cpp's LoRA GGUF for a base of architecture ``arch`` (llama.cpp's name). Returns the
+    path."""
     gguf = _import_gguf()
+    if arch not in GGUF_ARCHS.values():
+        raise ConfigError(f"adapter architecture {arch!r}; supported: llama, gemma3")
+    permuted = arch in PERMUTED_ARCHS
     np_dtype = {"f16": np.float16, "f32": np.float32}.get(dtype)
     if np_dtype is None:
         raise ConfigError(f"adapter dtype must be f16 or f32, got {dtype!r}")
@@ -124,7 +147,7 @@ def write_lora_gguf(
     for key, value in state.items():
         match = _PEFT_KEY.match(key)
         if match is None:
-            raise ConfigError(f"not a LoRA weight of a llama-architecture model: {key!r}")
+            raise ConfigError(f"not a LoRA weight of a transformer decoder layer: {key!r}")
         layer, module, ab = match.groups()
         if module not in _MODULES:
             raise ConfigError(
@@ -134,9 +157,9 @@ def write_lora_gguf(
             value.detach().float().cpu().numpy() if hasattr(value, "detach") else value
         )
         array = array.astype(np.float32)
-        if ab == "B" and module == "q_proj":
+        if permuted and ab == "B" and module == "q_proj":
             array = _permute(array, n_head)
-        elif ab == "B" and module == "k_proj":
+        elif permuted and ab == "B" and module == "k_proj":
             array = _permute(array, n_head_kv)
         tensors[f"blk.{layer}.{_MODULES[module]}.weight.lora_{ab.lower()}"] = array
     if not tensors:
@@ -179,6 +202,7 @@ def read_lora_gguf(
 
     if text("general.type") != "adapter" or text("adapter.type") != "lora":
         raise ConfigError(f"{path} is not a LoRA adapter GGUF")
+    permuted = (text("general.architecture") or "llama") in PERMUTED_ARCHS
     alpha_field = fields["adapter.lora.alpha"]
     alpha = float(alpha_field.parts[alpha_field.data[0]][0])
     inverse = {v: k for k, v in _MODULES.items()}
@@ -192,9 +216,9 @@ def read_lora_gguf(
         array = np.asarray(tensor.data, dtype=np.float32).reshape(
             [int(d) for d in reversed(tensor.shape)]
         )
-        if ab == "b" and proj == "q_proj":
+        if permuted and ab == "b" and proj == "q_proj":
             array = _unpermute(array, n_head)
-        elif ab == "b" and proj == "k_proj":
+        elif permuted and ab == "b" and proj == "k_proj":
             array = _unpermute(array, n_head_kv)
         group = "self_attn" if proj in ("q_proj", "k_proj", "v_proj", "o_proj") else "mlp"
         key = f"base_model.model.model.layers.{layer}.{group}.{proj}.lora_{ab.upper()}.weight"
@@ -231,6 +255,13 @@ def export_peft_dir(directory: str | Path, out: str | Path, *, dtype: str = "f16
         raise ConfigError(f"{directory}/{META_FILE}: needs 'heads': [n_head, n_head_kv]")
     state = load_file(str(directory / "adapter_model.safetensors"))
     alpha = float(config.get("lora_alpha", config.get("r", 8)))
+    arch = str((info.extra or {}).get("arch", "llama"))  # adapters written before: llama
     return write_lora_gguf(
-        state, out, alpha=alpha, n_head=int(heads[0]), n_head_kv=int(heads[1]), dtype=dtype
+        state,
+        out,
+        alpha=alpha,
+        n_head=int(heads[0]),
+        n_head_kv=int(heads[1]),
+        arch=arch,
+        dtype=dtype,
     )
