@@ -510,3 +510,27 @@ def test_gemma_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
     back, _ = lora.read_lora_gguf(good, n_head=heads[0], n_head_kv=heads[1])
     for key, value in state.items():
         np.testing.assert_allclose(back[key], value.numpy(), atol=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:Could not find a config file:UserWarning")
+def test_sft_of_gemma_is_served_by_llama_cpp(tmp_path: Path) -> None:
+    """Gemma 3 270M (a base model: no chat template, plain turns in training and serving)
+    fine-tuned for a few steps on one row writes that row's tree through llama.cpp."""
+    pytest.importorskip("trl")
+    from minions.cli import main
+    from minions.core.tree import parse_xml
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
+
+    data = tmp_path / "one.jsonl"
+    data.write_text(json.dumps({"prompt": "Grab the good parts you see.", "tree": FIND}) + "\n")
+    out = tmp_path / "gemma"
+    args = _tiny_args(data, out, 6)
+    args[args.index("--batch-size") + 1] = "1"
+    assert main([*args, "--model", "gemma3-270m"]) == 0
+    info = json.loads((out / "minions.json").read_text())
+    assert info["base"] == "gemma3-270m" and info["arch"] == "gemma3"
+    gen = TreeGenerator(load_backend("llama", str(out)))
+    tree = gen.generate("Grab the good parts you see.", shots=0)
+    assert tree.valid and parse_xml(tree.xml) == parse_xml(FIND)

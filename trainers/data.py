@@ -21,6 +21,7 @@ from typing import Any
 
 from minions.core.errors import ConfigError
 from minions.core.tree import parse_xml, to_xml
+from minions.generation.backends.base import render_plain
 from minions.generation.prompts import STYLES, ExampleSet, PromptBuilder
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
@@ -156,6 +157,8 @@ class RowEncoder:
         prompt = self.prompt(task, style, shots)
         if isinstance(prompt, str):
             return [int(i) for i in self.tokenizer(prompt)["input_ids"]]
+        if not getattr(self.tokenizer, "chat_template", None):  # a base model (Gemma 3 270M)
+            return [int(i) for i in self.tokenizer(render_plain(prompt))["input_ids"]]
         text = self.tokenizer.apply_chat_template(
             prompt, tokenize=False, add_generation_prompt=True
         )

@@ -109,6 +109,12 @@ class Backend(Protocol):
         ...
 
 
+def render_plain(messages: Sequence[Mapping[str, str]]) -> str:
+    """Chat messages for a base model without a chat template: plain turns, the assistant's
+    turn left open (every backend and the trainer's rows render them so)."""
+    return "\n".join(f"{m['content']}\n" for m in messages) + "\n"
+
+
 def is_messages(prompt: Prompt) -> bool:
     """True when ``prompt`` is a list of chat messages rather than a raw string."""
     return not isinstance(prompt, str)

@@ -37,6 +37,7 @@ from .base import (
     Prompt,
     check_messages,
     is_messages,
+    render_plain,
 )
 
 
@@ -326,7 +327,7 @@ class TransformersBackend:
             return str(prompt)
         messages = check_messages(prompt)  # type: ignore[arg-type]
         if not self.has_chat_template:
-            return "\n".join(f"{m['content']}\n" for m in messages) + "\n"
+            return render_plain(messages)
         return str(
             self.tokenizer.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
         )

@@ -40,6 +40,7 @@ from .base import (
     Prompt,
     check_messages,
     is_messages,
+    render_plain,
 )
 
 if TYPE_CHECKING:
@@ -161,9 +162,7 @@ class LlamaCppBackend:
             return str(prompt)
         messages = check_messages(prompt)  # type: ignore[arg-type]
         if self._formatter is None:
-            # a base model without a template: plain turns, the assistant's turn left open
-            parts = [f"{m['content']}\n" for m in messages]
-            return "\n".join(parts) + "\n"
+            return render_plain(messages)  # a base model without a template
         return str(self._formatter(messages=messages).prompt)
 
     def tokenize(self, prompt: Prompt) -> list[int]:
