@@ -66,6 +66,19 @@ def test_rft_config_checks_its_own_fields() -> None:
         make_config(RFTConfig, {"k": 0})
     with pytest.raises(ConfigError, match="threshold"):
         make_config(RFTConfig, {"threshold": 2})
+    with pytest.raises(ConfigError, match="min_success must be in"):
+        make_config(RFTConfig, {"min_success": -0.5})
+
+
+def test_rft_keeps_only_trees_that_succeed_when_asked() -> None:
+    from trainers.rft import select
+
+    def sample(tree: str, reward: float, success: float) -> dict[str, Any]:
+        return {"prompt": "p", "tree": tree, "reward": reward, "success": success}
+
+    scored = [sample("a", 0.76, 0.0), sample("b", 0.72, 1.0), sample("c", 0.1, 0.0)]
+    assert [s["tree"] for s in select(scored, RFTConfig())] == ["a", "b"]  # partial "a" kept
+    assert [s["tree"] for s in select(scored, RFTConfig(min_success=0.5))] == ["b"]
 
 
 def test_broken_toml_names_the_file(tmp_path: Path) -> None:

@@ -113,6 +113,10 @@ class RFTConfig:
     steps: int = 500
     seeds: tuple[int, ...] = (0, 1)
     threshold: float = 0.3
+    min_success: float = 0.0
+    """A kept tree must also succeed (the task's rule) on at least this share of ``seeds``;
+    0: the reward threshold alone (a tree that does one of a composition's two deliveries
+    scores above 0.3 and is kept)."""
     keep_per_prompt: int = 2
     restart_from_base: bool = True
     """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
@@ -148,8 +152,9 @@ class RFTConfig:
         for name in ("iterations", "k", "sample_batch", "keep_per_prompt", "max_rows"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not 0.0 <= self.threshold <= 1.0:
-            raise ConfigError(f"threshold must be in [0, 1], got {self.threshold}")
+        for name in ("threshold", "min_success"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 GRPO_LOSSES = ("dapo", "grpo", "dr_grpo", "bnpo")

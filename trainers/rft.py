@@ -9,8 +9,9 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
 2. **simulate** (``scored.jsonl``) — every valid tree on every seed, one batch; the reward is
    the task's score (invalid: 0);
 3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
-   ``threshold`` and above that prompt's mean (at most ``keep_per_prompt``), merged with what
-   earlier iterations kept (deduplicated: replay), at most ``max_rows``;
+   ``threshold`` and above that prompt's mean and that succeed on ``min_success`` of the seeds
+   (at most ``keep_per_prompt``), merged with what earlier iterations kept (deduplicated:
+   replay), at most ``max_rows``;
 4. **train** (``model/``) — LoRA SFT on the merged rows: a fresh adapter on the base model each
    iteration (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
    (``restart_from_base = false``: cheaper, and what a loop started from a trained model wants);
@@ -191,7 +192,14 @@ def select(scored: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]
     for items in by_prompt.values():
         mean = sum(i["reward"] for i in items) / len(items)
         good = sorted(
-            (i for i in items if i["tree"] and i["reward"] >= cfg.threshold and i["reward"] > mean),
+            (
+                i
+                for i in items
+                if i["tree"]
+                and i["reward"] >= cfg.threshold
+                and i["reward"] > mean
+                and i["success"] >= cfg.min_success
+            ),
             key=lambda i: -i["reward"],
         )
         seen: set[str] = set()
