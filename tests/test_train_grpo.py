@@ -134,6 +134,9 @@ def test_grpo_stops_at_its_time_budget_resumes_and_serves(tmp_path: Path) -> Non
     assert json.loads((out / "model" / "minions.json").read_text())["trained_by"] == "grpo"
     with pytest.raises(ConfigError, match="not empty"):
         run_grpo(_cfg(tmp_path, max_steps=2), progress=False)
+    # resumed with its budget spent, it trains no further
+    again = run_grpo(_cfg(tmp_path, max_steps=3, time_budget=0.001), resume=True, progress=False)
+    assert again["steps"] == 1 and len((out / "steps.jsonl").read_text().splitlines()) == 1
     # resume (as after a kill during step 2, its reward logged, its checkpoint not written):
     # from checkpoint-1 on to step 2; step 2 is redone and logged once
     with (out / "steps.jsonl").open("a") as fh:

@@ -207,7 +207,6 @@ class GRPOConfig:
     lora_alpha: int = 16
     lora_dropout: float = 0.0
     target_modules: tuple[str, ...] = SFTConfig.target_modules
-    max_length: int = 1024
     seed: int = 0
     save_steps: int = 5
     save_total_limit: int = 2

@@ -1,8 +1,8 @@
 """Export a trained model directory for serving.
 
 * ``lora-gguf`` — the adapter as llama.cpp's LoRA GGUF (written with the ``gguf`` library;
-  Q/K rows permuted into llama.cpp's order), loaded over the shipped quantised base with
-  ``Llama(lora_path=...)``;
+  for a llama base its Q/K rows permuted into llama.cpp's order), loaded over the shipped
+  quantised base with ``Llama(lora_path=...)``;
 * ``gguf`` — base and adapter merged into one GGUF file, quantised with llama.cpp's formats
   (:func:`export_merged_gguf`): ``--model OUT.gguf`` serves it without the adapter;
 * ``hf`` — the base with the adapter merged, as a transformers directory (with ``minions.json``,

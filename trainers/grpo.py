@@ -107,8 +107,10 @@ class Rollout:
                 ids = list(completion.token_ids)
                 mask = [int(s) for s in completion.sampled]
                 if completion.finish_reason == "stop":  # the end token closes the completion
+                    # out of the loss: forced under the grammar, and free decoding may have
+                    # stopped on another end token than the turn's
                     ids.append(self.end_id)
-                    mask.append(0 if cfg.constrained else 1)  # under the grammar: forced
+                    mask.append(0)
                 checked = self.gen.finish(row.prompt, completion, params, row.style, shots)
                 out["prompt_ids"].append(prompt_ids)
                 out["completion_ids"].append(ids)
@@ -140,6 +142,7 @@ class SimulatorReward:
         self.rollout = rollout
         self.started = time.perf_counter() - offset
         self.calls = 0
+        self._seen = (0, 0, 0.0)  # the rollout's running totals at the last line
 
     def __call__(
         self,
@@ -168,6 +171,13 @@ class SimulatorReward:
             log_metric("sim/success", sum(success) / n)
             log_metric("sim/validity", sum(valid) / n)
         self.calls += 1
+        r = self.rollout
+        sampled, forced, generate = (
+            r.tokens_sampled - self._seen[0],
+            r.tokens_forced - self._seen[1],
+            r.seconds - self._seen[2],
+        )
+        self._seen = (r.tokens_sampled, r.tokens_forced, r.seconds)
         line = {
             "step": int(getattr(trainer_state, "global_step", 0) or 0) + 1,
             "seconds": round(time.perf_counter() - self.started, 1),
@@ -178,9 +188,9 @@ class SimulatorReward:
             "success": round(sum(success) / n, 4),
             "validity": round(sum(valid) / n, 4),
             "distinct_trees": len({x for x in compact if x}),
-            "tokens_sampled": self.rollout.tokens_sampled,
-            "tokens_forced": self.rollout.tokens_forced,
-            "generate_seconds": round(self.rollout.seconds, 1),
+            "tokens_sampled": sampled,
+            "tokens_forced": forced,
+            "generate_seconds": round(generate, 1),
             "simulate_seconds": round(time.perf_counter() - t, 2),
         }
         with self.log.open("a", encoding="utf-8") as fh:
@@ -211,19 +221,30 @@ def _checkpoint_step(checkpoint: str | None) -> int:
         return 0
 
 
-def _time_budget_callback(budget: float, started: float) -> Any:
+def _time_budget_callback(budget: float, started: float, clock: Path) -> Any:
     from transformers import TrainerCallback
 
     class TimeBudget(TrainerCallback):
-        """Stops training (with a checkpoint) at the first step past ``budget`` seconds."""
+        """Writes the training seconds so far to ``clock`` after every step (a resumed run
+        counts on from there) and stops training, with a checkpoint, at the first step past
+        ``budget`` seconds."""
 
         def on_step_end(self, args: Any, state: Any, control: Any, **kw: Any) -> Any:
-            if budget > 0 and time.perf_counter() - started >= budget:
+            elapsed = time.perf_counter() - started
+            clock.write_text(json.dumps({"step": state.global_step, "seconds": elapsed}))
+            if budget > 0 and elapsed >= budget:
                 control.should_training_stop = True
                 control.should_save = True
             return control
 
     return TimeBudget()
+
+
+def _clock(path: Path) -> float:
+    try:
+        return float(json.loads(path.read_text())["seconds"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
 
 
 def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
@@ -283,7 +304,8 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     # the steps after the last checkpoint are redone: their lines go
     done = [s for s in _read_steps(steps_log) if s["step"] <= reached]
     steps_log.write_text("".join(json.dumps(s) + "\n" for s in done), encoding="utf-8")
-    offset = float(done[-1]["seconds"]) if done else 0.0
+    clock = out / "clock.json"  # training seconds at the last step's end, for a resume
+    offset = _clock(clock) if resume else 0.0
     rollout.calls = len(done)  # a resumed run draws new sampling seeds, not the first steps'
     reward = SimulatorReward(cfg, steps_log, rollout, offset=offset)
     dataset = datasets.Dataset.from_list(
@@ -330,10 +352,21 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
         train_dataset=dataset,
         processing_class=tok,
         rollout_func=rollout,
-        callbacks=[_time_budget_callback(cfg.time_budget, reward.started)],
+        callbacks=[_time_budget_callback(cfg.time_budget, reward.started, clock)],
     )
+    # trl ends a completion at the model's end-of-sequence ids: add the turn's end (Gemma's
+    # <end_of_turn> is not among them), or every completion counts as cut off
+    ends = model.generation_config.eos_token_id
+    ends = [ends] if isinstance(ends, int) else list(ends or [])
+    if rollout.end_id not in ends:
+        model.generation_config.eos_token_id = [*ends, rollout.end_id]
     began = time.perf_counter()
-    trainer.train(resume_from_checkpoint=checkpoint)
+    spent = bool(cfg.time_budget) and offset >= cfg.time_budget
+    if not spent:
+        trainer.train(resume_from_checkpoint=checkpoint)
+        reached = int(trainer.state.global_step)
+    elif checkpoint is not None:  # a finished run resumed: the weights its budget stopped at
+        trainer._load_from_checkpoint(checkpoint)
     seconds = offset + time.perf_counter() - began
     info = SimpleNamespace(
         model=base_name,
@@ -342,9 +375,7 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
         lora_alpha=lora_alpha,
         shots=cfg.shots,
     )
-    save_adapter(
-        model, out / "model", info, base, trained_by="grpo", grpo_steps=trainer.state.global_step
-    )
+    save_adapter(model, out / "model", info, base, trained_by="grpo", grpo_steps=reached)
     steps = _read_steps(steps_log)
     _plot(out / "grpo.png", steps)
     ev = None
@@ -363,7 +394,7 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     summary = {
         "start_model": cfg.model,
         "constrained": cfg.constrained,
-        "steps": int(trainer.state.global_step),
+        "steps": reached,
         "train_seconds": round(seconds, 1),
         "generate_seconds": round(rollout.seconds, 1),
         "samples": sum(s["samples"] for s in steps),

@@ -26,7 +26,7 @@ from typing import Any
 
 import minions
 from minions.core.errors import ConfigError, MissingDependency
-from minions.generation.backends.lora import GGUF_FILE, AdapterInfo, export_peft_dir, gguf_arch
+from minions.generation.backends.lora import GGUF_ARCHS, GGUF_FILE, AdapterInfo, export_peft_dir
 
 from .config import SFTConfig, dump_toml
 from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
@@ -131,7 +131,7 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
         version=minions.__version__,
         extra={
             "heads": _heads(base_model),
-            "arch": gguf_arch(str(base_model.config.model_type)),
+            "arch": GGUF_ARCHS.get(str(base_model.config.model_type)),
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),
@@ -139,7 +139,8 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
             **extra,
         },
     ).save(out)
-    export_peft_dir(out, out / GGUF_FILE)
+    if GGUF_ARCHS.get(str(base_model.config.model_type)):  # else: transformers backend only
+        export_peft_dir(out, out / GGUF_FILE)
     return out
 
 
@@ -170,7 +171,7 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
         version=minions.__version__,
         extra={
             "heads": _heads(type("M", (), {"config": config})()),
-            "arch": gguf_arch(str(config.model_type)),
+            "arch": GGUF_ARCHS.get(str(config.model_type)),
             "lora_r": cfg.lora_r,
             "lora_alpha": cfg.lora_alpha,
             "shots": list(cfg.shots),
@@ -179,7 +180,8 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
             "global_step": state.get("global_step"),
         },
     ).save(out)
-    export_peft_dir(out, out / GGUF_FILE)
+    if GGUF_ARCHS.get(str(config.model_type)):
+        export_peft_dir(out, out / GGUF_FILE)
     history = state.get("log_history", [])
     (out / "history.json").write_text(json.dumps({"log": history}, indent=2))
     plot_loss(history, out / "loss.png", title=f"SFT {cfg.model} ({checkpoint.name})")
@@ -187,8 +189,13 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
 
 
 def _last_checkpoint(path: Path) -> str | None:
+    """The newest checkpoint written whole (a kill during a save leaves one without its state)."""
     points = sorted(
-        (p for p in path.glob("checkpoint-*") if p.name.split("-")[-1].isdigit()),
+        (
+            p
+            for p in path.glob("checkpoint-*")
+            if p.name.split("-")[-1].isdigit() and (p / "trainer_state.json").is_file()
+        ),
         key=lambda p: int(p.name.split("-")[-1]),
     )
     return str(points[-1]) if points else None

@@ -276,7 +276,8 @@ class TransformersBackend:
         self._lock = threading.Lock()
         import inspect
 
-        names = set(inspect.signature(self.lm.forward).parameters)
+        base = getattr(self.lm, "get_base_model", None)  # a peft model forwards **kwargs
+        names = set(inspect.signature((base() if callable(base) else self.lm).forward).parameters)
         # transformers 5 renamed past_key_values to cache; older releases only know the first
         self._cache_kw = "cache" if "cache" in names else "past_key_values"
         self._keep_kw = next(

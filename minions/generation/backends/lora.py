@@ -255,7 +255,13 @@ def export_peft_dir(directory: str | Path, out: str | Path, *, dtype: str = "f16
         raise ConfigError(f"{directory}/{META_FILE}: needs 'heads': [n_head, n_head_kv]")
     state = load_file(str(directory / "adapter_model.safetensors"))
     alpha = float(config.get("lora_alpha", config.get("r", 8)))
-    arch = str((info.extra or {}).get("arch", "llama"))  # adapters written before: llama
+    extra = info.extra or {}
+    if "arch" in extra and not extra["arch"]:
+        raise ConfigError(
+            f"{directory}: its base is not a llama or gemma3 model, so llama.cpp has no adapter "
+            "for it; serve it with the transformers backend (--backend hf)"
+        )
+    arch = str(extra.get("arch") or "llama")  # adapters written before the key: llama
     return write_lora_gguf(
         state,
         out,
