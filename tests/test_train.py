@@ -242,9 +242,40 @@ def test_sft_kill_resume_lowers_loss_reloads_and_serves(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
-    """A random Q/K/V/MLP adapter gives llama.cpp the logits transformers + peft give (up to the
-    base's own quantisation noise) only with Q/K rows permuted as llama.cpp's conversion does."""
+# peft looks for the base's config.json beside a GGUF to see whether the vocabulary changed
+@pytest.mark.filterwarnings("ignore:Could not find a config file:UserWarning")
+@pytest.mark.parametrize(
+    ("model", "arch", "text", "modules", "std"),
+    [
+        (
+            "smollm2-135m",
+            "llama",
+            "<|im_start|>user\nTake the scrap to the waste.<|im_end|>\n<|im_start|>assistant\n<",
+            ["q_proj", "k_proj", "v_proj", "up_proj"],
+            0.08,
+        ),
+        # a base without a chat template: plain text, the tokenizer's BOS
+        (
+            "gemma3-270m",
+            "gemma3",
+            "Take the scrap to the waste. <",
+            ["q_proj", "k_proj", "down_proj"],
+            0.03,
+        ),
+    ],
+)
+def test_lora_gguf_matches_transformers_logits(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    model: str,
+    arch: str,
+    text: str,
+    modules: list[str],
+    std: float,
+) -> None:
+    """A random adapter gives llama.cpp over the quantised base the logits transformers + peft
+    give (up to the base's own quantisation noise) only with the Q/K rows as the architecture's
+    conversion lays them out: permuted for llama, as they are for Gemma 3."""
     peft = pytest.importorskip("peft")
     import numpy as np
     import torch
@@ -252,44 +283,42 @@ def test_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
     import minions.generation.backends.lora as lora
     from minions.generation.backends.hf import load_pretrained
     from minions.generation.backends.llamacpp import LlamaCppBackend
-    from minions.generation.models import smollm2_path
+    from minions.generation.models import resolve_model
 
-    tok, lm = load_pretrained("smollm2-135m")
-    config = peft.LoraConfig(
-        r=4,
-        lora_alpha=8,
-        target_modules=["q_proj", "k_proj", "v_proj", "up_proj"],
-        init_lora_weights=False,
-    )
+    torch.set_num_threads(1)
+    tok, lm = load_pretrained(model)
+    assert lora.gguf_arch(lm.config.model_type) == arch
+    config = peft.LoraConfig(r=4, lora_alpha=8, target_modules=modules, init_lora_weights=False)
     torch.manual_seed(0)
-    model = peft.get_peft_model(lm, config)
+    adapted_lm = peft.get_peft_model(lm, config)
     with torch.no_grad():
-        for name, param in model.named_parameters():
+        for name, param in adapted_lm.named_parameters():
             if "lora_" in name:
-                param.normal_(0, 0.08)
-    text = "<|im_start|>user\nTake the scrap to the waste.<|im_end|>\n<|im_start|>assistant\n<"
-    ids = tok(text, add_special_tokens=False)["input_ids"]
+                param.normal_(0, std)
+    ids = tok(text, add_special_tokens=arch != "llama")["input_ids"]
     with torch.no_grad():
-        adapted = model(torch.tensor([ids])).logits[0, -1].numpy()
-        with model.disable_adapter():
-            base = model(torch.tensor([ids])).logits[0, -1].numpy()
-    state = peft.get_peft_model_state_dict(model)
+        adapted = adapted_lm(torch.tensor([ids])).logits[0, -1].numpy()
+        with adapted_lm.disable_adapter():
+            base = adapted_lm(torch.tensor([ids])).logits[0, -1].numpy()
+    state = peft.get_peft_model_state_dict(adapted_lm)
+    heads = int(lm.config.num_attention_heads), int(lm.config.num_key_value_heads)
 
     def llama_logits(path: str | None) -> Any:
-        b = LlamaCppBackend(str(smollm2_path()), lora_path=path)
+        b = LlamaCppBackend(resolve_model(model).path, lora_path=path)
         b.llm.reset()
         b.llm.eval(ids)
         return np.array(b._logits()).copy()
 
-    good = lora.write_lora_gguf(state, tmp_path / "a.gguf", alpha=8, n_head=9, n_head_kv=3)
-    wrong = tmp_path / "unpermuted.gguf"
-    saved = lora._permute
-    lora._permute = lambda rows, n: rows  # type: ignore[assignment]
-    try:
-        lora.write_lora_gguf(state, wrong, alpha=8, n_head=9, n_head_kv=3)
-    finally:
-        lora._permute = saved  # type: ignore[assignment]
-    noise = np.abs(base - llama_logits(None)).max()  # Q4_1 in llama.cpp vs dequantised floats
+    def write(path: Path) -> Path:
+        return lora.write_lora_gguf(
+            state, path, alpha=8, n_head=heads[0], n_head_kv=heads[1], arch=arch
+        )
+
+    good = write(tmp_path / "good.gguf")
+    monkeypatch.setattr(lora, "PERMUTED_ARCHS", lora.PERMUTED_ARCHS ^ {arch})  # the other order
+    wrong = write(tmp_path / "wrong.gguf")
+    monkeypatch.undo()
+    noise = np.abs(base - llama_logits(None)).max()  # the quantised base vs dequantised floats
     effect = np.abs(adapted - base).max()
     ok = np.abs(adapted - llama_logits(str(good))).max()
     bad = np.abs(adapted - llama_logits(str(wrong))).max()
@@ -297,7 +326,7 @@ def test_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
     assert ok < 1.5 * noise < bad
 
     # and the GGUF reads back to the same peft weights
-    back, alpha = lora.read_lora_gguf(good, n_head=9, n_head_kv=3)
+    back, alpha = lora.read_lora_gguf(good, n_head=heads[0], n_head_kv=heads[1])
     assert alpha == 8.0
     for key, value in state.items():
         np.testing.assert_allclose(back[key], value.numpy(), atol=1e-3)
@@ -459,70 +488,6 @@ def test_sft_goes_on_from_a_trained_adapter(tmp_path: Path) -> None:
         train_sft(
             SFTConfig(data=str(data), output_dir=str(tmp_path / "x"), init_adapter="smollm2-135m")
         )
-
-
-@pytest.mark.slow
-# peft looks for the base's config.json beside the GGUF to see whether the vocabulary changed
-@pytest.mark.filterwarnings("ignore:Could not find a config file:UserWarning")
-def test_gemma_lora_gguf_matches_transformers_logits(tmp_path: Path) -> None:
-    """Gemma 3's conversion keeps transformers' Q/K row order: its adapter is written unpermuted
-    under its own architecture, and llama.cpp over the Q4_K_M base then gives the logits
-    transformers + peft give."""
-    peft = pytest.importorskip("peft")
-    import numpy as np
-    import torch
-
-    import minions.generation.backends.lora as lora
-    from minions.generation.backends.hf import load_pretrained
-    from minions.generation.backends.llamacpp import LlamaCppBackend
-    from minions.generation.models import gemma3_270m_path
-
-    torch.set_num_threads(1)
-    tok, lm = load_pretrained("gemma3-270m")
-    assert lora.gguf_arch(lm.config.model_type) == "gemma3"
-    config = peft.LoraConfig(
-        r=4, lora_alpha=8, target_modules=["q_proj", "k_proj", "down_proj"], init_lora_weights=False
-    )
-    torch.manual_seed(0)
-    model = peft.get_peft_model(lm, config)
-    with torch.no_grad():
-        for name, param in model.named_parameters():
-            if "lora_" in name:
-                param.normal_(0, 0.03)
-    ids = tok("Take the scrap to the waste. <", add_special_tokens=True)["input_ids"]
-    with torch.no_grad():
-        adapted = model(torch.tensor([ids])).logits[0, -1].numpy()
-        with model.disable_adapter():
-            base = model(torch.tensor([ids])).logits[0, -1].numpy()
-    state = peft.get_peft_model_state_dict(model)
-    heads = int(lm.config.num_attention_heads), int(lm.config.num_key_value_heads)
-
-    def llama_logits(path: str | None) -> Any:
-        b = LlamaCppBackend(str(gemma3_270m_path()), lora_path=path)
-        b.llm.reset()
-        b.llm.eval(ids)
-        return np.array(b._logits()).copy()
-
-    good = lora.write_lora_gguf(
-        state, tmp_path / "g.gguf", alpha=8, n_head=heads[0], n_head_kv=heads[1], arch="gemma3"
-    )
-    saved = lora.PERMUTED_ARCHS
-    lora.PERMUTED_ARCHS = frozenset({"llama", "gemma3"})  # Q/K permuted as for llama: wrong
-    try:
-        wrong = lora.write_lora_gguf(
-            state, tmp_path / "w.gguf", alpha=8, n_head=heads[0], n_head_kv=heads[1], arch="gemma3"
-        )
-    finally:
-        lora.PERMUTED_ARCHS = saved
-    noise = np.abs(base - llama_logits(None)).max()  # Q4_K_M in llama.cpp vs dequantised floats
-    effect = np.abs(adapted - base).max()
-    ok = np.abs(adapted - llama_logits(str(good))).max()
-    assert effect > 3 * noise  # the adapter matters
-    bad = np.abs(adapted - llama_logits(str(wrong))).max()
-    assert ok < 1.5 * noise < bad
-    back, _ = lora.read_lora_gguf(good, n_head=heads[0], n_head_kv=heads[1])
-    for key, value in state.items():
-        np.testing.assert_allclose(back[key], value.numpy(), atol=1e-3)
 
 
 @pytest.mark.slow

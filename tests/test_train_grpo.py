@@ -39,12 +39,12 @@ def test_bad_grpo_config_is_a_clear_error(values: dict[str, Any], message: str) 
 def test_grpo_trains_on_the_prompts_rft_trains_on(tmp_path: Path) -> None:
     from trainers.config import RFTConfig
     from trainers.data import split_dev
-    from trainers.grpo import prompt_split
-    from trainers.rft import DEV_FRACTION, training_prompts
+    from trainers.rft import DEV_FRACTION, prompt_split, training_prompts
 
     path = tmp_path / "p.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in PROMPTS))
     train, dev = prompt_split(GRPOConfig(prompts=str(path), dev_trees=5))
+    assert (train, dev) == prompt_split(RFTConfig(prompts=str(path), dev_trees=5))
     expected = split_dev(training_prompts(RFTConfig(prompts=str(path))), DEV_FRACTION, 0)
     assert (train, dev) == expected and len(train) == 7 and len(dev) == 1
 

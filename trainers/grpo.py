@@ -35,23 +35,14 @@ import json
 import random
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 from minions.core.errors import ConfigError
 
-from .config import GRPOConfig, dump_toml
-from .data import Row, split_dev, turn_end_id
-
-
-def prompt_split(cfg: GRPOConfig) -> tuple[list[Row], list[Row]]:
-    """Training and dev prompts, split exactly as ``minions train rft`` splits them."""
-    from .rft import DEV_FRACTION, training_prompts
-
-    prompts = training_prompts(cfg)
-    train, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
-    return train, dev[: cfg.dev_trees]
+from .config import GRPOConfig
+from .data import Row, turn_end_id
 
 
 class Rollout:
@@ -156,16 +147,12 @@ class SimulatorReward:
         log_metric: Any = None,
         **_: Any,
     ) -> list[float]:
-        from minions.core.tree import parse_xml, to_xml
-        from sim.tasks import score_trees
+        from .rft import score
 
         t = time.perf_counter()
-        compact = [to_xml(parse_xml(x), pretty=False) if x else None for x in tree]
-        results = score_trees(
-            compact, list(task), seeds=self.cfg.seeds, steps=self.cfg.steps, workers=1
-        )
-        rewards = [float(r.score) for r in results]
-        success = [float(r.success_rate) for r in results]
+        scored = score([{"tree": x, "task": k} for x, k in zip(tree, task, strict=True)], self.cfg)
+        rewards = [float(s["reward"]) for s in scored]
+        success = [float(s["success"]) for s in scored]
         n = max(1, len(rewards))
         if log_metric is not None:
             log_metric("sim/success", sum(success) / n)
@@ -187,7 +174,7 @@ class SimulatorReward:
             "best_reward": round(max(rewards, default=0.0), 4),
             "success": round(sum(success) / n, 4),
             "validity": round(sum(valid) / n, 4),
-            "distinct_trees": len({x for x in compact if x}),
+            "distinct_trees": len({s["tree"] for s in scored if s["tree"]}),
             "tokens_sampled": sampled,
             "tokens_forced": forced,
             "generate_seconds": round(generate, 1),
@@ -208,17 +195,6 @@ def _read_steps(path: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError:
             break  # a line cut by a kill: everything before it stands
     return rows
-
-
-def _checkpoint_step(checkpoint: str | None) -> int:
-    """The optimizer steps a checkpoint holds (0 for none)."""
-    if checkpoint is None:
-        return 0
-    try:
-        state = json.loads((Path(checkpoint) / "trainer_state.json").read_text())
-        return int(state.get("global_step") or 0)
-    except (OSError, json.JSONDecodeError, ValueError):
-        return 0
 
 
 def _time_budget_callback(budget: float, started: float, clock: Path) -> Any:
@@ -251,56 +227,47 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     """Train (see the module doc); returns ``summary.json``'s content."""
     import os
 
-    from minions.generation.backends.hf import TransformersBackend, lora_model
+    from minions.generation.backends.hf import TransformersBackend
     from minions.generation.generate import TreeGenerator
     from minions.generation.models import resolve_model
 
-    from .rft import _trainable_base
-    from .sft import _import_train, _last_checkpoint, load_base, resolve_device, save_adapter
+    from .rft import _trainable_base, prepare_output, prompt_split
+    from .sft import (
+        _import_train,
+        _last_checkpoint,
+        adapter_model,
+        checkpoint_state,
+        load_base,
+        resolve_device,
+        save_adapter,
+        trained_adapter,
+        trainer_args,
+    )
 
-    if not cfg.output_dir:
-        raise ConfigError("an output directory is needed (-o DIR)")
-    out = Path(cfg.output_dir)
-    if out.exists() and any(out.iterdir()) and not resume:
-        raise ConfigError(f"{out} is not empty; pass --resume to continue the run there")
     train_rows, dev = prompt_split(cfg)
-    torch, peft, trl, datasets = _import_train()
+    torch, _peft, trl, datasets = _import_train()
     import transformers
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(dump_toml(cfg))
+    out = prepare_output(cfg, resume)
     device = resolve_device(cfg.device)
     if device == "cpu":
         torch.set_num_threads(cfg.threads)
     transformers.set_seed(cfg.seed)
     start = resolve_model(cfg.model)
-    base_name = _trainable_base(cfg.model)
-    tok, base = load_base(SimpleNamespace(model=base_name, qlora=cfg.qlora), device)
-    lora_r, lora_alpha = cfg.lora_r, cfg.lora_alpha
-    prompt_format = cfg.prompt_format
-    if start.adapter is not None:  # go on training a trained model's adapter
-        model = lora_model(base, start.adapter, trainable=True)
-        peft_cfg = json.loads((Path(start.adapter) / "adapter_config.json").read_text())
-        lora_r, lora_alpha = int(peft_cfg["r"]), int(peft_cfg["lora_alpha"])
-        prompt_format = start.prompt_format or prompt_format
-    else:
-        model = peft.get_peft_model(
-            base,
-            peft.LoraConfig(
-                r=cfg.lora_r,
-                lora_alpha=cfg.lora_alpha,
-                lora_dropout=cfg.lora_dropout,
-                target_modules=list(cfg.target_modules),
-                task_type="CAUSAL_LM",
-                bias="none",
-            ),
-        )
+    # what the policy trains: the base model, with the start model's adapter or a fresh one
+    policy_cfg = replace(cfg, model=_trainable_base(cfg.model))
+    start_dir: Path | None = None
+    if start.adapter is not None:  # go on training a trained model's adapter, in its format
+        start_dir, policy_cfg = trained_adapter(cfg.model, policy_cfg)
+        policy_cfg = replace(policy_cfg, prompt_format=start.prompt_format or cfg.prompt_format)
+    tok, base = load_base(policy_cfg, device)
+    model = adapter_model(base, policy_cfg, start_dir)
     backend = TransformersBackend.from_model(model, tok, name=f"{cfg.model} (GRPO policy)")
-    generator = TreeGenerator(backend, prompt_format=prompt_format)
+    generator = TreeGenerator(backend, prompt_format=policy_cfg.prompt_format)
     rollout = Rollout(generator, train_rows, cfg)
     steps_log = out / "steps.jsonl"
     checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
-    reached = _checkpoint_step(checkpoint)
+    reached = int(checkpoint_state(checkpoint).get("global_step") or 0)
     # the steps after the last checkpoint are redone: their lines go
     done = [s for s in _read_steps(steps_log) if s["step"] <= reached]
     steps_log.write_text("".join(json.dumps(s) + "\n" for s in done), encoding="utf-8")
@@ -311,10 +278,9 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     dataset = datasets.Dataset.from_list(
         [{"prompt": r.prompt, "task": r.task, "style": r.style} for r in train_rows]
     )
-    gpu = device != "cpu"
     os.environ.setdefault("TRL_EXPERIMENTAL_SILENCE", "1")  # rollout_func is trl-experimental
     args = trl.GRPOConfig(
-        output_dir=str(out / "checkpoints"),
+        **trainer_args(cfg, out, device, progress),
         per_device_train_batch_size=cfg.num_generations,
         gradient_accumulation_steps=cfg.prompts_per_step,
         num_generations=cfg.num_generations,
@@ -322,27 +288,12 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
         temperature=cfg.temperature,
         top_p=cfg.top_p,
         max_steps=cfg.max_steps,
-        learning_rate=cfg.learning_rate,
         lr_scheduler_type="constant_with_warmup",
-        warmup_steps=cfg.warmup_ratio,
-        weight_decay=cfg.weight_decay,
         beta=cfg.beta,
         epsilon=cfg.epsilon,
         loss_type=cfg.loss_type,
         scale_rewards=cfg.scale_rewards,
-        logging_steps=cfg.logging_steps,
-        save_strategy="steps",
-        save_steps=cfg.save_steps,
-        save_total_limit=cfg.save_total_limit,
-        seed=cfg.seed,
-        data_seed=cfg.seed,
-        bf16=gpu,
-        fp16=False,
-        use_cpu=not gpu,
-        report_to="none",
         remove_unused_columns=False,
-        dataloader_num_workers=0,
-        disable_tqdm=not progress,
         log_completions=False,
     )
     trainer = trl.GRPOTrainer(
@@ -368,14 +319,7 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     elif checkpoint is not None:  # a finished run resumed: the weights its budget stopped at
         trainer._load_from_checkpoint(checkpoint)
     seconds = offset + time.perf_counter() - began
-    info = SimpleNamespace(
-        model=base_name,
-        prompt_format=prompt_format,
-        lora_r=lora_r,
-        lora_alpha=lora_alpha,
-        shots=cfg.shots,
-    )
-    save_adapter(model, out / "model", info, base, trained_by="grpo", grpo_steps=reached)
+    save_adapter(model, out / "model", policy_cfg, base, trained_by="grpo", grpo_steps=reached)
     steps = _read_steps(steps_log)
     _plot(out / "grpo.png", steps)
     ev = None

@@ -167,7 +167,7 @@ def sample(
     return out
 
 
-def score(samples: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]:
+def score(samples: list[dict[str, Any]], cfg: RFTConfig | GRPOConfig) -> list[dict[str, Any]]:
     """Every sample's reward (mean task score over ``cfg.seeds``) and success, one batch
     through ``sim.tasks.score_trees`` (an invalid tree scores 0 and is not simulated)."""
     from minions.core.tree import parse_xml, to_xml
@@ -256,8 +256,17 @@ def _rows(items: Sequence[dict[str, Any]]) -> list[Row]:
     ]
 
 
-def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
-    """The loop (see the module doc); returns the table written to ``iterations.json``."""
+def prompt_split(cfg: RFTConfig | GRPOConfig) -> tuple[list[Row], list[Row]]:
+    """The training prompts and (at most ``cfg.dev_trees``) dev prompts, split by text; ``rft``
+    and ``grpo`` split alike, so both train on the same prompts."""
+    prompts = training_prompts(cfg)
+    train, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
+    return train, dev[: cfg.dev_trees]
+
+
+def prepare_output(cfg: RFTConfig | GRPOConfig, resume: bool) -> Path:
+    """``cfg.output_dir``, created, with the run's ``config.toml``; a non-empty one only when
+    resuming."""
     if not cfg.output_dir:
         raise ConfigError("an output directory is needed (-o DIR)")
     out = Path(cfg.output_dir)
@@ -265,9 +274,13 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         raise ConfigError(f"{out} is not empty; pass --resume to continue the run there")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(dump_toml(cfg))
-    prompts = training_prompts(cfg)
-    train_prompts, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
-    dev = dev[: cfg.dev_trees]
+    return out
+
+
+def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
+    """The loop (see the module doc); returns the table written to ``iterations.json``."""
+    out = prepare_output(cfg, resume)
+    train_prompts, dev = prompt_split(cfg)
     table_path = out / "iterations.json"
     table: dict[str, Any] = (
         json.loads(table_path.read_text()) if resume and table_path.is_file() else {"rows": []}

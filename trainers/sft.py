@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import minions
 from minions.core.errors import ConfigError, MissingDependency
@@ -213,7 +213,7 @@ def train_sft(
     """Fine-tune ``cfg.model`` with LoRA on ``rows`` (default: ``cfg.data``); see the module doc."""
     if not cfg.output_dir:
         raise ConfigError("an output directory is needed (-o DIR)")
-    torch, peft, trl, datasets = _import_train()
+    torch, _peft, trl, datasets = _import_train()
     import transformers
 
     out = Path(cfg.output_dir)
@@ -234,7 +234,7 @@ def train_sft(
         raise ConfigError("no training rows left after the dev split")
     start: Path | None = None
     if cfg.init_adapter:
-        start, cfg = _init_adapter(cfg)
+        start, cfg = trained_adapter(cfg.init_adapter, cfg)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(dump_toml(cfg))
 
@@ -251,46 +251,17 @@ def train_sft(
     tokens = sum(len(e["input_ids"]) for e in encoded)
     dataset = datasets.Dataset.from_list(encoded)
 
-    if start is not None:
-        from minions.generation.backends.hf import lora_model
-
-        model = lora_model(base, start, trainable=True)
-    else:
-        lora = peft.LoraConfig(
-            r=cfg.lora_r,
-            lora_alpha=cfg.lora_alpha,
-            lora_dropout=cfg.lora_dropout,
-            target_modules=list(cfg.target_modules),
-            task_type="CAUSAL_LM",
-            bias="none",
-        )
-        model = peft.get_peft_model(base, lora)
-    gpu = device != "cpu"
+    model = adapter_model(base, cfg, start)
     args = trl.SFTConfig(
-        output_dir=str(out / "checkpoints"),
+        **trainer_args(cfg, out, device, progress),
         num_train_epochs=cfg.epochs,
         max_steps=cfg.max_steps,
         per_device_train_batch_size=cfg.batch_size,
         gradient_accumulation_steps=cfg.grad_accum,
-        learning_rate=cfg.learning_rate,
         lr_scheduler_type="cosine",
-        warmup_steps=cfg.warmup_ratio,
-        weight_decay=cfg.weight_decay,
-        logging_steps=cfg.logging_steps,
-        save_strategy="steps",
-        save_steps=cfg.save_steps,
-        save_total_limit=cfg.save_total_limit,
-        seed=cfg.seed,
-        data_seed=cfg.seed,
-        bf16=gpu,
-        fp16=False,
-        use_cpu=not gpu,
-        report_to="none",
         completion_only_loss=True,
         max_length=cfg.max_length,
         train_sampling_strategy="group_by_length",
-        dataloader_num_workers=0,
-        disable_tqdm=not progress,
         save_only_model=False,
     )
     trainer = trl.SFTTrainer(model=model, args=args, train_dataset=dataset, processing_class=tok)
@@ -358,26 +329,85 @@ def train_sft(
     )
 
 
-def _init_adapter(cfg: SFTConfig) -> tuple[Path, SFTConfig]:
-    """The peft directory ``cfg.init_adapter`` names, and ``cfg`` with its rank, alpha and
-    target modules (an adapter of another base is a ConfigError)."""
+def adapter_model(base: Any, cfg: Any, start: Path | None = None) -> Any:
+    """A trainable peft model over ``base``: the LoRA weights of the trained directory
+    ``start``, or a fresh adapter with ``cfg``'s rank, alpha, dropout and target modules."""
+    if start is not None:
+        from minions.generation.backends.hf import lora_model
+
+        return lora_model(base, start, trainable=True)
+    import peft
+
+    lora = peft.LoraConfig(
+        r=cfg.lora_r,
+        lora_alpha=cfg.lora_alpha,
+        lora_dropout=cfg.lora_dropout,
+        target_modules=list(cfg.target_modules),
+        task_type="CAUSAL_LM",
+        bias="none",
+    )
+    return peft.get_peft_model(base, lora)
+
+
+def trainer_args(cfg: Any, out: Path, device: str, progress: bool) -> dict[str, Any]:
+    """The arguments trl's SFT and GRPO configs share: checkpoints under ``out``, optimiser,
+    logging and saving from ``cfg``, seeded, fp32 on CPU and bf16 on a GPU, no reporting."""
+    gpu = device != "cpu"
+    return {
+        "output_dir": str(out / "checkpoints"),
+        "learning_rate": cfg.learning_rate,
+        "warmup_steps": cfg.warmup_ratio,  # below 1: a share of the steps
+        "weight_decay": cfg.weight_decay,
+        "logging_steps": cfg.logging_steps,
+        "save_strategy": "steps",
+        "save_steps": cfg.save_steps,
+        "save_total_limit": cfg.save_total_limit,
+        "seed": cfg.seed,
+        "data_seed": cfg.seed,
+        "bf16": gpu,
+        "fp16": False,
+        "use_cpu": not gpu,
+        "report_to": "none",
+        "dataloader_num_workers": 0,
+        "disable_tqdm": not progress,
+    }
+
+
+class LoRASettings(Protocol):
+    """What a training config says of its base and adapter (SFT, RFT and GRPO configs)."""
+
+    @property
+    def model(self) -> str: ...
+    @property
+    def lora_r(self) -> int: ...
+    @property
+    def lora_alpha(self) -> int: ...
+    @property
+    def target_modules(self) -> tuple[str, ...]: ...
+
+
+C = TypeVar("C", bound=LoRASettings)
+
+
+def trained_adapter(name: str, cfg: C) -> tuple[Path, C]:
+    """The peft directory of the trained model ``name``, and ``cfg`` (a training config whose
+    ``model`` is the base) with that adapter's rank, alpha and target modules; an adapter of
+    another base is a ConfigError."""
     from minions.generation.models import resolve_model
 
-    ref = resolve_model(cfg.init_adapter)
+    model = cfg.model
+    ref = resolve_model(name)
     if ref.adapter is None:
-        raise ConfigError(f"init_adapter {cfg.init_adapter!r} is not a trained model")
+        raise ConfigError(f"{name!r} is not a trained model")
     directory = Path(ref.adapter)
     config_file = directory / "adapter_config.json"
     if not config_file.is_file():
-        raise ConfigError(f"init_adapter {cfg.init_adapter!r}: {config_file} is missing")
-    if ref.base_name != cfg.model and resolve_model(cfg.model).path != ref.path:
-        raise ConfigError(
-            f"init_adapter {cfg.init_adapter!r} was trained on {ref.base_name!r}, not on "
-            f"{cfg.model!r}"
-        )
+        raise ConfigError(f"{name!r}: {config_file} is missing")
+    if ref.base_name != model and resolve_model(model).path != ref.path:
+        raise ConfigError(f"{name!r} was trained on {ref.base_name!r}, not on {model!r}")
     peft_cfg = json.loads(config_file.read_text(encoding="utf-8"))
     modules = peft_cfg.get("target_modules") or cfg.target_modules
-    return directory, replace(
+    return directory, replace(  # type: ignore[type-var]
         cfg,
         lora_r=int(peft_cfg.get("r", cfg.lora_r)),
         lora_alpha=int(peft_cfg.get("lora_alpha", cfg.lora_alpha)),
@@ -385,13 +415,21 @@ def _init_adapter(cfg: SFTConfig) -> tuple[Path, SFTConfig]:
     )
 
 
-def _checkpoint_epoch(checkpoint: str | None) -> float:
+def checkpoint_state(checkpoint: str | None) -> dict[str, Any]:
+    """A checkpoint's ``trainer_state.json`` (empty for none or an unreadable one)."""
     if checkpoint is None:
-        return 0.0
+        return {}
     try:
         state = json.loads((Path(checkpoint) / "trainer_state.json").read_text())
-        return float(state.get("epoch") or 0.0)
-    except (OSError, json.JSONDecodeError, ValueError):
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return state if isinstance(state, dict) else {}
+
+
+def _checkpoint_epoch(checkpoint: str | None) -> float:
+    try:
+        return float(checkpoint_state(checkpoint).get("epoch") or 0.0)
+    except (TypeError, ValueError):
         return 0.0
 
 
