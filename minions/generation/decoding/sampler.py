@@ -159,8 +159,7 @@ class SequenceDecoder:
                 raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
             if matcher.is_stopped():
                 if not self.is_end(token):
-                    self.out.append(token)
-                    self.sampled_flags.append(True)
+                    self._append([token])
                 return self._end("stop")
             new = [token]
             started = time.perf_counter()
