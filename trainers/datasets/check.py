@@ -1,11 +1,13 @@
 """``minions dataset check``: invalid rows and overlapping prompts in dataset files.
 
-A file fails when a row is invalid (:class:`~trainers.datasets.rows.RowChecker`), when a prompt
-is a copy or a near-copy of one of the paper's nine evaluation prompts (any task), when the same
-prompt (normalised) appears in two files, or when two files hold near-duplicate prompts for the
-same task. Near-duplicates of *another* task's prompt are not leakage: "bring good parts to the
-storage" and "bring good parts to the construction site" ask for different trees, and telling
-them apart is what a held-out task measures.
+A check fails when it read no rows at all (empty files, or only a torn last line): a check of
+nothing is no pass. A file fails when a row is invalid
+(:class:`~trainers.datasets.rows.RowChecker`), when a prompt is a copy or a near-copy of one of
+the paper's nine evaluation prompts (any task), when the same prompt (normalised) appears in two
+files, or when two files hold near-duplicate prompts for the same task. Near-duplicates of
+*another* task's prompt are not leakage: "bring good parts to the storage" and "bring good parts
+to the construction site" ask for different trees, and telling them apart is what a held-out
+task measures.
 """
 
 from __future__ import annotations
@@ -39,8 +41,13 @@ class CheckReport:
     near: list[tuple[Where, Where, float]] = field(default_factory=list)
 
     @property
+    def empty(self) -> bool:
+        """No rows were read from any file: there was nothing to check, so the check fails."""
+        return self.rows == 0
+
+    @property
     def ok(self) -> bool:
-        return not (self.invalid or self.paper or self.exact or self.near)
+        return not (self.empty or self.invalid or self.paper or self.exact or self.near)
 
     def summary(self, limit: int = 20) -> str:
         lines = [f"{self.rows} rows in {len(self.files)} file(s)"]
@@ -56,18 +63,22 @@ class CheckReport:
         for a, b, sim in self.near[:limit]:
             lines.append(f"{a} and {b}: near-duplicate prompts for the same task ({sim:.2f})")
         counts = (len(self.invalid), len(self.paper), len(self.exact), len(self.near))
-        lines.append(
-            "ok"
-            if self.ok
-            else "FAILED: {} invalid rows, {} paper-prompt copies, {} exact and {} near "
-            "overlaps between files".format(*counts)
-        )
+        if self.empty:
+            lines.append("FAILED: no rows read (empty files, or only a torn last line)")
+        elif self.ok:
+            lines.append("ok")
+        else:
+            lines.append(
+                "FAILED: {} invalid rows, {} paper-prompt copies, {} exact and {} near "
+                "overlaps between files".format(*counts)
+            )
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "ok": self.ok,
             "rows": self.rows,
+            "no_rows_read": self.empty,
             "files": self.files,
             "invalid": [{"at": str(w), "issues": i} for w, i in self.invalid],
             "paper": [

@@ -189,20 +189,19 @@ def _metric_cells(
 ) -> tuple[list[str], dict[str, Any]]:
     cells: list[str] = []
     record: dict[str, Any] = {}
-    counted = [r for r in mine if stats.simulated(r)]
     for metric in metrics:
         if metric not in task_metrics:
             cells.append("NA")
             record[metric] = None
             continue
         cells.append(_est(record, metric, stats.bootstrap_mean(
-            [stats.metric_share(r, metric) for r in counted]
+            [stats.metric_share(r, metric) for r in mine]
         )))  # fmt: skip
     cells.append(_est(record, "success", stats.bootstrap_mean(
-        [stats.success(r) for r in counted]
+        [stats.success(r) for r in mine]
     )))  # fmt: skip
     cells.append(_score(record, stats.bootstrap_mean(
-        [stats.score(r) for r in counted]
+        [stats.score(r) for r in mine]
     )))  # fmt: skip
     return cells, record
 
@@ -215,7 +214,8 @@ def task_metrics_table(rows: Sequence[Mapping[str, Any]], paper: Mapping[str, An
         "Per task, the share of trials whose metric is above zero (the paper's rule; with "
         "several simulation seeds, the share of a trial's seeds, averaged over trials); "
         "success: every metric of the task above zero; score: the continuous task score in "
-        "[0, 1]. Invalid trees count as 0. NA: not a metric of the task. Paper: "
+        "[0, 1]. Invalid trees and failed simulation seeds count as 0. NA: not a metric of the "
+        "task. Paper: "
         f"`{paper['task_metrics']['table']}`.",
         ["task", "source", "model", "condition", "trials",
          *[f"{_pretty(m)} %" for m in metrics], "success %", "score"],
@@ -292,7 +292,7 @@ def performance_cells(
     """The paper's "mean task performance (all metrics)": the mean of the task-metric cells."""
     groups = []
     for task in _order(rows, "task"):
-        mine = [r for r in rows if r["task"] == task and stats.simulated(r)]
+        mine = [r for r in rows if r["task"] == task]
         names = mine[0].get("task_metrics") or [] if mine else []
         if not mine or not names:
             continue
@@ -317,7 +317,6 @@ def performance_table(rows: Sequence[Mapping[str, Any]], paper: Mapping[str, Any
     )  # fmt: skip
     for model, condition in _groups(rows):
         mine = [r for r in rows if r["model"] == model and r["condition"] == condition]
-        counted = [r for r in mine if stats.simulated(r)]
         seeds = max((len(r.get("seeds") or []) for r in mine), default=0)
         record: dict[str, Any] = {
             "source": "ours",
@@ -334,10 +333,10 @@ def performance_table(rows: Sequence[Mapping[str, Any]], paper: Mapping[str, Any
             str(seeds),
             _est(record, "performance", performance_cells(mine)),
             _est(record, "success", stats.bootstrap_mean(
-                [stats.success(r) for r in counted]
+                [stats.success(r) for r in mine]
             )),
             _score(record, stats.bootstrap_mean(
-                [stats.score(r) for r in counted]
+                [stats.score(r) for r in mine]
             )),
         ]  # fmt: skip
         table.add(cells, record)
