@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print(
         f"{len(trees)} random trees ({out['distinct_trees']} distinct) x 1 seed x {args.steps} "
-        f"steps, task {args.task}, Foraging-v0"
+        f"steps, task {args.task}, Foraging-v1"
     )
     for label, run in runs.items():
         print(

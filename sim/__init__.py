@@ -1,14 +1,14 @@
 """The minions simulator: fast, reproducible swarm worlds that score behavior trees.
 
-``sim.simulate(xml, seed=0)`` runs a tree in ``Foraging-v0`` and returns its metrics;
-``sim.make("Foraging-v0", agents=10)`` builds an environment (``reset``, ``run``, ``step``);
+``sim.simulate(xml, seed=0)`` runs a tree in ``Foraging-v1`` and returns its metrics;
+``sim.make("Foraging-v1", agents=10)`` builds an environment (``reset``, ``run``, ``step``);
 ``sim.evaluate(recipes)`` runs many (tree, seed) pairs in parallel; :mod:`sim.render` draws
 PNGs and GIFs; :mod:`sim.tasks` holds tasks as data (goals per part type), their scores,
 ``score_trees`` and a trl-shaped reward; :mod:`sim.trees` the hand-written reference trees.
 
 The framework (the ``Env`` protocol and registry in :mod:`sim.env`, :mod:`sim.vectorized`,
 :mod:`sim.masks`, :mod:`sim.batch`, :mod:`sim.check`, :mod:`sim.api`, :mod:`sim.tasks`) is
-apart from the environments in :mod:`sim.envs` (``Foraging-v0`` in :mod:`sim.envs.foraging`,
+apart from the environments in :mod:`sim.envs` (``Foraging-v1`` in :mod:`sim.envs.foraging`,
 with its tasks), as Gymnasium keeps ``envs/`` apart from its core. ``sim.robot``, ``sim.trees``
 and ``sim.render`` are the foraging modules under the short names the README documents. The
 simulator builds on :mod:`minions.core` only.

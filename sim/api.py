@@ -10,7 +10,7 @@ from .env import TreeLike, make
 def simulate(
     tree: TreeLike,
     *,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     seed: int = 0,
     executor: str = "auto",
     **params: Any,

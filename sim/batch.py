@@ -35,7 +35,7 @@ class Recipe:
     """One simulation to run: the tree's XML, the environment, its params and the seed."""
 
     xml: str
-    env: str = "Foraging-v0"
+    env: str = "Foraging-v1"
     seed: int = 0
     params: Mapping[str, Any] = field(default_factory=dict)
     tag: Any = None

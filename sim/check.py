@@ -1,6 +1,6 @@
 """A conformance checker for environments (like Gymnasium's ``check_env``).
 
-``check_env("Foraging-v0")`` runs every check and returns a :class:`CheckReport`; raising is
+``check_env("Foraging-v1")`` runs every check and returns a :class:`CheckReport`; raising is
 the caller's choice (``report.raise_for_issues()``). Checks: the API shapes (``reset`` returns
 ``(observation, info)``, a ``numpy.random.Generator``, an agent with primitives), episodes end
 after ``steps`` steps, metrics are JSON-able, same seed + same tree → same metrics, and, where

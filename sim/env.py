@@ -11,7 +11,7 @@ An environment subclasses :class:`Env` and writes five methods:
   and ``begin_tick()`` / ``end_tick()`` hooks around each tick.
 
 Then :meth:`Env.run` ticks a tree for ``steps`` steps and returns :meth:`metrics`. Environments
-are registered under versioned names (``register("Foraging-v0", ...)``, ``make("Foraging-v0")``);
+are registered under versioned names (``register("Foraging-v1", ...)``, ``make("Foraging-v1")``);
 bump the version when dynamics or metrics change, since datasets and rewards record it.
 """
 

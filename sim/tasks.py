@@ -1,31 +1,53 @@
 """Tasks as data, and a reward the trainer can trust.
 
-A :class:`Task` is a composition of :class:`Goal` values, one per part type: the part is only to
-be *picked up* (``Goal("good")``) or to be *delivered*, dropped in an area
-(``Goal("scrap", "waste")``). Its name is its canonical composition string (``"good:storage,
-scrap:waste"``: goals sorted by part, ``part`` or ``part:area``), except for the paper's three,
-which keep their names: ``find`` = ``good``, ``clean`` = ``scrap:waste``, ``maintain`` =
-``good:storage,scrap:waste``.
+A :class:`Task` is a composition of :class:`Goal` values, one per part type: the part is to be
+*picked up* (``Goal("good")``, written ``good``), *delivered*, dropped in an area
+(``Goal("scrap", "waste")``, ``scrap:waste``), or *never touched* (``Goal("good", never=True)``,
+``!good``). Its name is its canonical composition string (``"!good,scrap:source"``: goals sorted
+by part), except for named tasks such as the paper's three: ``find`` = ``good``, ``clean`` =
+``scrap:waste``, ``maintain`` = ``good:storage,scrap:waste``. Any composition parses, reversals
+(``good:waste,scrap:storage``) and negations included; a task needs one goal that is not a
+negation.
 
 Environments register what their tasks may name (:func:`register_goals`: part types, areas) and
-the tasks they offer (:func:`register_task`), e.g. ``Foraging-v0`` in
+the tasks they offer (:func:`register_task`), e.g. ``Foraging-v1`` in
 :mod:`sim.envs.foraging.tasks`.
 An environment's metrics carry, for every part type ``P`` and area ``A`` its goals allow, the
-flat keys ``P_parts_picked_up``, ``P_parts_in_A``, ``P_progress_to_A`` (in [0, 1]) and
-``n_P_parts``.
+flat keys ``P_parts_picked_up``, ``P_parts_in_A``, ``P_progress_to_A`` (in [0, 1]),
+``n_P_parts``, and where the type's parts ended: ``P_parts_placed`` (in any area),
+``P_parts_on_floor`` (picked up, then dropped outside every area), ``P_parts_carried``. An area
+that contains another counts as one with it (the base holds the storage and the construction):
+``P_parts_in_A`` counts the parts placed anywhere inside ``A``.
 
-* **Success** is the paper's rule: each of the task's metrics above zero (``P_parts_picked_up``
-  for every goal, ``P_parts_in_A`` too for a delivery).
-* **Score** in [0, 1]: the mean over goals. A pick-up goal scores the share of its parts picked
-  up. A delivery scores ``0.8 * delivered + 0.1 * picked up + 0.1 * progress`` (shares of the
-  type's parts), so delivery dominates: carrying toward the area and dropping elsewhere, or
-  holding parts forever, earns at most 0.2, a fifth of a full delivery.
+Two rules, one score:
+
+* **Paper success** (:meth:`Task.paper_success`): each metric of the paper's rule above zero
+  (``P_parts_picked_up`` for every goal, ``P_parts_in_A`` too for a delivery). Kept only for the
+  paper's tables: it never penalises doing more than asked, so one tree passes find, clean and
+  maintain.
+* **Exact success** (:meth:`Task.exact_success`): every goal met and no side effect. A pick-up
+  goal is met when at least :data:`GOAL_SHARE` of the type's parts were picked up, a delivery
+  when that share lies in its area. The **side effects** (:meth:`Task.side_effects`, the share of
+  the type's parts each touches):
+
+  - a type the task does not name, or names with ``!``: parts picked up at all;
+  - a pick-up goal: parts placed in any area (picking up is the whole job);
+  - a delivery to ``A``: parts placed in any area outside ``A``, or dropped on the floor.
+
+* **Score** in [0, 1] (:meth:`Task.score`, the reward the trainers optimise): the mean over the
+  task's positive goals of the goal scores (:meth:`Task.goal_score`), minus
+  :data:`SIDE_EFFECT_WEIGHT` times the sum over part types of the side-effect shares, clipped at
+  0. A pick-up goal scores the share of its parts picked up; a delivery ``0.8 * delivered + 0.1 *
+  picked up + 0.1 * progress`` (shares of the type's parts), so delivery dominates: carrying
+  toward the area and dropping elsewhere, or holding parts forever, earns at most 0.2. With the
+  weight at 1, moving every part of a type that should stay untouched costs a full goal: a tree
+  that does more than asked cannot outscore one that does what was asked.
 
 :func:`score_trees` scores many trees (thousands, across cores through :func:`sim.evaluate`) for
 tasks and seeds; a text that is not exactly one valid tree for the agent and grammar scores 0
-and is never simulated; one crashing simulation scores 0 with its error, the rest go on.
-:func:`make_reward` wraps it in trl's reward shape, ``reward(completions, **kwargs) ->
-list[float]``.
+and is never simulated; one crashing simulation scores 0 with its error, the rest go on (a
+failed seed counts 0 in every mean). :func:`make_reward` wraps it in trl's reward shape,
+``reward(completions, **kwargs) -> list[float]``.
 """
 
 from __future__ import annotations
@@ -45,11 +67,15 @@ from minions.core.validate import Validator
 if TYPE_CHECKING:
     from .batch import Recipe, Result
 
-DEFAULT_ENV = "Foraging-v0"
+DEFAULT_ENV = "Foraging-v1"
 DELIVERED_WEIGHT = 0.8
 """A delivery goal's weight on the share delivered; picked up and progress get 0.1 each."""
 PICKED_WEIGHT = 0.1
 PROGRESS_WEIGHT = 0.1
+GOAL_SHARE = 0.5
+"""The share of a type's parts a goal needs (picked up, or delivered) to count as met."""
+SIDE_EFFECT_WEIGHT = 1.0
+"""The score's cost per unit of side-effect share (summed over part types)."""
 SERIAL_BELOW = 20_000
 """With ``workers=None``, a batch under this many simulation steps (trees x seeds x steps)
 runs in this process: starting worker processes costs more than it saves."""
@@ -58,10 +84,12 @@ _WORD = re.compile(r"[a-z][a-z0-9_]*")
 
 @dataclass(frozen=True, order=True)
 class Goal:
-    """What should happen to one part type: picked up (``area=None``) or delivered to ``area``."""
+    """What should happen to one part type: picked up (``area=None``), delivered to ``area``,
+    or never touched (``never=True``)."""
 
     part: str
     area: str | None = None
+    never: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.part, str) or not _WORD.fullmatch(self.part):
@@ -70,18 +98,37 @@ class Goal:
             not isinstance(self.area, str) or not _WORD.fullmatch(self.area)
         ):
             raise ConfigError(f"a goal's area must be a lower-case name or None, got {self.area!r}")
+        if not isinstance(self.never, bool):
+            raise ConfigError(f"a goal's never is a bool, got {self.never!r}")
+        if self.never and self.area is not None:
+            raise ConfigError(
+                f"'!{self.part}:{self.area}': a negation names a part type only ('!{self.part}')"
+            )
 
     def __str__(self) -> str:
+        if self.never:
+            return f"!{self.part}"
         return self.part if self.area is None else f"{self.part}:{self.area}"
 
     @property
+    def kind(self) -> str:
+        """``"pickup"``, ``"delivery"`` or ``"never"``."""
+        return "never" if self.never else "pickup" if self.area is None else "delivery"
+
+    @property
     def metrics(self) -> tuple[str, ...]:
-        """The metrics that must be above zero for this goal (the paper's rule)."""
+        """The metrics that must be above zero for this goal (the paper's rule; none for a
+        negation)."""
+        if self.never:
+            return ()
         picked = f"{self.part}_parts_picked_up"
         return (picked,) if self.area is None else (picked, f"{self.part}_parts_in_{self.area}")
 
     def score(self, metrics: Mapping[str, Any]) -> float:
-        """This goal's score in [0, 1] (see the module docstring)."""
+        """This goal's score in [0, 1] before side effects (see the module docstring; 0 for a
+        negation, which only has side effects)."""
+        if self.never:
+            return 0.0
         picked = _share(metrics, f"{self.part}_parts_picked_up", self.part)
         if self.area is None:
             return picked
@@ -89,7 +136,19 @@ class Goal:
         progress = _clip(_number(metrics.get(f"{self.part}_progress_to_{self.area}", 0.0)))
         return DELIVERED_WEIGHT * delivered + PICKED_WEIGHT * picked + PROGRESS_WEIGHT * progress
 
+    def met(self, metrics: Mapping[str, Any]) -> bool:
+        """Whether the goal is done: :data:`GOAL_SHARE` of the type's parts picked up (a
+        pick-up) or in the area (a delivery); a negation is met when nothing was picked up."""
+        if self.never:
+            return _number(metrics.get(f"{self.part}_parts_picked_up", 0)) <= 0
+        key = f"{self.part}_parts_picked_up" if self.area is None else self.metrics[1]
+        n = _number(metrics.get(f"n_{self.part}_parts", 0))
+        done = _number(metrics.get(key, 0))
+        return n > 0 and done > 0 and done >= GOAL_SHARE * n
+
     def describe(self) -> str:
+        if self.never:
+            return f"leave the {self.part} parts alone"
         if self.area is None:
             return f"pick up {self.part} parts"
         return f"bring {self.part} parts to the {self.area}"
@@ -100,9 +159,45 @@ def composition(goals: Sequence[Goal]) -> str:
     return ",".join(str(g) for g in sorted(goals))
 
 
+def side_effect(part: str, goal: Goal | None, metrics: Mapping[str, Any]) -> float:
+    """The share of ``part``'s parts moved against ``goal`` (None: the task does not name the
+    type), per the module docstring."""
+    n = _number(metrics.get(f"n_{part}_parts", 0))
+    if n <= 0:
+        return 0.0
+
+    def count(key: str) -> float:
+        if key not in metrics:
+            raise ConfigError(
+                f"the metrics lack {key!r}: they come from an environment version without the "
+                "per-part outcomes the exact rules read (Foraging-v1 has them)"
+            )
+        return _number(metrics[key])
+
+    if goal is None or goal.never:
+        bad = count(f"{part}_parts_picked_up")
+    elif goal.area is None:
+        bad = count(f"{part}_parts_placed")
+    else:
+        placed = count(f"{part}_parts_placed")
+        inside = count(f"{part}_parts_in_{goal.area}")
+        bad = max(0.0, placed - inside) + count(f"{part}_parts_on_floor")
+    return _clip(bad / n)
+
+
+def _metric_parts(metrics: Mapping[str, Any]) -> list[str]:
+    out = []
+    for key in metrics:
+        if key.startswith("n_") and key.endswith("_parts") and len(key) > len("n__parts"):
+            part = key[2 : -len("_parts")]
+            if _WORD.fullmatch(part):
+                out.append(part)
+    return out
+
+
 @dataclass(frozen=True)
 class Task:
-    """A task: one goal per part type, its success rule and its score."""
+    """A task: one goal per part type, its two success rules and its score."""
 
     name: str
     goals: tuple[Goal, ...]
@@ -119,6 +214,11 @@ class Task:
                 f"task {self.name!r} has more than one goal for {', '.join(twice)}; "
                 "a task has one goal per part type"
             )
+        if all(g.never for g in goals):
+            raise ConfigError(
+                f"task {self.name!r} only says what not to do; it needs a goal that is not a "
+                "negation ('part' or 'part:area')"
+            )
         object.__setattr__(self, "goals", tuple(sorted(goals)))
         if not isinstance(self.name, str) or not self.name.strip():
             raise ConfigError("a task needs a name")
@@ -131,31 +231,74 @@ class Task:
         return composition(self.goals)
 
     @property
+    def positive(self) -> tuple[Goal, ...]:
+        """The goals that ask for something (not negations)."""
+        return tuple(g for g in self.goals if not g.never)
+
+    @property
+    def effect(self) -> str:
+        """The composition of :attr:`positive`: what must happen. Two tasks with the same effect
+        have the same exact rule (``!good,scrap:waste`` and ``clean``); they differ only in
+        what their prompts say."""
+        return composition(self.positive)
+
+    @property
     def metrics(self) -> tuple[str, ...]:
-        """The metrics that must all be above zero for success (the paper's rule)."""
+        """The metrics that must all be above zero for paper success."""
         return tuple(key for goal in self.goals for key in goal.metrics)
 
-    def success(self, metrics: Mapping[str, Any]) -> bool:
+    def paper_success(self, metrics: Mapping[str, Any]) -> bool:
         """The paper's rule: each of :attr:`metrics` above zero."""
         return all(_number(metrics.get(key, 0)) > 0 for key in self.metrics)
 
+    def side_effects(self, metrics: Mapping[str, Any]) -> dict[str, float]:
+        """Per part type (the task's and every type the metrics count), the share of its parts
+        moved against the task (see the module docstring)."""
+        by_part = {g.part: g for g in self.goals}
+        parts = dict.fromkeys([*by_part, *_metric_parts(metrics)])
+        return {p: side_effect(p, by_part.get(p), metrics) for p in parts}
+
+    def goals_met(self, metrics: Mapping[str, Any]) -> bool:
+        return all(g.met(metrics) for g in self.positive)
+
+    def exact_success(self, metrics: Mapping[str, Any]) -> bool:
+        """Every goal met and no side effect."""
+        return self.goals_met(metrics) and not any(self.side_effects(metrics).values())
+
+    def goal_score(self, metrics: Mapping[str, Any]) -> float:
+        """The mean of the positive goals' scores, before side effects."""
+        positive = self.positive
+        return round(_clip(sum(g.score(metrics) for g in positive) / len(positive)), 6)
+
     def score(self, metrics: Mapping[str, Any]) -> float:
-        """The score in [0, 1]: the mean of the goals' scores."""
-        total = sum(goal.score(metrics) for goal in self.goals) / len(self.goals)
-        return round(_clip(total), 6)
+        """The exact score in [0, 1]: :meth:`goal_score` minus :data:`SIDE_EFFECT_WEIGHT` times
+        the summed side-effect shares, clipped."""
+        penalty = SIDE_EFFECT_WEIGHT * sum(self.side_effects(metrics).values())
+        return round(_clip(self.goal_score(metrics) - penalty), 6)
+
+    def outcome(self, metrics: Mapping[str, Any]) -> dict[str, Any]:
+        """Both rules and the score of one simulation (JSON-able)."""
+        return {
+            "paper_success": self.paper_success(metrics),
+            "exact_success": self.exact_success(metrics),
+            "score": self.score(metrics),
+            "side_effects": self.side_effects(metrics),
+        }
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "composition": self.composition,
-            "goals": [{"part": g.part, "area": g.area} for g in self.goals],
+            "effect": self.effect,
+            "goals": [{"part": g.part, "area": g.area, "never": g.never} for g in self.goals],
             "metrics": list(self.metrics),
             "description": self.description,
         }
 
 
 def _describe(goals: Sequence[Goal]) -> str:
-    text = " and ".join(g.describe() for g in goals)
+    ordered = [g for g in goals if not g.never] + [g for g in goals if g.never]
+    text = " and ".join(g.describe() for g in ordered)
     return text[0].upper() + text[1:] + "."
 
 
@@ -263,32 +406,44 @@ def unregister_task(name: str, *, env: str = DEFAULT_ENV) -> None:
 
 def parse_goals(text: str, *, env: str = DEFAULT_ENV) -> tuple[Goal, ...]:
     """The goals of a composition string (``"good:construction,scrap:waste"``; ``"good"`` = good
-    parts picked up), checked against the part types and areas of ``env``."""
+    parts picked up; ``"!good"`` = good parts never touched), checked against the part types and
+    areas of ``env``."""
     if not isinstance(text, str):
         raise ConfigError(f"a task is a name or a composition string, got {type(text).__name__}")
     spaces = _env(env)
+    syntax = (
+        "each goal is 'part', 'part:area' or '!part' "
+        f"(part types: {', '.join(spaces.parts)}; areas: {', '.join(spaces.areas)})"
+    )
     goals: list[Goal] = []
     for item in text.split(","):
-        part, sep, area = (s.strip() for s in item.partition(":"))
+        item = item.strip()
+        never = item.startswith("!")
+        part, sep, area = (s.strip() for s in item.lstrip("!").partition(":"))
         if not part:
-            raise ConfigError(
-                f"bad task {text!r}: each goal is 'part' or 'part:area' "
-                f"(part types: {', '.join(spaces.parts)}; areas: {', '.join(spaces.areas)})"
-            )
+            raise ConfigError(f"bad task {text!r}: {syntax}")
         if part not in spaces.parts:
             raise ConfigError(
                 f"bad task {text!r}: unknown part type {part!r}; part types: "
                 f"{', '.join(spaces.parts)}"
             )
+        if never and sep:
+            raise ConfigError(
+                f"bad task {text!r}: a negation names a part type only ('!{part}'), not an area"
+            )
         if sep and area not in spaces.areas:
             raise ConfigError(
                 f"bad task {text!r}: unknown area {area!r}; areas: {', '.join(spaces.areas)}"
             )
-        goals.append(Goal(part, area if sep else None))
+        goals.append(Goal(part, area if sep else None, never))
     parts = [g.part for g in goals]
     twice = sorted({p for p in parts if parts.count(p) > 1})
     if twice:
         raise ConfigError(f"bad task {text!r}: more than one goal for {', '.join(twice)}")
+    if all(g.never for g in goals):
+        raise ConfigError(
+            f"bad task {text!r}: it only says what not to do; add a goal ('part' or 'part:area')"
+        )
     return tuple(sorted(goals))
 
 
@@ -339,7 +494,7 @@ class TreeScore:
     score: float = 0.0
     """The mean over seeds of the task's score (0 when invalid; a failed seed counts 0)."""
     success_rate: float = 0.0
-    """The share of seeds where the task succeeded."""
+    """The share of seeds where the task succeeded exactly (goals met, no side effect)."""
     scores: tuple[float, ...] = ()
     """Per seed."""
     metrics: tuple[dict[str, Any], ...] = ()
@@ -349,6 +504,15 @@ class TreeScore:
     seeds: tuple[int, ...] = ()
     errors: tuple[str, ...] = ()
     """One line per failed simulation (``"seed 3: ExecutionError: ..."``)."""
+    exact: tuple[bool, ...] = ()
+    """Per seed, exact success (False for a failed seed or an invalid tree)."""
+    paper: tuple[bool, ...] = ()
+    """Per seed, the paper's rule (False for a failed seed or an invalid tree)."""
+
+    @property
+    def paper_success_rate(self) -> float:
+        """The share of seeds where the paper's rule held."""
+        return sum(self.paper) / len(self.paper) if self.paper else 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -356,6 +520,9 @@ class TreeScore:
             "issues": list(self.issues),
             "score": self.score,
             "success_rate": self.success_rate,
+            "paper_success_rate": self.paper_success_rate,
+            "exact": list(self.exact),
+            "paper": list(self.paper),
             "scores": list(self.scores),
             "metrics": [dict(m) for m in self.metrics],
             "task": self.task,
@@ -506,11 +673,15 @@ def score_trees(
         issues, xml = checked[text]
         if xml is None:
             zeros = tuple(0.0 for _ in seed_list)
-            out.append(TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list))
+            no = tuple(False for _ in seed_list)
+            out.append(
+                TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list, (), no, no)
+            )
             continue
         scores: list[float] = []
         metrics: list[dict[str, Any]] = []
-        wins = 0
+        exact: list[bool] = []
+        paper: list[bool] = []
         errors: list[str] = []
         for seed in seed_list:
             k = jobs[(xml, seed)]
@@ -519,24 +690,29 @@ def score_trees(
                 errors.append(f"seed {seed}: {result.error}")
                 metrics.append({"error": result.error})
                 scores.append(0.0)
+                exact.append(False)
+                paper.append(False)
                 continue
             m = copy.deepcopy(result.metrics) if k in used else result.metrics
             used.add(k)
             metrics.append(m)
             scores.append(t.score(m))
-            wins += t.success(m)
+            exact.append(t.exact_success(m))
+            paper.append(t.paper_success(m))
         n = len(seed_list)
         out.append(
             TreeScore(
                 True,
                 (),
                 round(sum(scores) / n, 6),
-                wins / n,
+                sum(exact) / n,
                 tuple(scores),
                 tuple(metrics),
                 t.name,
                 seed_list,
                 tuple(errors),
+                tuple(exact),
+                tuple(paper),
             )
         )
     return out
@@ -653,7 +829,7 @@ def make_reward(
     default_task: str = "maintain",
 ) -> Reward:
     """A trl-shaped reward, ``reward(completions, **kwargs) -> list[float]``: each completion's
-    mean task score over ``seeds`` (0.0 when it is not exactly one valid tree).
+    mean exact task score over ``seeds`` (0.0 when it is not exactly one valid tree).
 
     The task is ``task`` or, per completion, the ``task`` column trl passes from the dataset
     (``kwargs["task"]``), else ``default_task``. The returned object's ``last`` attribute holds
@@ -672,4 +848,4 @@ def make_reward(
 
 
 reward = make_reward()
-"""The default reward: each row's ``task`` (else maintain), seed 0, 500 steps, Foraging-v0."""
+"""The default reward: each row's ``task`` (else maintain), seed 0, 500 steps, Foraging-v1."""

@@ -127,7 +127,7 @@ def _row(prompt: str, task: str = "find", tree: str | None = None) -> dict[str, 
         "style": "layman",
         "prompt": prompt,
         "method": "search",
-        "env": "Foraging-v0",
+        "env": "Foraging-v1",
         "steps": 10,
         "seeds": [0],
         "metrics": [{}],
@@ -430,6 +430,76 @@ def test_jsonl_writer_refuses_to_overwrite_and_drops_a_torn_line(tmp_path: Path)
     path.write_text('{"key": 1}\nnot json\n{"key": 2}\n', encoding="utf-8")
     with pytest.raises(ConfigError, match="line 2"):
         read_rows(path)
+
+
+def test_a_json_dumped_one_row_file_is_one_row_and_checks_ok(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "one.json"
+    with path.open("w", encoding="utf-8") as handle:
+        json.dump(_row("Grab every good piece you see."), handle)  # no final newline
+    assert not path.read_bytes().endswith(b"\n")
+    (row,) = read_rows(path)  # no torn-line warning (warnings are errors here)
+    assert row["prompt"] == "Grab every good piece you see."
+    report = check_files([path])
+    assert report.ok and report.rows == 1
+    assert main(["dataset", "check", str(path)]) == 0
+    assert "1 rows in 1 file(s)" in capsys.readouterr().out
+
+
+def test_check_of_no_rows_fails(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "empty.jsonl"
+    empty.write_bytes(b"")
+    report = check_files([empty])
+    assert not report.ok and report.rows == 0 and report.to_dict()["no_rows_read"]
+    assert "no rows read" in report.summary()
+    assert main(["dataset", "check", str(empty)]) == 1
+    assert "FAILED: no rows read" in capsys.readouterr().out
+    assert main(["dataset", "check", "--json", str(empty)]) == 1
+    assert json.loads(capsys.readouterr().out)["ok"] is False
+    torn = tmp_path / "torn.jsonl"
+    torn.write_bytes(b'{"prompt": "Grab ev')  # only a torn line: nothing read
+    with pytest.warns(UserWarning, match="torn last line"):
+        assert main(["dataset", "check", str(torn)]) == 1
+    assert "no rows read" in capsys.readouterr().out
+
+
+def test_a_torn_last_line_that_does_not_parse_is_still_dropped(tmp_path: Path) -> None:
+    path = tmp_path / "t.jsonl"
+    path.write_bytes(b'{"key": "1"}\n{"key": "2"}\n{"key": "3", "tr')
+    with pytest.warns(UserWarning, match=r"ignoring a torn last line \(16 bytes\)"):
+        assert [r["key"] for r in read_rows(path)] == ["1", "2"]
+    path.write_bytes(b'{"key": "1"}\n[1, 2]')  # not an object, no newline: torn as well
+    with pytest.warns(UserWarning, match="torn last line"):
+        assert [r["key"] for r in read_rows(path)] == ["1"]
+    with JsonlWriter(path, resume=True) as writer:
+        assert writer.done_keys == {"1"} and writer.dropped_bytes == 6
+        writer.write_batch([{"key": "2"}])
+    assert path.read_text(encoding="utf-8") == '{"key": "1"}\n{"key": "2"}\n'
+
+
+def test_resume_after_a_last_row_without_its_newline_appends_a_new_line(tmp_path: Path) -> None:
+    path = tmp_path / "r.jsonl"
+    path.write_bytes(b'{"key": "1"}\n{"key": "2"}')  # e.g. a kill between "}" and "\n"
+    with JsonlWriter(path, resume=True) as writer:  # opening alone changes nothing
+        assert writer.done_keys == {"1", "2"} and writer.dropped_bytes == 0
+    assert path.read_bytes() == b'{"key": "1"}\n{"key": "2"}'
+    with JsonlWriter(path, resume=True) as writer:
+        assert writer.done_keys == {"1", "2"} and writer.dropped_bytes == 0
+        assert writer.write_batch([{"key": "3"}]) == 1
+        writer.write_batch([{"key": "4"}])  # the newline is added once, before the first row
+    assert path.read_text(encoding="utf-8") == (
+        '{"key": "1"}\n{"key": "2"}\n{"key": "3"}\n{"key": "4"}\n'
+    )
+    with JsonlWriter(path, resume=True) as writer:  # a file that ends well gets no blank line
+        writer.write_batch([{"key": "5"}])
+    assert [r["key"] for r in read_rows(path)] == ["1", "2", "3", "4", "5"]
+    assert b"\n\n" not in path.read_bytes()
+    dumped = tmp_path / "d.jsonl"
+    dumped.write_text(json.dumps({"key": "a"}), encoding="utf-8")
+    with JsonlWriter(dumped, resume=True) as writer:
+        writer.write_batch([{"key": "b"}])
+    assert [r["key"] for r in read_rows(dumped)] == ["a", "b"]
 
 
 # -- stats and the command line -------------------------------------------------------------------

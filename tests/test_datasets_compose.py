@@ -113,7 +113,7 @@ def test_search_starts_from_the_composed_trees_and_refuses_invalid_ones() -> Non
     tiny = SearchConfig(
         steps=250, seeds=(0,), final_seeds=(1,), initial=20, generations=1, children=4, keep=1
     )
-    trees = composed_candidates(["maintain"], "Foraging-v0")
+    trees = composed_candidates(["maintain"], "Foraging-v1")
     assert trees and all("is_agent_in_storage_area" in t for t in trees)
     search = Search(["maintain"], config=tiny, progress=False, initial_trees=trees)
     search.run()

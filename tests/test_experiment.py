@@ -52,7 +52,7 @@ GOOD = {"find": {"success": ["good_parts_picked_up"], "prompts": {"layman": "Fin
         (
             {"tasks": {"find": {"success": ["good_parts_picked_upp"], "prompts": {"layman": "x"}}}},
             None,
-            "names metrics \\['good_parts_picked_upp'\\] that Foraging-v0 does not report",
+            "names metrics \\['good_parts_picked_upp'\\] that Foraging-v1 does not report",
         ),
         (
             {"tasks": {"find": {"success": ["good_parts_picked_up"], "prompts": {"layman": ""}}}},
@@ -297,7 +297,7 @@ def test_small_grid_end_to_end(small_run: tuple[ExperimentConfig, Any]) -> None:
         for key in ("model", "task", "style", "shots", "prompt", "tree", "valid", "hallucinated"):
             assert key in row
         assert row["seeds"] == [0]
-        assert row["env"] == "Foraging-v0"
+        assert row["env"] == "Foraging-v1"
         assert row["decoding"]["temperature"] == 0.0
         assert row["decoding"]["grammar"] is (row["condition"] == "constrained")
         assert row["prompt"] == "Find a good part and pick it up."

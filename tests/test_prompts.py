@@ -216,7 +216,7 @@ def test_the_environment_describes_itself() -> None:
     assert "environment" not in shipped  # the examples do not describe the arena; the env does
     text = ForagingEnv.prompt_description
     assert text.startswith("A swarm of robots works in a walled arena.")
-    assert sim.registry["Foraging-v0"].prompt_description == text
+    assert sim.registry["Foraging-v1"].prompt_description == text
     assert f"ENVIRONMENT: {text}\n" in PromptBuilder(load_agent(ROBOT)).system
 
 

@@ -361,7 +361,7 @@ def test_simulate(client: TestClient) -> None:
     r = client.post("/v1/simulate", json={"tree": GOOD, "seed": 3, "steps": 200, "agents": 5})
     assert r.status_code == 200, r.text
     body = r.json()
-    assert body["env"] == "Foraging-v0" and body["seed"] == 3
+    assert body["env"] == "Foraging-v1" and body["seed"] == 3
     metrics = body["metrics"]
     assert metrics["n_agents"] == 5 and metrics["steps"] == 200
     again = client.post("/v1/simulate", json={"tree": GOOD, "seed": 3, "steps": 200, "agents": 5})

@@ -453,7 +453,7 @@ def test_the_shipped_default_is_the_trained_adapter() -> None:
     # a held-out prompt (not one of the paper's nine, not a training prompt)
     g = gen.generate("Carry the scrap you come across over to the waste area, please.")
     assert g.valid, g.reason
-    metrics = sim.simulate(g.xml, env="Foraging-v0", seed=0, steps=1000)
+    metrics = sim.simulate(g.xml, env="Foraging-v1", seed=0, steps=1000)
     assert metrics["scrap_parts_in_waste"] > 0, g.xml
 
 

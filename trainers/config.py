@@ -242,6 +242,14 @@ class GRPOConfig:
 def _check_common(cfg: Any) -> None:
     from minions.generation.prompts import FORMATS, MAX_SHOTS
 
+    from .datasets import tasks as T
+
+    for name in ("seeds", "dev_seeds"):
+        if hasattr(cfg, name):
+            T.check_seeds(getattr(cfg, name), what=name)
+    if getattr(cfg, "tasks", ()):
+        T.refuse_test(list(cfg.tasks))
+
     if cfg.prompt_format not in FORMATS:
         raise ConfigError(
             f"prompt_format must be one of {', '.join(FORMATS)}, got {cfg.prompt_format!r}"

@@ -32,12 +32,11 @@ def _norm(text: str) -> str:
 
 
 def evaluation_prompts() -> set[str]:
-    """The paper's nine evaluation prompts, normalised (lowercase words)."""
-    import minions
+    """Every evaluation prompt, normalised (lowercase words): the paper's nine and the test
+    prompts of every benchmark suite."""
+    from .datasets import leakage
 
-    path = Path(minions.__file__).parent / "data" / "paper_prompts.json"
-    data = json.loads(path.read_text(encoding="utf-8"))
-    return {_norm(p) for task in data["tasks"].values() for p in task["prompts"].values()}
+    return {_norm(h.text) for h in leakage.held_out()}
 
 
 @dataclass(frozen=True)
@@ -90,14 +89,18 @@ def row_from_dict(item: Mapping[str, Any]) -> Row:
 
 
 def check_not_evaluation(rows: Iterable[Row]) -> None:
-    """Refuse the paper's evaluation prompts as training data."""
+    """Refuse evaluation data as training data: the paper's nine prompts, a benchmark suite's
+    test prompts, and rows of a suite's test tasks."""
+    from .datasets import tasks as T
+
+    rows = list(rows)
     held = evaluation_prompts()
     bad = [r.prompt for r in rows if _norm(r.prompt) in held]
     if bad:
         raise ConfigError(
-            f"{len(bad)} rows are the paper's evaluation prompts (never train on them), "
-            f"e.g. {bad[0]!r}"
+            f"{len(bad)} rows are evaluation prompts (never train on them), e.g. {bad[0]!r}"
         )
+    T.refuse_test(sorted({r.task for r in rows if r.task}))
 
 
 def split_dev(rows: Sequence[Row], fraction: float, seed: int) -> tuple[list[Row], list[Row]]:

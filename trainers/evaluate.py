@@ -6,6 +6,10 @@
 * :func:`evaluate_paper` — the paper's nine prompts (``minions/data/paper_prompts.json``, three
   tasks × three styles) with 0, 1 and 2 shots: 27 trials, each tree simulated on every seed;
   success is the paper's rule (each of the task's metrics above zero).
+
+Every mean is :func:`trainers.experiment.stats.mean_over`, the experiment tables' rule: a failed
+simulation seed (None, or ``{"error": ...}``) counts 0 on every measure, a trial whose seeds all
+failed counts 0, and nothing leaves a denominator.
 """
 
 from __future__ import annotations
@@ -19,23 +23,24 @@ from typing import Any
 import minions
 
 from .data import Row
+from .experiment import stats
 
 MetricsScore = Callable[[str, dict[str, Any]], tuple[bool, float]]
 
 
 def task_scorer() -> MetricsScore:
-    """``score(task, metrics) -> (success, score)`` for a task name or composition string."""
+    """``score(task, metrics) -> (exact success, exact score)`` for a task name or composition."""
     from sim.tasks import get_task
 
     def score(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
         t = get_task(task)
-        return bool(t.success(metrics)), float(t.score(metrics))
+        return bool(t.exact_success(metrics)), float(t.score(metrics))
 
     return score
 
 
 def simulate_all(
-    trees: Sequence[str | None], seeds: Sequence[int], steps: int, env: str = "Foraging-v0"
+    trees: Sequence[str | None], seeds: Sequence[int], steps: int, env: str = "Foraging-v1"
 ) -> list[list[dict[str, Any] | None]]:
     """Every valid tree on every seed in one batch; None for an invalid tree or a failed run."""
     from sim.env import registry
@@ -89,25 +94,24 @@ def evaluate_rows(
     sims = simulate_all(trees, seeds, steps)
     per = []
     for row, g, runs in zip(rows, made, sims, strict=True):
-        results = [scorer(row.task, m) if m is not None else (False, 0.0) for m in runs]
+        results = [None if (m := stats.ran(r)) is None else scorer(row.task, m) for r in runs]
         per.append(
             {
                 "prompt": row.prompt,
                 "task": row.task,
                 "valid": g.valid,
                 "tree": g.xml,
-                "score": sum(s for _, s in results) / len(results),
-                "success": sum(ok for ok, _ in results) / len(results),
+                "score": stats.mean_over(None if r is None else r[1] for r in results),
+                "success": stats.mean_over(None if r is None else r[0] for r in results),
             }
         )
-    n = max(1, len(per))
     tokens = sum(g.tokens_generated for g in made)
     return {
         "model": model,
         "n": len(per),
-        "validity": sum(p["valid"] for p in per) / n,
-        "score": sum(p["score"] for p in per) / n,
-        "success": sum(p["success"] for p in per) / n,
+        "validity": stats.mean_over(p["valid"] for p in per),
+        "score": stats.mean_over(p["score"] for p in per),
+        "success": stats.mean_over(p["success"] for p in per),
         "distinct_trees": len({p["tree"] for p in per if p["valid"]}),
         "generation_seconds": round(gen_seconds, 2),
         "sampling_tokens_per_second": round(tokens / gen_seconds, 2) if gen_seconds else 0.0,
@@ -152,11 +156,6 @@ def evaluate_paper(
     rows = []
     for t, runs in zip(trials, sims, strict=True):
         keys = data["tasks"][t["task"]]["success"]
-        ok = [m is not None and all(float(m.get(k, 0)) > 0 for k in keys) for m in runs]
-        good_storage = [
-            m is not None and float(m.get("good_parts_in_storage", 0)) > 0 for m in runs
-        ]
-        scrap_waste = [m is not None and float(m.get("scrap_parts_in_waste", 0)) > 0 for m in runs]
         rows.append(
             {
                 "task": t["task"],
@@ -164,9 +163,9 @@ def evaluate_paper(
                 "shots": t["shots"],
                 "valid": t["gen"].valid,
                 "tree": t["gen"].xml,
-                "success": sum(ok) / len(ok),
-                "good_in_storage": sum(good_storage) / len(ok),
-                "scrap_in_waste": sum(scrap_waste) / len(ok),
+                "success": stats.seed_share(runs, keys),
+                "good_in_storage": stats.seed_share(runs, ["good_parts_in_storage"]),
+                "scrap_in_waste": stats.seed_share(runs, ["scrap_parts_in_waste"]),
                 "metrics": [{k: m.get(k) for k in keys} if m is not None else None for m in runs],
             }
         )
@@ -177,7 +176,7 @@ def evaluate_paper(
         """The mean of ``key`` over the rows whose ``where`` is ``equals`` (or one of a list)."""
         wanted = equals if isinstance(equals, list) else [equals]
         chosen = [r[key] for r in rows if not where or r[where] in wanted]
-        return round(sum(chosen) / len(chosen), 4) if chosen else 0.0
+        return round(stats.mean_over(chosen), 4)
 
     def asked(key: str, metric: str) -> float:
         tasks = [t for t, spec in data["tasks"].items() if metric in spec["success"]]

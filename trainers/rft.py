@@ -47,7 +47,7 @@ DEV_FRACTION = 0.15
 
 def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
     """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else ``PROMPTS_PER_STYLE``
-    per style for every task (``cfg.tasks``, default every registered Foraging-v0 task), written
+    per style for every task (``cfg.tasks``, default every registered Foraging-v1 task), written
     from the templates (:mod:`trainers.datasets.templates`) with seeds of their own, so they are
     not the default dataset recipe's prompts."""
     if cfg.prompts:
@@ -59,13 +59,16 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
         from .datasets.recipe import task_seed
         from .datasets.templates import STYLES, task_prompts
 
-        names = list(cfg.tasks) or [t.name for t in T.list_tasks()]
+        names = list(cfg.tasks) or [t.name for t in T.train_tasks()]
         rows = []
         for name in names:
             task = T.get_task(name)
             for style in STYLES:
                 seed = task_seed(cfg.seed, f"rft/{task.name}/{style}")
-                for p in task_prompts(T.goals_of(task), style, PROMPTS_PER_STYLE, seed=seed):
+                found = task_prompts(
+                    T.goals_of(task), style, PROMPTS_PER_STYLE, seed=seed, leave=T.left_alone(task)
+                )
+                for p in found:
                     rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:
         from .datasets import tasks as T

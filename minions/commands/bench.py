@@ -6,7 +6,7 @@ import argparse
 import importlib
 from typing import Any
 
-BENCHES = ("bench_grammar", "bench_sim", "bench_decode")
+BENCHES = ("bench_grammar", "bench_sim", "bench_decode", "bench_suite")
 """Modules under :mod:`minions.commands` with ``register(bench_subparsers)``."""
 
 

@@ -118,7 +118,7 @@ def register(sub: Any) -> None:
     p.add_argument("--seeds", default="0", metavar="S,S", help="simulation seeds (0)")
     p.add_argument("--agent", default=DEFAULT_AGENT, metavar="A", help="agent class")
     p.add_argument("--grammar", default=None, metavar="G", help="grammar (JSON or module:attr)")
-    p.add_argument("--env", default="Foraging-v0", metavar="E", help="environment id")
+    p.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.set_defaults(func=_enrich)
 
@@ -161,7 +161,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     p.add_argument("--agent", default=DEFAULT_AGENT, metavar="A", help="agent class")
     p.add_argument("--grammar", default=None, metavar="G", help="grammar (JSON or module:attr)")
-    p.add_argument("--env", default="Foraging-v0", metavar="E", help="environment id")
+    p.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

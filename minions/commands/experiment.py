@@ -114,7 +114,7 @@ def register(sub: Any) -> None:
         choices=("chat", "modular", "compact"),
         help="default: each model's own (compact for a trained model such as default, else chat)",
     )
-    run.add_argument("--env", default="Foraging-v0", help="environment (default: Foraging-v0)")
+    run.add_argument("--env", default="Foraging-v1", help="environment (default: Foraging-v1)")
     run.add_argument(
         "--agent", default="sim.robot:RobotAgent", metavar="A", help="agent class (default: "
         "sim.robot:RobotAgent)"

@@ -19,7 +19,7 @@ from typing import Any
 from ..core.errors import ConfigError
 from ._llm import add_generation_args, add_model_args, backend_from_args, generator_from_args
 
-DEFAULT_ENV = "Foraging-v0"
+DEFAULT_ENV = "Foraging-v1"
 SHOWN = (
     "good_parts_picked_up",
     "scrap_parts_picked_up",

@@ -14,7 +14,7 @@ from typing import Any
 
 from ..core.errors import ConfigError, ExecutionError
 
-DEFAULT_ENV = "Foraging-v0"
+DEFAULT_ENV = "Foraging-v1"
 
 _SUMMARY = (
     "good_parts_picked_up",
@@ -70,7 +70,16 @@ def register(sub: Any) -> None:
         default=1,
         metavar="N",
         help="simulate seeds S..S+N-1 in parallel and report each task's "
-        "success rate and mean score (the paper's table cells)",
+        "success rates (the paper's rule and the exact rule) and mean exact score",
+    )
+    parser.add_argument(
+        "--task",
+        action="append",
+        default=[],
+        metavar="T",
+        help="score the runs for task T (a name such as maintain, or a composition such as "
+        "'good:waste,scrap:storage' or '!good,scrap:source'; repeatable): the paper's rule, the "
+        "exact rule and the exact score per task (default: the paper's three)",
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument(
@@ -92,9 +101,40 @@ def _read(path: str) -> str:
         raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
+def _task_table(env: str, names: list[str], runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per task: the share of runs passing the paper's rule and the exact rule, the mean exact
+    score."""
+    from sim.tasks import get_task
+
+    out: dict[str, Any] = {}
+    for name in names:
+        task = get_task(name, env=env)
+        outcomes = [task.outcome(m) for m in runs]
+        n = len(outcomes)
+        out[task.name] = {
+            "composition": task.composition,
+            "paper_success_rate": sum(o["paper_success"] for o in outcomes) / n,
+            "exact_success_rate": sum(o["exact_success"] for o in outcomes) / n,
+            "mean_score": round(sum(o["score"] for o in outcomes) / n, 6),
+        }
+    return out
+
+
+def _print_tasks(table: dict[str, Any]) -> None:
+    for name, row in table.items():
+        print(
+            f"  task {name:31s} paper {row['paper_success_rate']:6.1%}  "
+            f"exact {row['exact_success_rate']:6.1%}  score {row['mean_score']:.3f}"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     import sim
     from sim.env import as_tree
+    from sim.tasks import get_task
+
+    for name in args.task:
+        get_task(name, env=args.env)  # a bad task is a usage error before any simulation
 
     if args.render and not args.render.lower().endswith((".gif", ".png")):
         raise ConfigError(f"--render must end in .gif or .png, got {args.render!r}")
@@ -116,8 +156,10 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         metrics = sim.simulate(tree, env=args.env, seed=args.seed, executor=args.executor, **params)
+    table = _task_table(args.env, args.task, [metrics]) if args.task else None
     if args.json:
-        print(json.dumps(metrics, indent=2, sort_keys=True))
+        out = {**metrics, "tasks": table} if table is not None else metrics
+        print(json.dumps(out, indent=2, sort_keys=True))
         return 0
     print(
         f"{metrics.get('env', args.env)}  seed {args.seed}  steps {metrics.get('steps', '?')}  "
@@ -134,11 +176,18 @@ def run(args: argparse.Namespace) -> int:
             and key not in ("steps", "n_agents", "n_parts", "seed")
         ):
             print(f"  {key:32s} {value}")
-    success = metrics.get("task_success", {})
-    score = metrics.get("task_score", {})
-    for task in success:
-        mark = "yes" if success[task] else "no"
-        print(f"  task {task:27s} success {mark:3s}  score {score.get(task, 0.0):.3f}")
+    if table is not None:
+        _print_tasks(table)
+    else:
+        success = metrics.get("task_success", {})
+        exact = metrics.get("task_exact", {})
+        score = metrics.get("task_score", {})
+        for task in success:
+            mark = "yes" if success[task] else "no"
+            ex = "yes" if exact.get(task) else "no"
+            print(
+                f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {score.get(task, 0.0):.3f}"
+            )
     if args.render:
         print(f"wrote {args.render}")
     return 0
@@ -168,6 +217,9 @@ def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
         "success_rate": {
             t: sum(bool(m["task_success"][t]) for m in runs) / len(runs) for t in tasks
         },
+        "exact_success_rate": {
+            t: sum(bool(m.get("task_exact", {}).get(t)) for m in runs) / len(runs) for t in tasks
+        },
         "mean_score": {t: sum(float(m["task_score"][t]) for m in runs) / len(runs) for t in tasks},
         "mean": {
             key: sum(float(m[key]) for m in runs) / len(runs)
@@ -175,15 +227,21 @@ def _many(args: argparse.Namespace, tree: Any, params: dict[str, Any]) -> int:
             if key in runs[0] and isinstance(runs[0][key], (int, float))
         },
     }
+    if args.task:
+        summary["tasks"] = _task_table(args.env, args.task, runs)
     if args.json:
         print(json.dumps({**summary, "metrics": runs}, indent=2, sort_keys=True))
         return 0
     print(f"{args.env}  {len(runs)} runs (seeds {args.seed}..{args.seed + args.runs - 1})")
     for key, value in summary["mean"].items():
         print(f"  mean {key:27s} {value:.2f}")
+    if args.task:
+        _print_tasks(summary["tasks"])
+        return 0
     for task in tasks:
         print(
-            f"  task {task:27s} success {summary['success_rate'][task]:6.1%}  "
+            f"  task {task:27s} paper {summary['success_rate'][task]:6.1%}  "
+            f"exact {summary['exact_success_rate'][task]:6.1%}  "
             f"mean score {summary['mean_score'][task]:.3f}"
         )
     return 0

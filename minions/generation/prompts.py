@@ -56,7 +56,7 @@ REQUEST = (
 EXAMPLES_PATH = Path(__file__).parents[1] / "data" / "examples.json"
 """The shipped shot examples."""
 DEFAULT_ENVIRONMENT = "The agents are robots in a simulated environment."
-DEFAULT_ENV = "Foraging-v0"
+DEFAULT_ENV = "Foraging-v1"
 """The environment whose description the system prompt gives unless told otherwise."""
 
 

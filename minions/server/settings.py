@@ -25,7 +25,7 @@ class ServerSettings:
     backend: str = "llama"
     agent: str = "sim.robot:RobotAgent"
     grammar: str | None = None
-    env: str = "Foraging-v0"
+    env: str = "Foraging-v1"
     api_key: str | None = None
     max_batch: int = 8
     """Most requests one ``generate_batch`` call serves (backends that batch)."""

@@ -68,7 +68,7 @@ def test_failures_stay_with_their_item(executor: str) -> None:
     assert "unknown environment 'Nope-v0'" in (errors[10] or "")
     ok = [r for r in results if r.ok]
     assert len(ok) == 7 and all(r.metrics and r.seconds >= 0 for r in ok)
-    alone = make("Foraging-v0", steps=150, seed=5).run(MAINTAIN)
+    alone = make("Foraging-v1", steps=150, seed=5).run(MAINTAIN)
     assert results[7].metrics == alone
 
 

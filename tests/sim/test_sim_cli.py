@@ -131,5 +131,21 @@ def test_simulate_many_runs(tree_file: Path, capsys: pytest.CaptureFixture[str])
     assert set(out["success_rate"]) == {"find", "clean", "maintain"}
     assert out["success_rate"]["find"] == 1.0
     assert main(["simulate", str(tree_file), "--runs", "2", "--steps", "50"]) == 0
-    assert "success" in capsys.readouterr().out
+    assert "exact" in capsys.readouterr().out
+
+
+def test_simulate_tasks_both_rules(tree_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--task scores the runs for any composition: the maintain tree passes find under the
+    paper's rule, never under the exact rule; a reversal and a negation parse."""
+    argv = ["simulate", str(tree_file), "--runs", "2", "--steps", "1000", "--json"]
+    tasks = ["maintain", "find", "good:waste,scrap:storage", "!good,scrap:source"]
+    assert main([*argv, *(a for t in tasks for a in ("--task", t))]) == 0
+    out = json.loads(capsys.readouterr().out)["tasks"]
+    assert set(out) == {"maintain", "find", "good:waste,scrap:storage", "!good,scrap:source"}
+    assert out["maintain"]["exact_success_rate"] == 1.0
+    assert out["find"]["paper_success_rate"] == 1.0
+    assert out["find"]["exact_success_rate"] == 0.0 and out["find"]["mean_score"] == 0.0
+    assert out["good:waste,scrap:storage"]["exact_success_rate"] == 0.0
+    assert main(["simulate", str(tree_file), "--steps", "50", "--task", "good:moon"]) == 2
+    assert "unknown area 'moon'" in capsys.readouterr().err
     assert main(["simulate", str(tree_file), "--runs", "0"]) == 2

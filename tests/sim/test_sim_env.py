@@ -100,7 +100,7 @@ if "LineWorld-v0" not in registry:
 
 
 def test_registry() -> None:
-    assert "Foraging-v0" in list_envs() and "LineWorld-v0" in list_envs()
+    assert "Foraging-v1" in list_envs() and "LineWorld-v0" in list_envs()
     assert list_envs() == sorted(list_envs())
     with pytest.raises(ConfigError, match=r"unknown environment 'Nope-v0'; registered: .*Foraging"):
         make("Nope-v0")
@@ -108,14 +108,14 @@ def test_registry() -> None:
         EnvSpec("NoVersion", LineWorld)
     with pytest.raises(ConfigError, match="already registered"):
         register("LineWorld-v0", LineWorld)
-    spec = registry["Foraging-v0"]
-    assert (spec.name, spec.version) == ("Foraging", 0)
-    env = make("Foraging-v0", agents=3)
+    spec = registry["Foraging-v1"]
+    assert (spec.name, spec.version) == ("Foraging", 1)
+    env = make("Foraging-v1", agents=3)
     assert env.spec is spec and env.metrics()["n_agents"] == 3
     with pytest.raises(ConfigError):
-        make("Foraging-v0", wings=2)
+        make("Foraging-v1", wings=2)
     with pytest.raises(ConfigError, match="agents must be >= 1"):
-        make("Foraging-v0", agents=0)
+        make("Foraging-v1", agents=0)
 
 
 @pytest.mark.parametrize("env_id", list_envs())
@@ -165,7 +165,7 @@ def test_user_env_runs_through_the_same_api() -> None:
 
 
 def test_foraging_reset_run_step_shapes() -> None:
-    env = make("Foraging-v0", agents=5, parts=3, steps=30, seed=1)
+    env = make("Foraging-v1", agents=5, parts=3, steps=30, seed=1)
     obs, _ = env.reset(seed=1)
     assert obs["positions"].shape == (5, 2) and obs["part_positions"].shape == (6, 2)
     assert isinstance(env.np_random, np.random.Generator)
@@ -173,7 +173,7 @@ def test_foraging_reset_run_step_shapes() -> None:
     done = [env.step() for _ in range(30)]
     assert done[-1] and not any(done[:-1])
     m = env.metrics()
-    assert m["steps"] == 30 and m["n_parts"] == 6 and m["env"] == "Foraging-v0"
+    assert m["steps"] == 30 and m["n_parts"] == 6 and m["env"] == "Foraging-v1"
     again = env.run(MAINTAIN)  # a used env resets itself (continuing its generator)
     assert again["steps"] == 30
     with pytest.raises(TreeParseError):
@@ -189,9 +189,9 @@ def test_subclassed_agent_overrides_fall_back_to_the_reference() -> None:
         def pick_up_part(self) -> bool:  # an undocumented override keeps the declaration
             return False
 
-    env = make("Foraging-v0", agent=Clumsy, steps=300)
+    env = make("Foraging-v1", agent=Clumsy, steps=300)
     m = env.run(MAINTAIN)
     assert env.executor == "reference" and m["good_parts_picked_up"] == 0
-    env = make("Foraging-v0", agent=Clumsy, steps=50)
+    env = make("Foraging-v1", agent=Clumsy, steps=50)
     env.run("<BehaviorTree><StateAction>state_random_walk</StateAction></BehaviorTree>")
     assert env.executor == "vector"  # the tree does not use the override

@@ -1,4 +1,4 @@
-"""Golden metrics: fixed trees and seeds in ``Foraging-v0`` give the metrics stored beside this
+"""Golden metrics: fixed trees and seeds in ``Foraging-v1`` give the metrics stored beside this
 file, so a change of the dynamics (or of pymunk underneath) cannot pass unnoticed.
 
 Datasets and rewards record the environment id with its version; metrics that change under the
@@ -27,11 +27,11 @@ from minions.core.grammar import default_grammar
 from minions.core.sampling import Sampler
 from sim.envs.foraging.trees import CLEAN, FIND, MAINTAIN
 
-GOLDEN = Path(__file__).parent / "golden" / "foraging-v0.json"
-ENV = "Foraging-v0"
+GOLDEN = Path(__file__).parent / "golden" / "foraging-v1.json"
+ENV = "Foraging-v1"
 SEEDS = (0, 1)
 STEPS = 300
-DERIVED = ("task_success", "task_score")
+DERIVED = ("task_success", "task_exact", "task_score")
 
 
 def _metrics(tree: str, seed: int) -> dict[str, Any]:

@@ -19,7 +19,7 @@ def test_all_is_sorted_and_complete() -> None:
         and name != "annotations"
     }
     assert public == set(sim.__all__)
-    assert "Foraging-v0" in sim.list_envs()
+    assert "Foraging-v1" in sim.list_envs()
 
 
 def test_import_is_light() -> None:

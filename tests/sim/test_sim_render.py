@@ -14,7 +14,7 @@ from sim.envs.foraging.trees import MAINTAIN
 
 
 def test_png_and_gif(tmp_path: Path) -> None:
-    env = make("Foraging-v0", steps=120)
+    env = make("Foraging-v1", steps=120)
     m = env.run(MAINTAIN, record_every=30)
     assert len(env.frames) == 5 and m["steps"] == 120
     png = save_png(env, tmp_path / "a.png")
@@ -28,7 +28,7 @@ def test_png_and_gif(tmp_path: Path) -> None:
 
 def test_animate(tmp_path: Path) -> None:
     m = animate(MAINTAIN, tmp_path / "run.gif", steps=100, frames=10, seed=2)
-    assert m == make("Foraging-v0", steps=100, seed=2).run(MAINTAIN)
+    assert m == make("Foraging-v1", steps=100, seed=2).run(MAINTAIN)
     with Image.open(tmp_path / "run.gif") as img:
         assert img.n_frames == 11
     animate(MAINTAIN, tmp_path / "last.png", steps=50)

@@ -169,7 +169,7 @@ def test_drop_and_repick_cannot_inflate_picked_up(executor: str) -> None:
         <Sequence><Condition>is_good_part_detected</Condition>
                   <ActuatorAction>pick_up_part</ActuatorAction></Sequence>
         <StateAction>state_seek_source_area</StateAction></Selector></BehaviorTree>""")
-    m = make("Foraging-v0", steps=600, seed=2).run(loop, executor=executor)  # type: ignore[arg-type]
+    m = make("Foraging-v1", steps=600, seed=2).run(loop, executor=executor)  # type: ignore[arg-type]
     assert m["pickup_events"] > 3 * m["good_parts_picked_up"] > 0  # the loop ran
     assert m["good_parts_picked_up"] <= m["n_parts"] // 2
     assert m["scrap_parts_picked_up"] == 0
@@ -191,7 +191,7 @@ def test_two_robots_one_part_lowest_index_wins(executor: str) -> None:
 def test_motion_modes_are_sticky(executor: str) -> None:
     tree = parse_xml("""<BehaviorTree><Sequence><Condition>is_agent_in_base_area</Condition>
         <StateAction>state_seek_source_area</StateAction></Sequence></BehaviorTree>""")
-    env = make("Foraging-v0", steps=250, seed=1)
+    env = make("Foraging-v1", steps=250, seed=1)
     env.run(tree, executor=executor)  # type: ignore[arg-type]
     f = env.frame()
     assert (f.robots[:, 0] < 140).all()  # kept heading for the light after leaving the base
@@ -202,7 +202,7 @@ def test_frozen_and_condition_only_swarms_do_not_move() -> None:
         FREEZE,
         "<BehaviorTree><Condition>is_agent_in_base_area</Condition></BehaviorTree>",
     ):
-        env = make("Foraging-v0", steps=200, seed=4)
+        env = make("Foraging-v1", steps=200, seed=4)
         env.reset(seed=4)
         start = env.frame().robots
         m = env.run(xml)
@@ -213,7 +213,7 @@ def test_frozen_and_condition_only_swarms_do_not_move() -> None:
 
 def test_robots_collide_with_walls_and_each_other() -> None:
     walk = "<BehaviorTree><StateAction>state_random_walk</StateAction></BehaviorTree>"
-    env = make("Foraging-v0", agents=40, steps=600, seed=3)
+    env = make("Foraging-v1", agents=40, steps=600, seed=3)
     env.run(walk, record_every=20)
     r = 2.5
     for frame in env.frames:
@@ -224,7 +224,7 @@ def test_robots_collide_with_walls_and_each_other() -> None:
         gap[np.diag_indices(len(xy))] = np.inf
         assert gap.min() > 2 * r - 1.2
     seek = "<BehaviorTree><StateAction>state_seek_storage_area</StateAction></BehaviorTree>"
-    env = make("Foraging-v0", agents=10, steps=300, seed=3)
+    env = make("Foraging-v1", agents=10, steps=300, seed=3)
     env.run(seek)
     xy = env.frame().robots
     gap = np.abs(xy[:, None, 0] + 1j * xy[:, None, 1] - (xy[None, :, 0] + 1j * xy[None, :, 1]))
@@ -244,7 +244,7 @@ def test_same_seed_same_metrics_and_no_global_rng() -> None:
     c = simulate(MAINTAIN, seed=6, steps=400)
     assert a == b
     assert a != c
-    env = make("Foraging-v0", steps=100, seed=5)
+    env = make("Foraging-v1", steps=100, seed=5)
     env.reset(seed=5)
     first = env.observe()["positions"].copy()
     env.reset(seed=5)

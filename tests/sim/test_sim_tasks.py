@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, ClassVar
 
 import pytest
 
+import minions
 from minions.core.errors import ConfigError
 from minions.core.primitives import actuator_action, condition
 from sim import Env, register, registry, simulate, task_score, task_success
@@ -55,7 +58,8 @@ def test_frozen_swarm_scores_nothing() -> None:
         assert all(v == 0.0 for v in m["task_score"].values())
         assert m["good_parts_picked_up"] == m["scrap_parts_picked_up"] == 0
         assert m["total_parts_placed"] == 0 and m["agents_frozen"] == 10
-        assert all(t.score(m) == 0.0 and not t.success(m) for t in list_tasks())
+        assert all(t.score(m) == 0.0 and not t.exact_success(m) for t in list_tasks())
+        assert not any(t.paper_success(m) for t in list_tasks())
 
 
 def test_simulate_keeps_the_paper_tasks_keys() -> None:
@@ -82,15 +86,22 @@ def test_the_paper_tasks_are_compositions() -> None:
     assert get_task("find").metrics == ("good_parts_picked_up",)
 
 
-def test_foraging_registers_the_paper_three_and_ten_more() -> None:
-    tasks = list_tasks("Foraging-v0")
+def test_foraging_registers_the_suite_tasks() -> None:
+    from sim.envs.foraging.tasks import NAMED
+    from sim.suites import get_suite
+
+    tasks = list_tasks("Foraging-v1")
     names = [t.name for t in tasks]
-    assert names[:3] == ["find", "clean", "maintain"]
-    assert len(tasks) >= 13 and len(set(names)) == len(names)
-    assert len({t.goals for t in tasks}) == len(tasks)
-    for t in tasks[3:]:
-        assert t.name == t.composition and t.description
-        assert get_task(t.name) is t and get_task(t.composition) is t
+    assert {"find", "clean", "maintain"} <= set(names)
+    assert len(set(names)) == len(names) and len({t.goals for t in tasks}) == len(tasks)
+    assert names == [t.name for t in get_suite("foraging-v1").tasks]
+    paper = json.loads((Path(minions.__file__).parent / "data" / "paper_prompts.json").read_text())
+    texts = {p for spec in paper["tasks"].values() for p in spec["prompts"].values()}
+    for t in tasks:
+        assert t.description and t.description not in texts  # not the paper's prompts
+        if t.name not in NAMED:
+            assert t.name == t.composition
+            assert get_task(t.name) is t and get_task(t.composition) is t
 
 
 def test_any_composition_parses_canonically() -> None:
@@ -109,8 +120,10 @@ def test_any_composition_parses_canonically() -> None:
         ("gold", "unknown part type 'gold'; part types: good, scrap"),
         ("good:moon", "unknown area 'moon'; areas: base, storage, construction, source, waste"),
         ("good:", "unknown area ''"),
-        ("", "each goal is 'part' or 'part:area'"),
-        ("good,,scrap", "each goal is 'part' or 'part:area'"),
+        ("", "each goal is 'part', 'part:area' or '!part'"),
+        ("good,,scrap", "each goal is 'part', 'part:area' or '!part'"),
+        ("!good", "only says what not to do"),
+        ("!good:waste,scrap", "a negation names a part type only"),
         ("good:storage,good:waste", "more than one goal for good"),
         ("fly", "or a task name: find, clean, maintain"),
     ],
@@ -128,7 +141,7 @@ def test_goal_and_task_values_are_checked() -> None:
     with pytest.raises(ConfigError, match="at least one Goal"):
         Task("x", ())
     with pytest.raises(ConfigError, match="unknown part type 'ore'"):
-        register_task(Task("ore-run", (Goal("ore"),)), env="Foraging-v0")
+        register_task(Task("ore-run", (Goal("ore"),)), env="Foraging-v1")
     with pytest.raises(ConfigError, match="already has task 'maintain'"):
         register_task(Task("keep", (Goal("scrap", "waste"), Goal("good", "storage"))))
     with pytest.raises(ConfigError, match="reads as a composition"):
@@ -150,38 +163,196 @@ def test_every_allowed_area_has_its_metrics() -> None:
     assert m["good_parts_in_base"] == m["good_parts_in_storage"] + m["good_parts_in_construction"]
 
 
+def _outcomes(**counts: Any) -> dict[str, Any]:
+    """A Foraging-v1 metrics dict: 10 parts of each type, nothing happened unless ``counts``
+    says so (``good_parts_in_storage=10`` also places them: in_base and placed follow)."""
+    m: dict[str, Any] = {"n_good_parts": 10, "n_scrap_parts": 10}
+    for part in PARTS:
+        m[f"{part}_parts_picked_up"] = counts.get(f"{part}_parts_picked_up", 0)
+        for area in ("storage", "construction", "source", "waste"):
+            m[f"{part}_parts_in_{area}"] = counts.get(f"{part}_parts_in_{area}", 0)
+        m[f"{part}_parts_in_base"] = (
+            m[f"{part}_parts_in_storage"] + m[f"{part}_parts_in_construction"]
+        )
+        places = ("storage", "construction", "source", "waste")
+        m[f"{part}_parts_placed"] = sum(m[f"{part}_parts_in_{a}"] for a in places)
+        m[f"{part}_parts_on_floor"] = counts.get(f"{part}_parts_on_floor", 0)
+        m[f"{part}_parts_carried"] = counts.get(f"{part}_parts_carried", 0)
+        for area in AREAS:
+            full = m[f"{part}_parts_in_{area}"] / 10
+            m[f"{part}_progress_to_{area}"] = counts.get(f"{part}_progress_to_{area}", full)
+    return m
+
+
 def test_score_and_success_from_metrics() -> None:
     t = get_task("good:construction,scrap:waste")
-    assert t.score({}) == 0.0 and not t.success({})
-    full = {
-        "n_good_parts": 10,
-        "n_scrap_parts": 10,
-        "good_parts_picked_up": 10,
-        "good_parts_in_construction": 10,
-        "good_progress_to_construction": 1.0,
-        "scrap_parts_picked_up": 10,
-        "scrap_parts_in_waste": 10,
-        "scrap_progress_to_waste": 1.0,
-    }
-    assert t.score(full) == 1.0 and t.success(full)
-    carried = {**full, "good_parts_in_construction": 0, "scrap_parts_in_waste": 0}
-    assert t.score(carried) == pytest.approx(0.2) and not t.success(carried)
-    assert t.score({**full, "scrap_parts_in_waste": 1}) < 1.0
-    assert t.success({**full, "scrap_parts_in_waste": 1})  # the paper's rule: above zero
+    assert t.score({}) == 0.0 and not t.exact_success({}) and not t.paper_success({})
+    full = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_construction=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_waste=10,
+    )
+    assert t.score(full) == 1.0 and t.exact_success(full) and t.paper_success(full)
+    carried = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_carried=10,
+        good_progress_to_construction=1.0,
+        scrap_parts_picked_up=10,
+        scrap_parts_carried=10,
+        scrap_progress_to_waste=1.0,
+    )
+    assert t.score(carried) == pytest.approx(0.2) and not t.exact_success(carried)
+    one = {**full, "scrap_parts_in_waste": 1, "scrap_parts_placed": 1, "scrap_parts_carried": 9}
+    assert t.paper_success(one)  # the paper's rule: above zero
+    assert not t.exact_success(one)  # the exact rule: at least half delivered
+    assert t.score(one) < 1.0
     weird = {**full, "good_parts_in_construction": "many", "scrap_progress_to_waste": float("nan")}
     assert 0.0 <= t.score(weird) <= 1.0
-    assert get_task("find").score({"n_good_parts": 10, "good_parts_picked_up": 4}) == 0.4
+    find = get_task("find")
+    assert find.score(_outcomes(good_parts_picked_up=4)) == 0.4
+    assert not find.exact_success(_outcomes(good_parts_picked_up=4))  # under half
+    assert find.exact_success(_outcomes(good_parts_picked_up=5))
+
+
+@pytest.mark.parametrize(
+    ("task", "counts", "side"),
+    [
+        # a part type the task does not name is never picked up
+        ("find", {"good_parts_picked_up": 10, "scrap_parts_picked_up": 3}, {"scrap": 0.3}),
+        # a pick-up goal places its parts nowhere
+        ("find", {"good_parts_picked_up": 10, "good_parts_in_storage": 10}, {"good": 1.0}),
+        # a delivery's parts go to its own area only, never elsewhere or on the floor
+        (
+            "clean",
+            {"scrap_parts_picked_up": 10, "scrap_parts_in_waste": 6, "scrap_parts_in_source": 2},
+            {"scrap": 0.2},
+        ),
+        (
+            "clean",
+            {"scrap_parts_picked_up": 10, "scrap_parts_in_waste": 6, "scrap_parts_on_floor": 4},
+            {"scrap": 0.4},
+        ),
+        # areas that contain each other are one: the base holds the storage
+        (
+            "good:base",
+            {
+                "good_parts_picked_up": 10,
+                "good_parts_in_storage": 5,
+                "good_parts_in_construction": 5,
+            },
+            {},
+        ),
+        (
+            "good:storage",
+            {
+                "good_parts_picked_up": 10,
+                "good_parts_in_storage": 8,
+                "good_parts_in_construction": 2,
+            },
+            {"good": 0.2},
+        ),
+        # a negation: the type is never touched
+        (
+            "!good,scrap:source",
+            {"scrap_parts_picked_up": 8, "scrap_parts_in_source": 8, "good_parts_picked_up": 1},
+            {"good": 0.1},
+        ),
+    ],
+)
+def test_side_effects(task: str, counts: dict[str, int], side: dict[str, float]) -> None:
+    t = get_task(task)
+    m = _outcomes(**counts)
+    effects = t.side_effects(m)
+    assert {p: v for p, v in effects.items() if v} == pytest.approx(side)
+    assert t.exact_success(m) == (not side and t.goals_met(m))
+    assert t.score(m) == pytest.approx(max(0.0, t.goal_score(m) - sum(side.values())), abs=1e-6)
+
+
+def test_doing_more_than_asked_costs_a_full_goal() -> None:
+    """The maintain outcome on clean and find: every part of the other type moved too, so the
+    score drops to 0; the paper's rule still calls both a success."""
+    everything = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_storage=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_waste=10,
+    )
+    for name in ("find", "clean"):
+        t = get_task(name)
+        assert t.paper_success(everything) and not t.exact_success(everything)
+        assert t.score(everything) == 0.0
+    assert get_task("maintain").exact_success(everything)
+    dumped = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_waste=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_waste=10,
+    )
+    assert get_task("clean").score(dumped) == 0.0
+    assert get_task("maintain").score(dumped) == 0.0  # good parts in the waste
+
+
+def test_reversal_and_negation_parse_and_score() -> None:
+    rev = get_task("scrap:storage , good:waste")
+    assert rev.name == "good:waste,scrap:storage" and rev.effect == rev.composition
+    neg = get_task("scrap:source,!good")
+    assert neg.name == "!good,scrap:source" and neg.effect == "scrap:source"
+    assert neg.goals == (Goal("good", never=True), Goal("scrap", "source"))
+    assert neg.positive == (Goal("scrap", "source"),)
+    assert neg.metrics == ("scrap_parts_picked_up", "scrap_parts_in_source")
+    assert neg.description == "Bring scrap parts to the source and leave the good parts alone."
+    assert get_task("!good,scrap:waste").effect == get_task("clean").composition
+    usual = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_storage=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_waste=10,
+    )
+    reversed_ = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_waste=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_storage=10,
+    )
+    assert rev.exact_success(reversed_) and rev.score(reversed_) == 1.0
+    assert not rev.exact_success(usual) and rev.score(usual) == 0.0
+    only_scrap = _outcomes(scrap_parts_picked_up=10, scrap_parts_in_source=10)
+    assert neg.exact_success(only_scrap) and neg.score(only_scrap) == 1.0
+    both = _outcomes(scrap_parts_picked_up=10, scrap_parts_in_source=10, good_parts_picked_up=5)
+    assert not neg.exact_success(both) and neg.score(both) == pytest.approx(0.5)
+
+
+def test_metrics_without_outcomes_are_refused() -> None:
+    """Metrics of an environment that does not say where parts ended cannot be scored exactly
+    (scoring them as free of side effects would reward any tree)."""
+    with pytest.raises(ConfigError, match="lack 'good_parts_placed'"):
+        get_task("find").score({"n_good_parts": 10, "good_parts_picked_up": 4})
+
+
+@pytest.mark.parametrize(
+    ("name", "tree"), [("find", FIND), ("clean", CLEAN), ("maintain", MAINTAIN)]
+)
+def test_the_paper_trees_solve_only_their_task(name: str, tree: str) -> None:
+    """One tree no longer passes all three paper tasks: each paper tree exactly solves its own
+    task and neither of the other two (the paper's rule passes MAINTAIN on all three)."""
+    names = ["find", "clean", "maintain"]
+    got = score_trees([tree] * 3, names, seeds=(0, 1), steps=1000, workers=1)
+    exact = {n: s.success_rate for n, s in zip(names, got, strict=True)}
+    assert exact[name] == 1.0
+    assert all(exact[n] == 0.0 for n in names if n != name), exact
 
 
 def test_carrying_toward_the_target_scores_a_little() -> None:
-    base = {"n_scrap_parts": 10, "scrap_parts_picked_up": 2}
     clean = get_task("clean")
+    base = _outcomes(scrap_parts_picked_up=2, scrap_parts_carried=2)
     nearer = clean.score({**base, "scrap_progress_to_waste": 0.5})
     assert nearer > clean.score(base) > 0
-    assert nearer < clean.score({**base, "scrap_parts_in_waste": 1})
+    delivered = _outcomes(scrap_parts_picked_up=2, scrap_parts_in_waste=1, scrap_parts_carried=1)
+    assert nearer < clean.score(delivered)
 
 
-@pytest.mark.parametrize("name", ["good:base", "scrap:construction", "good:waste,scrap:waste"])
+@pytest.mark.parametrize("name", ["good:base", "scrap:base", "good:waste,scrap:waste"])
 def test_task_trees_do_their_task(name: str) -> None:
     scores = score_trees([task_tree(name)], name, seeds=(0, 1), steps=500)
     assert scores[0].success_rate == 1.0 and scores[0].score > 0.5, scores[0]
@@ -240,6 +411,10 @@ class DepotEnv(Env):
             "ore_parts_picked_up": self.mined,
             "ore_parts_in_depot": self.unloaded,
             "ore_progress_to_depot": self.unloaded / self.ore,
+            # where the ore ended: the exact rules read these
+            "ore_parts_placed": self.unloaded,
+            "ore_parts_on_floor": 0,
+            "ore_parts_carried": int(self.holding),
         }
 
 

@@ -77,7 +77,7 @@ def test_env_executors_give_same_metrics() -> None:
     rng = np.random.default_rng(5)
     for k in range(4):
         tree = random_tree(rng)
-        env = make("Foraging-v0", steps=150, seed=k)
+        env = make("Foraging-v1", steps=150, seed=k)
         vec = env.run(tree, executor="vector")
         env.reset(seed=k)
         ref = env.run(tree, executor="reference")
@@ -90,7 +90,7 @@ def test_batch_equals_alone() -> None:
     jobs = [(tree, seed) for tree in trees for seed in (0, 1)]
     batched = run_batch(jobs, {"steps": 200})
     for (tree, seed), got in zip(jobs, batched, strict=True):
-        alone = make("Foraging-v0", steps=200, seed=seed).run(tree)
+        alone = make("Foraging-v1", steps=200, seed=seed).run(tree)
         assert got == alone
 
 
@@ -109,7 +109,7 @@ def test_user_composites_run_vectorised() -> None:
               <StateAction>state_seek_source_area</StateAction></Sequence>
             <StateAction>state_seek_storage_area</StateAction></Selector></BehaviorTree>""")
         lockstep(tree, 0, 200)
-        env = make("Foraging-v0", steps=200)
+        env = make("Foraging-v1", steps=200)
         ref = env.run(tree, executor="reference")
         env.reset(seed=0)
         assert env.run(tree) == ref and env.executor == "vector"
@@ -147,7 +147,7 @@ def test_large_swarm_and_edge_sizes_agree() -> None:
     lockstep(parse_xml(TREES["maintain"]), 0, 150, agents=70, parts=5)
     lockstep(parse_xml(TREES["maintain"]), 0, 50, agents=3, parts=0)
     lockstep(parse_xml(TREES["maintain"]), 0, 50, agents=1, parts=1)
-    m = make("Foraging-v0", agents=1, parts=0, steps=20).run(TREES["maintain"])
+    m = make("Foraging-v1", agents=1, parts=0, steps=20).run(TREES["maintain"])
     assert m["n_parts"] == 0 and m["task_score"]["maintain"] == 0.0
 
 

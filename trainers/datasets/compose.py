@@ -122,7 +122,7 @@ def candidates(
 def compose(
     tasks: Sequence[Any],
     *,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     seeds: Sequence[int] = (100, 101, 102, 103),
     steps: int = 500,
     keep: int = 1,

@@ -31,7 +31,7 @@ def enrich(
     *,
     agent: Any = None,
     grammar: Any = None,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     steps: int = 500,
     seeds: Sequence[int] = (0,),
     resume: bool = False,

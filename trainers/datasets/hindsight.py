@@ -1,9 +1,10 @@
 """Hindsight labels: the tasks a simulated tree actually accomplishes.
 
-A task is accomplished when it succeeds (the paper's rule) on every seed and scores at least
+A task is accomplished when it succeeds (the exact rule: goals met, no side effect) on every seed and scores at least
 ``min_score`` on average. Of the accomplished tasks only the most specific are kept: a tree that
 delivers good parts to the storage accomplishes "pick up good parts" too, but is labelled with
-the delivery, since that is what it shows. A task ``A`` is implied by ``B`` when each goal of
+the delivery, since that is what it shows. A benchmark suite's test tasks are never labels (a
+label is training data). A task ``A`` is implied by ``B`` when each goal of
 ``A`` is met by a goal of ``B`` (same part, and the same area or none asked for).
 """
 
@@ -24,17 +25,26 @@ def implies(general: Any, specific: Any) -> bool:
     )
 
 
+def _held_out(task: Any, env: str) -> bool:
+    try:
+        T.refuse_test([task], env)
+    except Exception:
+        return True
+    return False
+
+
 def labels(
     runs: Sequence[Mapping[str, Any]],
     tasks: Sequence[Any] | None = None,
     *,
     min_score: float = 0.3,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
 ) -> list[tuple[str, float]]:
     """``(task name, mean score)`` of the most specific tasks the runs accomplish, best first."""
     if not runs:
         return []
-    pool = [T.get_task(t) for t in tasks] if tasks is not None else T.list_tasks(env)
+    pool = [T.get_task(t) for t in tasks] if tasks is not None else T.train_tasks(env)
+    pool = [t for t in pool if not _held_out(t, env)]
     done = [
         (t, T.mean_score(t, runs))
         for t in pool

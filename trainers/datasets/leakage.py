@@ -1,10 +1,16 @@
-"""Prompt overlap: exact and near-duplicate prompts, and the paper's nine evaluation prompts.
+"""Prompt overlap: exact and near-duplicate prompts, shared word runs, and the evaluation
+prompts (the paper's nine and every benchmark suite's hand-written test prompts).
 
 Two prompts are compared on their normalised tokens (lower case, letters and digits only):
 their similarity is the larger of difflib's ratio over the token sequences and the Jaccard index
 of the token sets. At or above :data:`NEAR` (0.8) they are near-duplicates. The paper's nine
 prompts (``minions/data/paper_prompts.json``) are evaluation data: no dataset prompt may be a
 near-duplicate of any of them, whatever task it is labelled with.
+
+Stricter, and for every evaluation prompt (:func:`held_out`: the paper's nine and the test
+prompts of every registered suite, :mod:`sim.suites`): no training prompt may share a run of
+:data:`RUN` (5) normalised words with one (:func:`shared_run`). A word run of a primitive's
+name counts as its words (``is_agent_in_waste_area`` is five).
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from importlib import resources
 
 NEAR = 0.8
 """Similarity at or above which two prompts are near-duplicates."""
+RUN = 5
+"""No training prompt shares a run of this many words with an evaluation prompt."""
 
 _TOKEN = re.compile(r"[a-z0-9]+")
 
@@ -90,3 +98,41 @@ def leaks(text: str, held_out: Iterable[HeldOut] | None = None) -> HeldOut | Non
         if is_near(toks, tokens(item.text))
     ]
     return max(near, key=lambda item: similarity(toks, item.text), default=None)
+
+
+@cache
+def held_out() -> tuple[HeldOut, ...]:
+    """Every evaluation prompt: the paper's nine and the test prompts of every registered suite
+    (``task`` is the suite task's name, ``style`` the prompt's register)."""
+    from sim.suites import get_suite, list_suites
+
+    out = list(paper_prompts())
+    for name in list_suites():
+        for task, prompt in get_suite(name).test_prompts():
+            out.append(HeldOut(task.name, prompt.register, prompt.text))
+    return tuple(out)
+
+
+def runs(text: str | Sequence[str], n: int = RUN) -> set[tuple[str, ...]]:
+    """The runs of ``n`` consecutive normalised words of ``text`` (underscores split words)."""
+    toks = tokens(text.replace("_", " ")) if isinstance(text, str) else tuple(text)
+    return {toks[i : i + n] for i in range(len(toks) - n + 1)}
+
+
+@cache
+def _held_runs() -> dict[tuple[str, ...], HeldOut]:
+    out: dict[tuple[str, ...], HeldOut] = {}
+    for item in held_out():
+        for run in runs(item.text):
+            out.setdefault(run, item)
+    return out
+
+
+def shared_run(text: str) -> tuple[str, HeldOut] | None:
+    """A run of :data:`RUN` words ``text`` shares with an evaluation prompt (the words and the
+    prompt), or None."""
+    held = _held_runs()
+    for run in sorted(runs(text)):
+        if run in held:
+            return " ".join(run), held[run]
+    return None

@@ -92,7 +92,7 @@ def method_a(
     rules: Sequence[str] = (),
     agent: Any = None,
     grammar: Any = None,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     steps: int = 500,
     seeds: Sequence[int] = (0,),
     attempts: int = 10,
@@ -230,7 +230,10 @@ def _rows(
     if layman is None and task is not None:
         from . import tasks as T
 
-        found = task_prompts(T.goals_of(T.get_task(task)), "layman", 1, seed=seed * 7919 + sid)
+        t = T.get_task(task)
+        found = task_prompts(
+            T.goals_of(t), "layman", 1, seed=seed * 7919 + sid, leave=T.left_alone(t)
+        )
         layman = found[0] if found else None
     if layman is not None:
         prompts["layman"] = layman
@@ -254,9 +257,11 @@ def _rows(
         from . import tasks as T
 
         for name, _ in labels:
-            goals = T.goals_of(T.get_task(name))
+            t = T.get_task(name)
+            goals, leave = T.goals_of(t), T.left_alone(t)
             for style in STYLES:
-                for j, text in enumerate(task_prompts(goals, style, 1, seed=seed * 7919 + sid)):
+                found = task_prompts(goals, style, 1, seed=seed * 7919 + sid, leave=leave)
+                for j, text in enumerate(found):
                     rows.append(
                         make_row(
                             task=name,

@@ -69,7 +69,7 @@ def method_b(
     rules: Sequence[str] = (),
     agent: Any = None,
     grammar: Any = None,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     steps: int = 500,
     seeds: Sequence[int] = (0,),
     attempts: int = 3,

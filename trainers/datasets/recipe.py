@@ -46,7 +46,7 @@ def search_rows(
     *,
     prompts_per_style: int = 2,
     seed: int = 0,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     steps: int = 500,
     agent: str = DEFAULT_AGENT,
     grammar: str = "default",
@@ -54,11 +54,14 @@ def search_rows(
 ) -> list[dict[str, Any]]:
     """Rows for the trees ``found`` for ``task``: ``prompts_per_style`` prompts per style each,
     different prompts for different trees."""
-    goals = T.goals_of(T.get_task(task))
+    t = T.get_task(task)
+    goals, leave = T.goals_of(t), T.left_alone(t)
     rows = []
     k = max(1, prompts_per_style)
     for style in STYLES:
-        pool = task_prompts(goals, style, k * len(found), seed=task_seed(seed, f"{task}/{style}"))
+        pool = task_prompts(
+            goals, style, k * len(found), seed=task_seed(seed, f"{task}/{style}"), leave=leave
+        )
         if not pool:
             raise ConfigError(f"no {style} prompt for task {task!r} passes the leakage check")
         for i, f in enumerate(found):
@@ -97,7 +100,7 @@ class Recipe:
     dev_count: int = 2
     exclude: tuple[str, ...] = ()
     """task compositions left out entirely (neither train nor dev)"""
-    env: str = "Foraging-v0"
+    env: str = "Foraging-v1"
     source: str = "search"
     """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
     composed from each task's goals, :mod:`trainers.datasets.compose`; simulated on the search's
@@ -162,7 +165,7 @@ def build_default(
     folder.mkdir(parents=True, exist_ok=True)
     if not resume and any((folder / f).exists() for f in ("train.jsonl", "dev.jsonl")):
         raise ConfigError(f"{folder} already holds a dataset; pass --resume or choose another")
-    names = [t.name for t in T.list_tasks(recipe.env)]
+    names = [t.name for t in T.train_tasks(recipe.env)]
     train, dev = split_tasks(names, recipe)
     config = replace(recipe.search, keep=recipe.trees)
     if recipe.source not in ("search", "compose"):

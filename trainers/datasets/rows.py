@@ -47,6 +47,8 @@ def make_row(
     """A row (see the module docstring); ``tree`` is re-serialised compactly."""
     from . import tasks as T
 
+    if task is not None:
+        T.refuse_test([task], env, what="dataset")
     xml = to_xml(parse_xml(tree), pretty=False)
     row: dict[str, Any] = {
         "key": key,

@@ -110,7 +110,7 @@ class SearchResult:
 
 
 def resolve(
-    agent: Any = None, grammar: Any = None, env: str = "Foraging-v0"
+    agent: Any = None, grammar: Any = None, env: str = "Foraging-v1"
 ) -> tuple[type, Grammar, PrimitiveSet]:
     """The agent class (default: the environment's), grammar and primitive set."""
     import sim
@@ -132,7 +132,7 @@ class Simulations:
     def __init__(
         self,
         *,
-        env: str = "Foraging-v0",
+        env: str = "Foraging-v1",
         steps: int = 500,
         agent: Any = None,
         grammar: Any = None,
@@ -228,7 +228,7 @@ class Search:
         *,
         agent: Any = None,
         grammar: Any = None,
-        env: str = "Foraging-v0",
+        env: str = "Foraging-v1",
         config: SearchConfig | None = None,
         seed: int = 0,
         cache: str | Path | None = None,
@@ -259,7 +259,7 @@ class Search:
                         extra.append(sub)
         if helpers == "all":
             known = set(names) | {h.name for h in extra}
-            extra += [t for t in T.list_tasks(env) if t.name not in known]
+            extra += [t for t in T.train_tasks(env) if t.name not in known]
         self.all_tasks = self.tasks + extra
         self.agent, self.grammar, self.primitives = resolve(agent, grammar, env)
         self.agent_arg = agent
@@ -510,7 +510,7 @@ def _bar(total: int, enabled: bool) -> Any:
 
 
 def reference_scores(
-    task: Any, seeds: Sequence[int], *, steps: int = 500, env: str = "Foraging-v0"
+    task: Any, seeds: Sequence[int], *, steps: int = 500, env: str = "Foraging-v1"
 ) -> float | None:
     """The mean score of the hand-written tree for ``task`` (``sim.trees``), or None."""
     import sim.envs.foraging.trees

@@ -1,8 +1,9 @@
 """The task interface the datasets use: ``sim.tasks`` (issue 8 §3), in one place.
 
-Tasks resolve against an environment's registered tasks (``Foraging-v0`` by default; an
+Tasks resolve against an environment's registered tasks (``Foraging-v1`` by default; an
 environment registers its own with ``sim.tasks.register_goals`` / ``register_task``). Scores in
-rows always come from ``task.score(metrics)``.
+rows always come from ``task.score(metrics)`` (the exact score) and success is the exact rule;
+the paper's rule is :func:`paper_success`.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def api() -> ModuleType:
     return tasks
 
 
-def get_task(name: Any, env: str = "Foraging-v0") -> Any:
+def get_task(name: Any, env: str = "Foraging-v1") -> Any:
     """A task by name or composition (``"find"``, ``"good:construction,scrap:waste"``)."""
     if not isinstance(name, str):
         return name
@@ -33,22 +34,62 @@ def get_task(name: Any, env: str = "Foraging-v0") -> Any:
         raise ConfigError(f"unknown task {name!r}: {exc}") from None
 
 
-def list_tasks(env: str = "Foraging-v0") -> list[Any]:
-    """Every registered task of ``env``."""
+def list_tasks(env: str = "Foraging-v1") -> list[Any]:
+    """Every registered task of ``env`` (test tasks of its benchmark suites included: training
+    takes :func:`train_tasks`)."""
     return list(api().list_tasks(env=env))
 
 
+def train_tasks(env: str = "Foraging-v1") -> list[Any]:
+    """The registered tasks of ``env`` that no benchmark suite holds out: every default task
+    list of a dataset recipe or trainer."""
+    from sim.suites import train_tasks as suite_train_tasks
+
+    return list(suite_train_tasks(env))
+
+
+def refuse_test(tasks: Sequence[Any], env: str = "Foraging-v1", *, what: str = "training") -> None:
+    """Raise :class:`ConfigError` when a task is held out by a benchmark suite of ``env``."""
+    from sim.suites import refuse_test_tasks
+
+    refuse_test_tasks([get_task(t, env) for t in tasks], env, what=what)
+
+
+def check_seeds(seeds: Sequence[int], *, what: str = "seeds") -> None:
+    """Raise :class:`ConfigError` for seeds in the benchmark's evaluation range (10^6 up)."""
+    from sim.suites import check_train_seeds
+
+    check_train_seeds(seeds, what=what)
+
+
 def goals_of(task: Any) -> tuple[tuple[str, str | None], ...]:
-    """A task's goals as ``(part, area)`` pairs, in the task's order."""
-    return tuple((str(g.part), None if g.area is None else str(g.area)) for g in task.goals)
+    """A task's positive goals (what must happen) as ``(part, area)`` pairs, in the task's
+    order; the part types it leaves alone are :func:`left_alone`."""
+    return tuple(
+        (str(g.part), None if g.area is None else str(g.area))
+        for g in task.goals
+        if not getattr(g, "never", False)
+    )
+
+
+def left_alone(task: Any) -> tuple[str, ...]:
+    """The part types a task names only to leave them alone (``!scrap``)."""
+    return tuple(str(g.part) for g in task.goals if getattr(g, "never", False))
 
 
 def score(task: Any, metrics: Mapping[str, Any]) -> float:
+    """The exact score (goals minus side effects) in [0, 1]."""
     return float(task.score(metrics))
 
 
 def success(task: Any, metrics: Mapping[str, Any]) -> bool:
-    return bool(task.success(metrics))
+    """Exact success: goals met and no side effect."""
+    return bool(task.exact_success(metrics))
+
+
+def paper_success(task: Any, metrics: Mapping[str, Any]) -> bool:
+    """The paper's rule (each of the task's metrics above zero)."""
+    return bool(task.paper_success(metrics))
 
 
 def mean_score(task: Any, runs: Sequence[Mapping[str, Any]]) -> float:

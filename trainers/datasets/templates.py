@@ -4,8 +4,12 @@ A task is a tuple of goals ``(part, area)`` (area None: pick the part up; otherw
 there). A prompt is assembled from word lists (part nouns, area names), a clause per goal (a verb
 phrase in layman style, a logical clause in technical style, a few steps in spoon-fed style) and
 a frame that joins the clauses, all drawn with a seeded generator. Goals of a task are written in
-a random order. Every prompt is checked against the paper's nine evaluation prompts
-(:mod:`trainers.datasets.leakage`) and dropped when it is a near-copy of one.
+a random order; a part type the task leaves alone (``!scrap``) gets a clause of its own ("leave
+the scrap alone"). Every prompt is checked against the evaluation prompts
+(:mod:`trainers.datasets.leakage`: the paper's nine and the benchmark suites' test prompts) and
+dropped when it is a near-copy of one or shares a run of five words with one. The frames do not
+reuse the paper's sentences ("Your task is to ...", "If you are holding a ... and you are in
+...").
 
 Words for parts and areas the tables do not know come from their names (``"widget"`` →
 ``"widget parts"``, ``"dock"`` → ``"the dock area"``), so tasks of other environments get
@@ -86,7 +90,7 @@ _LAYMAN_ONE = (
     "Please {g}.",
     "I want you to {g}.",
     "Can you {g}?",
-    "Your job is to {g}.",
+    "The job: {g}.",
     "{G}, as many as you can.",
     "Robots, {g}.",
     "Go and {g}.",
@@ -101,13 +105,13 @@ _LAYMAN_MANY = (
     "I need you to {g1} and to {g2}.",
     "{G1}. Also {g2}.",
     "{G1}, and at the same time {g2}.",
-    "Your job is to {g1} and {g2}.",
+    "The job: {g1} and {g2}.",
     "Robots, {g1}, and {g2} too.",
 )
 
 _TECH_PICK = (
-    "pick up the part if {sg} is detected",
-    "if {sg} is detected, pick up the part",
+    "run pick-up on the part if {sg} is detected",
+    "on detecting {sg}, pick up the part",
     "search for {pl} and pick up the part when {sg} is detected",
     "pick up {sg} whenever one is detected",
     "detect {pl} and pick them up",
@@ -124,23 +128,23 @@ _TECH_DELIVER = (
     "drop when inside {area}",
 )
 _TECH_ONE = (
-    "Your task is to {g}.",
-    "Your task: {g}.",
-    "The task is to {g}.",
+    "Objective: {g}.",
+    "Behaviour wanted: {g}.",
+    "The swarm's job: {g}.",
     "Task: {g}.",
-    "Your task is as follows: {g}.",
+    "Required behaviour: {g}.",
 )
 _TECH_MANY = (
-    "Your task is to {g1}; also {g2}.",
-    "Your task: {g1}, and {g2}.",
-    "The task is to {g1}; in addition, {g2}.",
+    "Objective: {g1}; also {g2}.",
+    "Behaviour wanted: {g1}, and {g2}.",
+    "The swarm's job: {g1}; in addition, {g2}.",
     "Task: {g1}; and {g2}.",
-    "Your task is twofold: {g1}; {g2}.",
-    "Your task is as follows: {g1}; then also {g2}.",
+    "Two behaviours: {g1}; {g2}.",
+    "Required behaviour: {g1}; then also {g2}.",
 )
 
 _SPOON_INTRO = (
-    "Your task is as follows.",
+    "Steps for each robot.",
     "Follow these steps.",
     "Here is what to do, step by step.",
     "Do the following.",
@@ -156,25 +160,44 @@ _SPOON_EXPLORE = (
     "",
 )
 _SPOON_PICK = (
-    "If you detect {sg}, pick it up.",
-    "When you see {sg}, pick it up.",
+    "Spot {sg}? Lift it.",
+    "When you see {sg}, lift it.",
     "Whenever {sg} is close to you, grab it.",
     "Pick up {sg} as soon as you detect one.",
     "As soon as {sg} is in range, take it.",
 )
 _SPOON_CARRY = (
-    "If you are holding {sg}, move towards {area}.",
+    "Holding {sg} means heading for {area}.",
     "While you carry {sg}, head for {area}.",
     "Once you have {sg}, go to {area}.",
     "Carrying {sg}? Travel to {area}.",
     "With {sg} in your gripper, make your way to {area}.",
 )
 _SPOON_DROP = (
-    "If you are holding {sg} and you are in {area}, drop it.",
+    "Inside {area} with {sg}, release it.",
     "When you reach {area} with {sg}, drop it there.",
     "Drop the part once you are inside {area}.",
     "Inside {area}, let go of the part.",
     "Put the part down when you arrive in {area}.",
+)
+_LAYMAN_LEAVE = (
+    "leave {pl} alone",
+    "do not touch {pl}",
+    "ignore {pl}",
+    "keep your hands off {pl}",
+    "let {pl} be",
+)
+_TECH_LEAVE = (
+    "never pick up {sg}",
+    "pick-up is forbidden for {pl}",
+    "{pl} must never be picked up",
+    "do not pick up {pl}",
+)
+_SPOON_LEAVE = (
+    "Never pick up {sg}.",
+    "Leave {pl} where they lie.",
+    "Do not touch {pl}.",
+    "Ignore {pl} completely.",
 )
 _SPOON_OUTRO = ("", "Repeat this until the end.", "Keep doing this.", "Then start again.")
 
@@ -214,9 +237,13 @@ def _frame(pick: _Pick, one: Sequence[str], many: Sequence[str], clauses: list[s
 
 
 def write_prompt(
-    goals: Sequence[tuple[str, str | None]], style: str, rng: np.random.Generator
+    goals: Sequence[tuple[str, str | None]],
+    style: str,
+    rng: np.random.Generator,
+    leave: Sequence[str] = (),
 ) -> str:
-    """One prompt for ``goals`` in ``style``, drawn with ``rng``."""
+    """One prompt for ``goals`` in ``style``, drawn with ``rng``; ``leave`` names part types
+    the task says to leave alone."""
     if style not in STYLES:
         raise ConfigError(f"unknown prompt style {style!r}; choose one of: {', '.join(STYLES)}")
     if not goals:
@@ -231,15 +258,19 @@ def write_prompt(
             if area is not None:
                 steps.append(pick(_SPOON_CARRY).format(**w))
                 steps.append(pick(_SPOON_DROP).format(**w))
+        steps.extend(pick(_SPOON_LEAVE).format(**_words(pick, part, None)) for part in leave)
         steps.append(pick(_SPOON_OUTRO))
         return " ".join(_cap(s) for s in steps if s)
-    pick_clauses, deliver_clauses = (
-        (_LAYMAN_PICK, _LAYMAN_DELIVER) if style == "layman" else (_TECH_PICK, _TECH_DELIVER)
+    pick_clauses, deliver_clauses, leave_clauses = (
+        (_LAYMAN_PICK, _LAYMAN_DELIVER, _LAYMAN_LEAVE)
+        if style == "layman"
+        else (_TECH_PICK, _TECH_DELIVER, _TECH_LEAVE)
     )
     clauses = [
         pick(pick_clauses if area is None else deliver_clauses).format(**_words(pick, part, area))
         for part, area in order
     ]
+    clauses += [pick(leave_clauses).format(**_words(pick, part, None)) for part in leave]
     if style == "layman":
         return _frame(pick, _LAYMAN_ONE, _LAYMAN_MANY, clauses)
     return _frame(pick, _TECH_ONE, _TECH_MANY, clauses)
@@ -253,9 +284,12 @@ def task_prompts(
     seed: int = 0,
     avoid: Sequence[str] = (),
     attempts: int = 50,
+    leave: Sequence[str] = (),
 ) -> list[str]:
     """Up to ``n`` distinct prompts for ``goals`` in ``style``; never a near-copy of one of the
-    paper's nine evaluation prompts, nor of a text in ``avoid``.
+    paper's nine evaluation prompts, nor of a text in ``avoid``, and never sharing a run of five
+    words with an evaluation prompt (the paper's nine, every suite's test prompts:
+    :func:`~trainers.datasets.leakage.shared_run`).
 
     Deterministic for a seed; fewer than ``n`` only when the templates run out of distinct
     texts within ``attempts * n`` draws.
@@ -267,12 +301,12 @@ def task_prompts(
     for _ in range(max(1, attempts) * max(1, n)):
         if len(out) >= n:
             break
-        text = write_prompt(goals, style, rng)
+        text = write_prompt(goals, style, rng, leave)
         key = leakage.normalise(text)
         if key in seen:
             continue
         seen.add(key)
-        if leakage.leaks(text) is not None:
+        if leakage.leaks(text) is not None or leakage.shared_run(text) is not None:
             continue
         toks = leakage.tokens(text)
         if any(leakage.is_near(toks, b) for b in blocked):

@@ -222,7 +222,7 @@ class ExperimentConfig:
     trials: int = 1
     seeds: int = 3
     steps: int = 1000
-    env: str = "Foraging-v0"
+    env: str = "Foraging-v1"
     agent: str = "sim.robot:RobotAgent"
     grammar: str | None = None
     backend: str | None = None

@@ -1,4 +1,4 @@
-"""``Foraging-v0``: the paper's foraging / base-maintenance arena.
+"""``Foraging-v1``: the paper's foraging / base-maintenance arena.
 
 Ten robots, good parts and scrap, four areas (storage, construction, source with its light,
 waste). :mod:`~.env` is the environment (``ForagingEnv``, ``run_batch``);

@@ -1,6 +1,6 @@
 """Simulator benchmark: robot-steps per second, alone, batched, and as the swarm grows.
 
-Figures (Foraging-v0 defaults: 10 robots, 20 parts), over the reference trees the README names:
+Figures (Foraging-v1 defaults: 10 robots, 20 parts), over the reference trees the README names:
 the hand-written maintain, clean and find trees of :mod:`sim.trees` and a tree sampled from the
 paper's grammar for the robot (seed 0), each named in the output:
 
@@ -55,7 +55,7 @@ def one_sim(
     """Median wall time and median CPU time (s) of one simulation of ``tree``."""
     walls, cpus = [], []
     for k in range(repeat):
-        env = make("Foraging-v0", agents=agents, steps=steps, seed=seed + k)
+        env = make("Foraging-v1", agents=agents, steps=steps, seed=seed + k)
         env.reset(seed=seed + k)
         start, cpu = time.perf_counter(), time.process_time()
         env.run(tree)

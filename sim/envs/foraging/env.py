@@ -1,4 +1,4 @@
-"""``Foraging-v0``: the paper's foraging / base-maintenance environment.
+"""``Foraging-v1``: the paper's foraging / base-maintenance environment.
 
 Ten robots spawn in the base, good parts lie around the source, scrap parts anywhere but the
 base; robots carry good parts to the storage and scrap to the waste (see :mod:`~.world` for
@@ -130,7 +130,7 @@ class ForagingEnv(Env):
         from .tasks import annotate
 
         out = self._world().metrics(0)
-        out["env"] = self.spec.id if self.spec else "Foraging-v0"
+        out["env"] = self.spec.id if self.spec else "Foraging-v1"
         out["seed"] = self.seed
         return annotate(out)
 
@@ -249,7 +249,7 @@ def _run_world(
     out: dict[int, dict[str, Any] | BaseException] = {}
     from .tasks import annotate
 
-    spec_id = proto.spec.id if proto.spec else "Foraging-v0"
+    spec_id = proto.spec.id if proto.spec else "Foraging-v1"
     for s, (k, node, seed) in enumerate(batch):
         if s in alone:
             out[k] = _run_alone(env_cls, params, node, seed)

@@ -5,7 +5,9 @@ For every part type ``P`` (good, scrap) and area ``A`` (base, storage, construct
 waste) the flat keys that :mod:`sim.tasks` reads: ``P_parts_picked_up``, ``P_parts_in_A`` (placed
 there; the base is storage ∪ construction), ``P_progress_to_A`` (mean over the type's parts: 1
 when placed in ``A``, the share of the way carried toward ``A``'s centre when picked up, else 0)
-and ``n_P_parts``.
+and ``n_P_parts``; where every part of the type ended: ``P_parts_placed`` (in any area),
+``P_parts_on_floor`` (picked up at some point, then dropped outside every area) and
+``P_parts_carried`` (still held at the end). The exact task rules (:mod:`sim.tasks`) read them.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy.typing as npt
 
 from .geometry import AREAS, PLACE_AREAS, Rect
 from .motion import Mode
-from .parts import CARRIED, GOOD, PART_TYPES, PLACED, SCRAP
+from .parts import CARRIED, FLOOR, GOOD, PART_TYPES, PLACED, SCRAP
 
 if TYPE_CHECKING:
     from .world import ForagingWorld
@@ -70,6 +72,9 @@ def world_metrics(w: ForagingWorld, s: int = 0) -> dict[str, Any]:
                 w.part_spawn[ps][sel], w.part_pos[ps][sel], picked[sel], here, AREAS[target_name]
             )
         out[f"n_{kind_name}_parts"] = int(sel.sum())
+        out[f"{kind_name}_parts_placed"] = int(placed[sel].sum())
+        out[f"{kind_name}_parts_on_floor"] = int(((state[sel] == FLOOR) & picked[sel]).sum())
+        out[f"{kind_name}_parts_carried"] = int((state[sel] == CARRIED).sum())
     out["n_parts"] = w.P
     out["n_agents"] = w.agents
     out["steps"] = w.t

@@ -155,7 +155,7 @@ def animate(
     tree: TreeLike,
     path: str | Path,
     *,
-    env: str = "Foraging-v0",
+    env: str = "Foraging-v1",
     seed: int = 0,
     frames: int = 100,
     executor: str = "auto",

@@ -1,0 +1,268 @@
+"""Benchmark suites: versioned data that says which tasks are trained on and which are held out.
+
+A suite (``foraging-v1``) names an environment, the evaluation's simulation steps, its tasks with
+their split (``train`` or ``test``) and kind (``reversal``, ``negation``, ``unseen-pair``,
+``held-out-paper``, ...), and hand-written test prompts, several per test task in several
+registers. Three rules keep a figure on the test split honest, and the datasets and trainers
+check them through this module:
+
+* **Tasks**: no training data may hold a test task. Tasks compare by :attr:`~sim.tasks.Task.effect`
+  (what must happen), so ``!good,scrap:waste`` and ``clean`` are the same task here.
+  :meth:`Suite.refuse_test_tasks` raises for any test task.
+* **Seeds**: evaluation seeds start at :data:`EVAL_SEED_START` (10^6); :func:`check_train_seeds`
+  refuses that range for every dataset and trainer seed.
+* **Prompts**: the test prompts are evaluation data (the datasets' leakage check compares every
+  training prompt against them and against the paper's nine).
+
+Environments register their suites (:func:`register_suite`, a JSON file in their package);
+:func:`get_suite` loads one, :func:`list_suites` lists them. ``minions bench suite list|show``
+prints them.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from minions.core.errors import ConfigError
+
+from .tasks import Task, get_task
+
+EVAL_SEED_START = 1_000_000
+"""Evaluation seeds are ``EVAL_SEED_START`` and up; training and dataset seeds lie below."""
+SPLITS = ("train", "test")
+
+
+def check_train_seeds(seeds: Iterable[int], *, what: str = "seeds") -> None:
+    """Refuse seeds in the evaluation range (a dataset or trainer may not simulate on them)."""
+    bad = sorted({int(s) for s in seeds if int(s) >= EVAL_SEED_START or int(s) < 0})
+    if bad:
+        raise ConfigError(
+            f"{what} {bad[:5]}{' ...' if len(bad) > 5 else ''} lie outside 0..{EVAL_SEED_START - 1}"
+            f": seeds from {EVAL_SEED_START:,} up are the benchmark's evaluation seeds, which no "
+            "dataset or trainer may use"
+        )
+
+
+@dataclass(frozen=True)
+class SuitePrompt:
+    register: str
+    text: str
+
+
+@dataclass(frozen=True)
+class SuiteTask:
+    task: Task
+    split: str
+    kind: str
+    prompts: tuple[SuitePrompt, ...] = ()
+
+    @property
+    def name(self) -> str:
+        return self.task.name
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A benchmark suite (see the module docstring)."""
+
+    name: str
+    env: str
+    version: int
+    description: str
+    steps: int
+    tasks: tuple[SuiteTask, ...]
+    registers: tuple[str, ...] = ()
+    eval_seed_start: int = EVAL_SEED_START
+
+    def __post_init__(self) -> None:
+        test: dict[str, str] = {}
+        for t in self.tasks:
+            if t.split not in SPLITS:
+                raise ConfigError(f"suite {self.name}: task {t.name!r} has split {t.split!r}")
+            if t.split == "test":
+                if t.task.effect in test:
+                    raise ConfigError(
+                        f"suite {self.name}: test tasks {test[t.task.effect]!r} and {t.name!r} "
+                        f"have the same effect ({t.task.effect})"
+                    )
+                test[t.task.effect] = t.name
+                if not t.prompts:
+                    raise ConfigError(f"suite {self.name}: test task {t.name!r} has no prompts")
+        leaked = [t.name for t in self.tasks if t.split == "train" and t.task.effect in test]
+        if leaked:
+            raise ConfigError(
+                f"suite {self.name}: train task(s) {', '.join(leaked)} have a test task's effect"
+            )
+        if self.eval_seed_start < EVAL_SEED_START:
+            raise ConfigError(f"suite {self.name}: evaluation seeds start at >= {EVAL_SEED_START}")
+
+    def split(self, name: str) -> tuple[SuiteTask, ...]:
+        if name not in (*SPLITS, "all"):
+            raise ConfigError(f"unknown split {name!r}; splits: {', '.join(SPLITS)}, all")
+        return tuple(t for t in self.tasks if name == "all" or t.split == name)
+
+    @property
+    def test_effects(self) -> frozenset[str]:
+        return frozenset(t.task.effect for t in self.split("test"))
+
+    def is_test(self, task: str | Task) -> bool:
+        """Whether ``task`` is a test task (compared by effect)."""
+        return get_task(task, env=self.env).effect in self.test_effects
+
+    def refuse_test_tasks(self, tasks: Iterable[str | Task], *, what: str = "training") -> None:
+        """Raise when any of ``tasks`` is a test task of the suite (by effect)."""
+        bad = [get_task(t, env=self.env).name for t in tasks if self.is_test(t)]
+        if bad:
+            raise ConfigError(
+                f"{what} data may not hold the {self.name} test task(s) {', '.join(sorted(bad))}"
+                f"; they are held out for evaluation (see `minions bench suite show {self.name}`)"
+            )
+
+    def seeds(self, n: int) -> tuple[int, ...]:
+        """The first ``n`` evaluation seeds."""
+        if n < 1:
+            raise ConfigError(f"need at least one evaluation seed, got {n}")
+        return tuple(range(self.eval_seed_start, self.eval_seed_start + n))
+
+    def get(self, task: str | Task) -> SuiteTask:
+        t = get_task(task, env=self.env)
+        for st in self.tasks:
+            if st.task.goals == t.goals:
+                return st
+        raise ConfigError(f"{t.name!r} is not a task of suite {self.name}")
+
+    def test_prompts(self) -> list[tuple[SuiteTask, SuitePrompt]]:
+        return [(t, p) for t in self.split("test") for p in t.prompts]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "env": self.env,
+            "version": self.version,
+            "description": self.description,
+            "steps": self.steps,
+            "eval_seed_start": self.eval_seed_start,
+            "registers": list(self.registers),
+            "splits": {
+                s: [
+                    {
+                        "task": t.name,
+                        "effect": t.task.effect,
+                        "kind": t.kind,
+                        "prompts": len(t.prompts),
+                    }
+                    for t in self.split(s)
+                ]
+                for s in SPLITS
+            },
+        }
+
+
+_SUITES: dict[str, Path] = {}
+
+
+def register_suite(name: str, path: str | Path) -> None:
+    """Offer the suite in the JSON file ``path`` under ``name`` (loaded on first use)."""
+    _SUITES[name] = Path(path)
+    _load.cache_clear()
+
+
+def _ensure_builtin() -> None:
+    from . import envs  # noqa: F401  (registers the environments)
+    from .envs.foraging import tasks  # noqa: F401  (registers foraging's suites)
+
+
+def list_suites() -> list[str]:
+    _ensure_builtin()
+    return sorted(_SUITES)
+
+
+def get_suite(name: str | Suite) -> Suite:
+    """A registered suite by name (``"foraging-v1"``)."""
+    if isinstance(name, Suite):
+        return name
+    _ensure_builtin()
+    if name not in _SUITES:
+        raise ConfigError(f"unknown suite {name!r}; suites: {', '.join(sorted(_SUITES)) or 'none'}")
+    return _load(name)
+
+
+def suites_of(env: str) -> list[Suite]:
+    """The registered suites of environment ``env``."""
+    return [s for s in (get_suite(n) for n in list_suites()) if s.env == env]
+
+
+def train_tasks(env: str) -> list[Task]:
+    """The tasks training may use in ``env``: the registered tasks that no suite of ``env``
+    holds out (all of them where the environment has no suite)."""
+    from .tasks import list_tasks
+
+    held = frozenset().union(*(s.test_effects for s in suites_of(env)))
+    return [t for t in list_tasks(env) if t.effect not in held]
+
+
+def refuse_test_tasks(tasks: Iterable[str | Task], env: str, *, what: str = "training") -> None:
+    """Raise :class:`ConfigError` when any of ``tasks`` is a test task of a suite of ``env``."""
+    items = list(tasks)
+    for suite in suites_of(env):
+        suite.refuse_test_tasks(items, what=what)
+
+
+@cache
+def _load(name: str) -> Suite:
+    path = _SUITES[name]
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"suite {name}: cannot read {path}: {exc}") from None
+    return suite_from_dict(data, base=path.parent)
+
+
+def suite_from_dict(data: dict[str, Any], *, base: Path | None = None) -> Suite:
+    """A :class:`Suite` from its JSON form (``prompts_file`` is read relative to ``base``)."""
+    try:
+        name = str(data["name"])
+        env = str(data["env"])
+        prompts: dict[str, Any] = dict(data.get("prompts") or {})
+        registers: Sequence[str] = ()
+        if data.get("prompts_file"):
+            pdata = json.loads(((base or Path()) / data["prompts_file"]).read_text())
+            prompts |= pdata["prompts"]
+            registers = tuple(pdata.get("registers") or ())
+        by_goals = {get_task(k, env=env).goals: v for k, v in prompts.items()}
+        tasks = []
+        for item in data["tasks"]:
+            task = get_task(item["task"], env=env)
+            texts = by_goals.pop(task.goals, [])
+            tasks.append(
+                SuiteTask(
+                    task,
+                    str(item["split"]),
+                    str(item.get("kind", "")),
+                    tuple(SuitePrompt(str(p["register"]), str(p["text"])) for p in texts),
+                )
+            )
+        if by_goals:
+            raise ConfigError(
+                f"suite {name}: prompts for tasks it does not list: "
+                + ", ".join(sorted(str(g) for g in by_goals))
+            )
+        return Suite(
+            name,
+            env,
+            int(data.get("version", 1)),
+            str(data.get("description", "")),
+            int(data.get("steps", 1000)),
+            tuple(tasks),
+            tuple(registers),
+            int(data.get("eval_seed_start", EVAL_SEED_START)),
+        )
+    except (KeyError, TypeError, ValueError, OSError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"bad suite file: {type(exc).__name__}: {exc}") from None
