@@ -26,6 +26,8 @@ EXAMPLE = (
     "example:\n  minions experiment run -o runs/paper --models smollm2-135m,gemma3-270m "
     "--conditions constrained,unconstrained --seeds 3 --steps 1000\n"
     "  minions experiment run -o runs/paper --models default@constrained   # adds one row\n"
+    "  minions experiment run -o runs/suite --suite foraging-v1 --split test "
+    "--models default,smollm2-135m --conditions constrained --shots 0\n"
     "  minions experiment tables runs/paper"
 )
 
@@ -78,6 +80,23 @@ def register(sub: Any) -> None:
         "--tasks", default=None, metavar="T,T...", help="tasks of the file (default: all)"
     )
     run.add_argument(
+        "--suite",
+        default=None,
+        metavar="NAME",
+        help="a benchmark suite (foraging-v1; see `minions bench suite list`): its split's tasks "
+        "and hand-written prompts instead of the prompt file, the floors and ceiling in "
+        "DIR/floors.json, shots that never solve the evaluated task",
+    )
+    run.add_argument(
+        "--split", default="test", choices=("train", "test"), help="the suite's split (test)"
+    )
+    run.add_argument(
+        "--registers",
+        default=None,
+        metavar="R,R...",
+        help="with --suite: prompt registers to run (default: all of the suite's)",
+    )
+    run.add_argument(
         "--shots", type=_ints, default=[0, 1, 2], metavar="K,K...", help="default: 0,1,2"
     )
     run.add_argument(
@@ -85,7 +104,11 @@ def register(sub: Any) -> None:
     )
     run.add_argument("--trials", type=int, default=1, help="trials per cell (default: 1)")
     run.add_argument(
-        "--seeds", type=int, default=3, help="simulation seeds per trial: 0..N-1 (default: 3)"
+        "--seeds",
+        type=int,
+        default=3,
+        help="simulation seeds per trial, from the evaluation range: 1,000,000 .. +N-1 "
+        "(default: 3)",
     )
     run.add_argument("--steps", type=int, default=1000, help="simulation steps (default: 1000)")
     run.add_argument(
@@ -187,6 +210,9 @@ def _run(args: argparse.Namespace) -> int:
             sample_seed=args.sample_seed,
             workers=args.workers,
             progress=args.progress,
+            suite=args.suite,
+            split=args.split,
+            registers=args.registers,
         )
     except TypeError as exc:  # pragma: no cover - argparse types make this unreachable
         raise ConfigError(str(exc)) from None

@@ -185,9 +185,8 @@ def run(args: argparse.Namespace) -> int:
         for task in success:
             mark = "yes" if success[task] else "no"
             ex = "yes" if exact.get(task) else "no"
-            print(
-                f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {score.get(task, 0.0):.3f}"
-            )
+            value = score.get(task, 0.0)
+            print(f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {value:.3f}")
     if args.render:
         print(f"wrote {args.render}")
     return 0

@@ -153,6 +153,13 @@ class TreeGenerator:
         )
         self.validator = Validator(self.grammar, self.primitives)
 
+    def set_examples(self, examples: ExampleSet | str | None) -> None:
+        """Use other shot examples from now on (an :class:`ExampleSet`, a file, or None for the
+        shipped ones): the prompts of later calls take their shots from them, in order."""
+        self._examples = examples if isinstance(examples, ExampleSet) else ExampleSet.load(examples)
+        self._builders.clear()
+        self.builder = self._builder(self.style, self.shots)
+
     def _builder(self, style: str, shots: int) -> PromptBuilder:
         key = (style, shots)
         if key not in self._builders:

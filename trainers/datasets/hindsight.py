@@ -1,7 +1,7 @@
 """Hindsight labels: the tasks a simulated tree actually accomplishes.
 
-A task is accomplished when it succeeds (the exact rule: goals met, no side effect) on every seed and scores at least
-``min_score`` on average. Of the accomplished tasks only the most specific are kept: a tree that
+A task is accomplished when it succeeds (the exact rule: goals met, no side effect) on every
+seed and scores at least ``min_score`` on average. Of the accomplished tasks only the most specific are kept: a tree that
 delivers good parts to the storage accomplishes "pick up good parts" too, but is labelled with
 the delivery, since that is what it shows. A benchmark suite's test tasks are never labels (a
 label is training data). A task ``A`` is implied by ``B`` when each goal of

@@ -238,6 +238,11 @@ class ExperimentConfig:
     sample_seed: int = 0
     workers: int | None = None
     progress: bool = True
+    suite: str | None = None
+    """A benchmark suite (``foraging-v1``): its tasks of ``split`` with their hand-written
+    prompts replace the prompt file; ``registers`` picks prompt registers (None: all)."""
+    split: str = "test"
+    registers: tuple[str, ...] | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -273,11 +278,39 @@ class ExperimentConfig:
                 f"prompt format must be chat, modular or compact, got {self.prompt_format!r}"
             )
         self.params(0)  # DecodingParams checks the rest
+        if self.registers is not None:
+            object.__setattr__(self, "registers", tuple(_split(self.registers)))
+        if self.suite is not None:
+            from sim.suites import SPLITS, get_suite
+
+            if self.prompts is not None:
+                raise ConfigError("--suite brings its own prompts; drop --prompts")
+            if self.split not in SPLITS:
+                raise ConfigError(f"unknown split {self.split!r}; splits: {', '.join(SPLITS)}")
+            suite = get_suite(self.suite)
+            if self.env != suite.env:
+                raise ConfigError(f"suite {suite.name} is for {suite.env}, not {self.env}")
+            if self.split == "train":
+                raise ConfigError(
+                    f"suite {suite.name}'s train split has no hand-written prompts (training "
+                    "tasks are phrased by the dataset templates); evaluate --split test"
+                )
+            known = set(suite.registers)
+            bad = [r for r in self.registers or () if r not in known]
+            if bad:
+                raise ConfigError(
+                    f"unknown registers {bad}; suite {suite.name} has {', '.join(suite.registers)}"
+                )
 
     @property
     def seed_list(self) -> tuple[int, ...]:
-        """The simulation seeds of every trial (the same for all: common random numbers)."""
-        return tuple(range(self.seeds))
+        """The simulation seeds of every trial (the same for all: common random numbers), from
+        the evaluation range (10^6 up) that no dataset or trainer may use."""
+        from sim.suites import EVAL_SEED_START, get_suite
+
+        if self.suite is not None:
+            return get_suite(self.suite).seeds(self.seeds)
+        return tuple(range(EVAL_SEED_START, EVAL_SEED_START + self.seeds))
 
     def params(self, trial: int, model_penalty: float | None = None) -> DecodingParams:
         """The decoding policy of one trial: greedy for one trial, sampled and seeded for more
@@ -318,4 +351,7 @@ class ExperimentConfig:
             settings["repetition_penalty"] = self.repetition_penalty
         if self.prompt_format is not None:
             settings["prompt_format"] = self.prompt_format
+        if self.suite is not None:
+            settings["suite"] = self.suite
+            settings["split"] = self.split
         return settings

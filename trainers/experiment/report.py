@@ -130,6 +130,10 @@ def make_report(
     """(Re)write the tables, plots and summary of ``directory`` from its ``trials.jsonl``."""
     out = Path(directory)
     rows = load_trials(out)
+    from . import suite
+
+    if suite.is_suite_run(rows):
+        return suite.write(out, rows, read_run(out))
     tables = build_tables(rows)
     written = write_tables(tables, out)
     if plots:

@@ -18,7 +18,9 @@ from datetime import UTC, datetime
 from typing import Any
 
 from minions import ConfigError, Generation, TreeGenerator, Validator, load_grammar, to_xml
+from minions.generation.prompts import STYLES
 
+from . import shots as shot_pool
 from .config import CONDITIONS, ExperimentConfig, ModelSpec, PromptFile, TaskPrompts
 from .store import TrialLog, read_run, trial_key, write_run
 
@@ -28,7 +30,7 @@ HALLUCINATION = "unknown-primitive"
 
 @dataclass(frozen=True)
 class Cell:
-    """One trial of the grid."""
+    """One trial of the grid (``style`` is a prompt register of a suite's task)."""
 
     model: ModelSpec
     condition: str
@@ -40,6 +42,11 @@ class Cell:
     @property
     def prompt(self) -> str:
         return self.task.prompts[self.style]
+
+    @property
+    def generation_style(self) -> str:
+        """How the shots are phrased: the register when it is a prompt style, else layman."""
+        return self.style if self.style in STYLES else "layman"
 
     def key(self) -> tuple[Any, ...]:
         return trial_key(
@@ -105,7 +112,14 @@ def plan(config: ExperimentConfig) -> Plan:
         raise ConfigError(
             f"unknown environment {config.env!r}; registered: {', '.join(sim.list_envs())}"
         )
-    prompt_file = PromptFile.load(config.prompts)
+    if config.suite is not None:
+        prompt_file = _suite_prompts(config)
+        styles: tuple[str, ...] = config.registers or tuple(
+            dict.fromkeys(r for t in prompt_file.tasks.values() for r in t.prompts)
+        )
+    else:
+        prompt_file = PromptFile.load(config.prompts)
+        styles = config.styles
     names = config.tasks or tuple(prompt_file.tasks)
     unknown = [t for t in names if t not in prompt_file.tasks]
     if unknown:
@@ -115,8 +129,8 @@ def plan(config: ExperimentConfig) -> Plan:
         )
     tasks = tuple(prompt_file.tasks[t] for t in names)
     for task in tasks:
-        missing = [s for s in config.styles if s not in task.prompts]
-        if missing:
+        missing = [s for s in styles if s not in task.prompts]
+        if missing and config.suite is None:
             raise ConfigError(
                 f"prompt file {prompt_file.path!r}: task {task.name!r} has no prompt for "
                 f"styles {missing} (it has {', '.join(task.prompts)}); pass --styles"
@@ -142,14 +156,27 @@ def plan(config: ExperimentConfig) -> Plan:
         for spec in models
         for condition in spec.conditions
         for shots in config.shots
-        for style in config.styles
+        for style in styles
         for task in tasks
+        if style in task.prompts
         for trial in range(config.trials)
     ]
     fingerprints = {spec.name: spec.fingerprint() for spec in models}
     done = TrialLog.peek(config.out)
     pending = [c for c in cells if not _done(done.get(c.key()), fingerprints[c.model.name])]
     return Plan(config, prompt_file, tasks, models, cells, pending, fingerprints)
+
+
+def _suite_prompts(config: ExperimentConfig) -> PromptFile:
+    """A suite's split as a prompt file: each task's hand-written prompts by register."""
+    from sim.suites import get_suite
+
+    suite = get_suite(config.suite or "")
+    tasks = {
+        t.name: TaskPrompts(t.name, t.task.metrics, {p.register: p.text for p in t.prompts})
+        for t in suite.split(config.split)
+    }
+    return PromptFile(f"suite {suite.name} ({config.split})", tasks)
 
 
 def _check_settings(config: ExperimentConfig, previous: Mapping[str, Any]) -> None:
@@ -169,6 +196,7 @@ def _check_settings(config: ExperimentConfig, previous: Mapping[str, Any]) -> No
 def _scorer(task: str) -> Callable[[Mapping[str, Any]], float | None]:
     """The task's continuous score in [0, 1] from one seed's metrics (None when unknown)."""
     get_task: Any = getattr(importlib.import_module("sim.tasks"), "get_task", None)
+    # the exact score (goals minus side effects), the reward the trainers optimise
     spec = None
     if get_task is not None:
         try:
@@ -185,6 +213,18 @@ def _scorer(task: str) -> Callable[[Mapping[str, Any]], float | None]:
         return None
 
     return score
+
+
+def _rules(task: str, env: str) -> Callable[[Mapping[str, Any]], tuple[bool, bool]]:
+    """(exact success, paper success) of one seed's metrics; (False, False) for a task the
+    environment cannot name."""
+    from sim.tasks import get_task
+
+    try:
+        spec = get_task(task, env=env)
+    except ConfigError:
+        return lambda _m: (False, False)
+    return lambda m: (bool(spec.exact_success(m)), bool(spec.paper_success(m)))
 
 
 def _load_backend(spec: ModelSpec) -> Any:
@@ -266,11 +306,22 @@ def _row(
         "seeds": list(config.seed_list),
         "metrics": [],
         "scores": [],
+        "score": [],
+        "exact": [],
+        "paper_success": [],
         "sim_errors": [],
         "minions_version": _version(),
     }
+    if config.suite is not None:
+        from sim.suites import get_suite
+
+        item = get_suite(config.suite).get(cell.task.name)
+        row |= {"suite": config.suite, "split": item.split, "task_kind": item.kind}
+        row["register"] = cell.style
     if not valid:
         row["text"] = gen.text[:4000]
+        n = len(config.seed_list)
+        row |= {"score": [0.0] * n, "exact": [False] * n, "paper_success": [False] * n}
     return row
 
 
@@ -293,16 +344,81 @@ def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:
         if not row["valid"]:
             continue
         score = _scorer(row["task"])
+        rules = _rules(row["task"], config.env)
         for seed in config.seed_list:
             result = next(results)
             if result.metrics is None:
                 row["metrics"].append(None)
                 row["scores"].append(None)
+                row["score"].append(0.0)
+                row["exact"].append(False)
+                row["paper_success"].append(False)
                 row["sim_errors"].append(f"seed {seed}: {result.error}")
             else:
                 row["metrics"].append(result.metrics)
-                row["scores"].append(score(result.metrics))
+                value = score(result.metrics)
+                row["scores"].append(value)
+                row["score"].append(value or 0.0)
+                exact, paper = rules(result.metrics)
+                row["exact"].append(exact)
+                row["paper_success"].append(paper)
         row["sim_seconds"] = round(per * len(config.seed_list), 3)
+
+
+def _shot_options(the_plan: Plan, say: Callable[[str], None]) -> dict[str, list[Any]]:
+    """Per suite task, the shots that never give its answer (simulated once per run)."""
+    from sim.suites import get_suite
+    from sim.tasks import get_task
+
+    config = the_plan.config
+    suite = get_suite(config.suite or "")
+    need = max(config.shots)
+    if need == 0:
+        return {}
+    say(f"checking shot examples against {len(the_plan.tasks)} tasks (simulations)")
+    tasks = [get_task(t.name, env=config.env) for t in the_plan.tasks]
+    options = shot_pool.usable(
+        shot_pool.pool(suite),
+        tasks,
+        env=config.env,
+        seeds=config.seed_list,
+        steps=config.steps,
+        workers=config.workers,
+    )
+    short = [name for name, v in options.items() if len(v) < need]
+    if short:
+        raise ConfigError(f"{need}-shot trials need {need} usable shots; too few for {short}")
+    return options
+
+
+def _write_floors(the_plan: Plan, say: Callable[[str], None]) -> None:
+    """The split's floors and ceiling (``DIR/floors.json``), once per settings."""
+    import json
+
+    from sim.suites import get_suite
+
+    from .floors import compute_floors
+
+    config = the_plan.config
+    path = config.out / "floors.json"
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError:
+            old = {}
+        if old.get("seeds") == list(config.seed_list) and old.get("steps") == config.steps:
+            return
+    say("computing the floors (best constant tree, random trees) and the oracle ceiling")
+    floors = compute_floors(
+        get_suite(config.suite or ""),
+        config.split,
+        seeds=config.seed_list,
+        steps=config.steps,
+        workers=config.workers,
+    )
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(floors, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(path)
 
 
 def _done(row: Mapping[str, Any] | None, fingerprint: str) -> bool:
@@ -344,6 +460,9 @@ def run_experiment(
     }
     write_run(config.out, meta)
     new_rows: list[dict[str, Any]] = []
+    shot_options = _shot_options(the_plan, say) if config.suite and pending else {}
+    if config.suite and pending:
+        _write_floors(the_plan, say)
     from tqdm import tqdm
 
     bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not config.progress)
@@ -369,9 +488,19 @@ def run_experiment(
                         bar.set_postfix_str(f"{spec.name} {condition} {shots}-shot {style}")
                         rows = []
                         for cell in block:
+                            used: list[shot_pool.Shot] = []
+                            if config.suite is not None:
+                                used = shot_pool.choose(
+                                    shot_options,
+                                    cell.task.name,
+                                    shots,
+                                    f"{cell.task.name}/{cell.style}/{shots}/{cell.trial}"
+                                    f"/{config.sample_seed}",
+                                )
+                                generator.set_examples(shot_pool.example_set(used))
                             gen = generator.generate(
                                 cell.prompt,
-                                style=style,
+                                style=cell.generation_style,
                                 shots=shots,
                                 params=config.params(
                                     cell.trial, generator.params.repetition_penalty
@@ -389,6 +518,8 @@ def run_experiment(
                                     generator.params.repetition_penalty,
                                 )
                             )
+                            if config.suite is not None:
+                                rows[-1]["shots_used"] = [u.to_dict() for u in used]
                             bar.update(1)
                         _simulate(rows, config)
                         stamp = datetime.now(UTC).isoformat(timespec="seconds")
