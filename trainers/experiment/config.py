@@ -204,7 +204,11 @@ def _stats(path: Path) -> list[str]:
 
 
 def _split(values: str | Sequence[str]) -> list[str]:
-    items = values.split(",") if isinstance(values, str) else list(values)
+    """A list option: split on ';' when the text has one (compositions hold commas), else ','."""
+    if isinstance(values, str):
+        items = values.split(";") if ";" in values else values.split(",")
+    else:
+        items = list(values)
     return [v.strip() for v in items if v.strip()]
 
 
