@@ -8,6 +8,7 @@ from typing import Any
 
 from minions import MissingDependency
 
+from . import stats
 from .store import load_trials, read_run
 from .tables import Table, build_tables, write_tables
 
@@ -40,6 +41,20 @@ def _pct(record: Mapping[str, Any], name: str) -> str:
 
 def _paper(value: float | None) -> str:
     return "NA" if value is None else f"{100 * value:.1f}"
+
+
+def _held_out(tasks: Sequence[str], env: str) -> dict[str, str]:
+    """Per task: whether a benchmark suite of ``env`` trains on it or holds it out."""
+    from sim.suites import suites_of
+
+    out: dict[str, str] = {}
+    for suite in suites_of(env):
+        for task in tasks:
+            try:
+                out[task] = "held out (test)" if suite.is_test(task) else "trained (train)"
+            except Exception:
+                continue
+    return out
 
 
 def summary(
@@ -95,19 +110,33 @@ def summary(
             f"{_paper(v.get('syntactic_validity'))} | — | {_paper(v.get('hallucination'))} | "
             f"{_paper(r.get('performance'))} | — | — |"
         )
+    held = _held_out(tasks, str(settings.get("env") or "Foraging-v1"))
     lines += [
         "",
-        "Per task (ours): success % (every metric of the task above zero) and task score.",
+        "Per task (ours): success % under the paper's rule (every metric of the task above "
+        "zero), under the exact rule (goals met, nothing else moved), and the exact score. "
+        "Trained or held out: "
+        + "; ".join(f"`{t}` {held.get(t, '?')}" for t in tasks)
+        + " (the foraging-v1 suite's split: a trained task's figure says little about "
+        "following instructions; `minions experiment run --suite foraging-v1` measures that).",
         "",
-        "| model | condition | " + " | ".join(f"{t} success % | {t} score" for t in tasks) + " |",
-        "| --- | --- |" + " --- | --- |" * len(tasks),
+        "| model | condition | "
+        + " | ".join(f"{t} paper % | {t} exact % | {t} score" for t in tasks)
+        + " |",
+        "| --- | --- |" + " --- | --- | --- |" * len(tasks),
     ]
     for key in perf:
         cells = []
         for task in tasks:
             r = by_task.get((task, *key), {})
             score = "NA" if r.get("score") is None else f"{r['score']:.3f}"
-            cells += [_pct(r, "success"), score]
+            mine = [x for x in rows if x["task"] == task and (x["model"], x["condition"]) == key]
+            exact = (  # rows written before the exact rule existed have no "exact"
+                stats.bootstrap_mean([stats.exact(x) for x in mine]).text()
+                if mine and all("exact" in x for x in mine)
+                else "NA"
+            )
+            cells += [_pct(r, "success"), exact, score]
         lines.append(f"| {key[0]} | {key[1]} | " + " | ".join(cells) + " |")
     lines += [
         "",
