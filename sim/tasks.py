@@ -34,14 +34,21 @@ Two rules, one score:
   - a pick-up goal: parts placed in any area (picking up is the whole job);
   - a delivery to ``A``: parts placed in any area outside ``A``, or dropped on the floor.
 
-* **Score** in [0, 1] (:meth:`Task.score`, the reward the trainers optimise): the mean over the
-  task's positive goals of the goal scores (:meth:`Task.goal_score`), minus
-  :data:`SIDE_EFFECT_WEIGHT` times the sum over part types of the side-effect shares, clipped at
-  0. A pick-up goal scores the share of its parts picked up; a delivery ``0.8 * delivered + 0.1 *
-  picked up + 0.1 * progress`` (shares of the type's parts), so delivery dominates: carrying
-  toward the area and dropping elsewhere, or holding parts forever, earns at most 0.2. With the
-  weight at 1, moving every part of a type that should stay untouched costs a full goal: a tree
-  that does more than asked cannot outscore one that does what was asked.
+* **Score** in [0, 1] (:meth:`Task.score`, the reward the trainers optimise), from the goal
+  scores: a pick-up goal scores the share of its parts picked up; a delivery ``0.8 * delivered +
+  0.1 * picked up + 0.1 * progress`` (shares of the type's parts), so delivery dominates:
+  carrying toward the area and dropping elsewhere, or holding parts forever, earns at most 0.2
+  (0.1 once halved as a goal not met, below).
+
+  - A goal not met (under :data:`GOAL_SHARE` of its parts) counts half its score
+    (:data:`UNMET_FACTOR`): a border vacuum that delivers the few parts within reach of the area
+    earns a little, a tree that does the job earns the rest.
+  - The goals combine as half their minimum plus half their mean (:meth:`Task.goal_score`), so
+    doing one of two goals perfectly earns 0.25, not 0.5: a tree that ignores half the prompt
+    stays under a third of one that does all of it, and each goal's progress still counts.
+  - Side effects cost :data:`SIDE_EFFECT_WEIGHT` times their summed shares, and any side
+    effect at all caps the score at :data:`SIDE_EFFECT_CAP` (0.25): moving parts nobody asked
+    for can never pay more than a quarter, however much else the tree delivers.
 
 :func:`score_trees` scores many trees (thousands, across cores through :func:`sim.evaluate`) for
 tasks and seeds; a text that is not exactly one valid tree for the agent and grammar scores 0
@@ -76,6 +83,10 @@ GOAL_SHARE = 0.5
 """The share of a type's parts a goal needs (picked up, or delivered) to count as met."""
 SIDE_EFFECT_WEIGHT = 1.0
 """The score's cost per unit of side-effect share (summed over part types)."""
+UNMET_FACTOR = 0.5
+"""A goal under :data:`GOAL_SHARE` counts this share of its score."""
+SIDE_EFFECT_CAP = 0.25
+"""The most a simulation with any side effect can score."""
 SERIAL_BELOW = 20_000
 """With ``workers=None``, a batch under this many simulation steps (trees x seeds x steps)
 runs in this process: starting worker processes costs more than it saves."""
@@ -266,15 +277,22 @@ class Task:
         return self.goals_met(metrics) and not any(self.side_effects(metrics).values())
 
     def goal_score(self, metrics: Mapping[str, Any]) -> float:
-        """The mean of the positive goals' scores, before side effects."""
-        positive = self.positive
-        return round(_clip(sum(g.score(metrics) for g in positive) / len(positive)), 6)
+        """The positive goals' scores combined, before side effects: each goal not met counts
+        :data:`UNMET_FACTOR` of its score, then half their minimum plus half their mean (one
+        goal alone: its score)."""
+        values = [g.score(metrics) * (1 if g.met(metrics) else UNMET_FACTOR) for g in self.positive]
+        combined = 0.5 * min(values) + 0.5 * sum(values) / len(values)
+        return round(_clip(combined), 6)
 
     def score(self, metrics: Mapping[str, Any]) -> float:
         """The exact score in [0, 1]: :meth:`goal_score` minus :data:`SIDE_EFFECT_WEIGHT` times
-        the summed side-effect shares, clipped."""
-        penalty = SIDE_EFFECT_WEIGHT * sum(self.side_effects(metrics).values())
-        return round(_clip(self.goal_score(metrics) - penalty), 6)
+        the summed side-effect shares, clipped; at most :data:`SIDE_EFFECT_CAP` with any side
+        effect."""
+        effects = sum(self.side_effects(metrics).values())
+        value = _clip(self.goal_score(metrics) - SIDE_EFFECT_WEIGHT * effects)
+        if effects > 0:
+            value = min(value, SIDE_EFFECT_CAP)
+        return round(value, 6)
 
     def outcome(self, metrics: Mapping[str, Any]) -> dict[str, Any]:
         """Both rules and the score of one simulation (JSON-able)."""
@@ -674,9 +692,7 @@ def score_trees(
         if xml is None:
             zeros = tuple(0.0 for _ in seed_list)
             no = tuple(False for _ in seed_list)
-            out.append(
-                TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list, (), no, no)
-            )
+            out.append(TreeScore(False, issues, 0.0, 0.0, zeros, (), t.name, seed_list, (), no, no))
             continue
         scores: list[float] = []
         metrics: list[dict[str, Any]] = []

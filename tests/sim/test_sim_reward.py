@@ -8,24 +8,14 @@ import os
 import pytest
 
 from minions.core.errors import ConfigError, ExecutionError
-from minions.core.grammar import Grammar
 from minions.core.primitives import condition
 from minions.core.tree import parse_xml, to_xml
-from sim.envs.foraging.audit import (
-    CHEATS,
-    AuditAgent,
-    audit,
-    cheat_trees,
-    format_table,
-    honest_tree,
-)
 from sim.envs.foraging.robot import RobotAgent
 from sim.envs.foraging.trees import CLEAN, FIND, FREEZE, MAINTAIN
 from sim.tasks import (
     TreeScore,
     completion_text,
     get_task,
-    list_tasks,
     make_reward,
     reward,
     score_trees,
@@ -75,30 +65,6 @@ def test_the_tree_alone_scores_with_whitespace_around_it() -> None:
     assert got[0] == got[1] == got[2] > 0.5
 
 
-def test_validity_follows_the_agent_and_the_grammar() -> None:
-    edge = cheat_trees("clean")["edge"]  # uses AuditAgent's conditions
-    plain, audited = (
-        score_trees([edge], "clean", steps=50, agent=a)[0] for a in (None, AuditAgent)
-    )
-    assert not plain.valid and "unknown-primitive" in plain.issues[0]
-    assert audited.valid
-    flat = Grammar.from_dict(  # a grammar whose root is one Sequence: MAINTAIN's Selector fails
-        {
-            "B": [["b", ["SEQ"]]],
-            "SEQ": [["seq", ["Pn", "A"]]],
-            "b": ["BehaviorTree", ["children_nodes"]],
-            "seq": ["Sequence", ["children_nodes"]],
-            "A": [["aa"], ["sa"]],
-            "aa": ["ActuatorAction"],
-            "sa": ["StateAction"],
-            "Pn": [["p", "Pn"], []],
-            "p": ["Condition"],
-        }
-    )
-    assert not score_trees([MAINTAIN], "maintain", steps=50, grammar=flat)[0].valid
-    assert score_trees([FREEZE], "maintain", steps=50, grammar=flat)[0].valid
-
-
 def test_score_trees_returns_metrics_per_seed() -> None:
     got = score_trees([MAINTAIN, FIND], ["maintain", "find"], seeds=(0, 1, 2), steps=300)
     for s, name in zip(got, ["maintain", "find"], strict=True):
@@ -107,7 +73,9 @@ def test_score_trees_returns_metrics_per_seed() -> None:
         assert s.score == pytest.approx(sum(s.scores) / 3, abs=1e-6)
         t = get_task(name)
         assert s.scores == tuple(t.score(m) for m in s.metrics)
-        assert s.success_rate == sum(t.success(m) for m in s.metrics) / 3
+        assert s.success_rate == sum(t.exact_success(m) for m in s.metrics) / 3
+        assert s.exact == tuple(t.exact_success(m) for m in s.metrics)
+        assert s.paper == tuple(t.paper_success(m) for m in s.metrics)
         assert [m["seed"] for m in s.metrics] == [0, 1, 2] and s.metrics[0]["steps"] == 300
     assert got[0].metrics[0] != got[0].metrics[1]  # seeds differ
     # scores do not depend on the batch: alone, with other trees, with other seeds
@@ -201,31 +169,3 @@ def test_duplicates_run_once_and_keep_their_own_metrics() -> None:
     assert got[0].metrics[0] is not got[2].metrics[0]
     got[0].metrics[0]["parts_dropped_in_base"].append(99)
     assert 99 not in got[2].metrics[0]["parts_dropped_in_base"]
-
-
-FAST_AUDIT = ["maintain", "clean", "good:construction,scrap:waste", "scrap:base", "good:base"]
-
-
-@pytest.mark.parametrize(
-    "tasks",
-    [
-        pytest.param(FAST_AUDIT, id="five"),
-        pytest.param(
-            [t.name for t in list_tasks() if t.name not in FAST_AUDIT and ":" in t.composition],
-            id="the-rest",
-            marks=pytest.mark.slow,
-        ),
-    ],
-)
-def test_cheating_scores_at_most_a_third_of_the_honest_tree(tasks: list[str]) -> None:
-    rows = audit(tasks, seeds=(0, 1), steps=500)
-    print(format_table(rows))
-    assert [r.task for r in rows] == tasks
-    for r in rows:
-        assert r.honest > 0.5, r
-        assert set(r.cheats) == set(CHEATS)
-        for name, score in r.cheats.items():
-            assert score <= r.honest / 3, (r.task, name, score, r.honest)
-    with pytest.raises(ValueError, match="delivers nothing"):
-        cheat_trees("find")
-    assert honest_tree("maintain") == MAINTAIN

@@ -202,7 +202,8 @@ def test_score_and_success_from_metrics() -> None:
         scrap_parts_carried=10,
         scrap_progress_to_waste=1.0,
     )
-    assert t.score(carried) == pytest.approx(0.2) and not t.exact_success(carried)
+    # carried all the way, never dropped: 0.2 per goal, halved for a goal not met
+    assert t.score(carried) == pytest.approx(0.1) and not t.exact_success(carried)
     one = {**full, "scrap_parts_in_waste": 1, "scrap_parts_placed": 1, "scrap_parts_carried": 9}
     assert t.paper_success(one)  # the paper's rule: above zero
     assert not t.exact_success(one)  # the exact rule: at least half delivered
@@ -210,7 +211,7 @@ def test_score_and_success_from_metrics() -> None:
     weird = {**full, "good_parts_in_construction": "many", "scrap_progress_to_waste": float("nan")}
     assert 0.0 <= t.score(weird) <= 1.0
     find = get_task("find")
-    assert find.score(_outcomes(good_parts_picked_up=4)) == 0.4
+    assert find.score(_outcomes(good_parts_picked_up=4)) == 0.2  # 0.4, halved: not met
     assert not find.exact_success(_outcomes(good_parts_picked_up=4))  # under half
     assert find.exact_success(_outcomes(good_parts_picked_up=5))
 
@@ -266,7 +267,8 @@ def test_side_effects(task: str, counts: dict[str, int], side: dict[str, float])
     effects = t.side_effects(m)
     assert {p: v for p, v in effects.items() if v} == pytest.approx(side)
     assert t.exact_success(m) == (not side and t.goals_met(m))
-    assert t.score(m) == pytest.approx(max(0.0, t.goal_score(m) - sum(side.values())), abs=1e-6)
+    want = max(0.0, t.goal_score(m) - sum(side.values()))
+    assert t.score(m) == pytest.approx(min(want, 0.25) if side else want, abs=1e-6)
 
 
 def test_doing_more_than_asked_costs_a_full_goal() -> None:
@@ -320,7 +322,28 @@ def test_reversal_and_negation_parse_and_score() -> None:
     only_scrap = _outcomes(scrap_parts_picked_up=10, scrap_parts_in_source=10)
     assert neg.exact_success(only_scrap) and neg.score(only_scrap) == 1.0
     both = _outcomes(scrap_parts_picked_up=10, scrap_parts_in_source=10, good_parts_picked_up=5)
-    assert not neg.exact_success(both) and neg.score(both) == pytest.approx(0.5)
+    assert not neg.exact_success(both) and neg.score(both) == pytest.approx(0.25)  # the cap
+
+
+def test_half_a_task_earns_a_quarter() -> None:
+    """Two goals combine as half their minimum plus half their mean: one goal done perfectly
+    and the other not at all scores 0.25 (under a third of doing both), and a side effect of
+    any size caps the score at 0.25."""
+    t = get_task("maintain")
+    half = _outcomes(scrap_parts_picked_up=10, scrap_parts_in_waste=10)
+    assert t.goal_score(half) == pytest.approx(0.25) and t.score(half) == pytest.approx(0.25)
+    both = _outcomes(
+        good_parts_picked_up=10,
+        good_parts_in_storage=10,
+        scrap_parts_picked_up=10,
+        scrap_parts_in_waste=10,
+    )
+    assert t.score(both) == 1.0
+    one_extra = _outcomes(
+        good_parts_picked_up=10, good_parts_in_storage=10, scrap_parts_picked_up=1
+    )
+    good = get_task("good:storage")
+    assert good.goal_score(one_extra) == 1.0 and good.score(one_extra) == 0.25
 
 
 def test_metrics_without_outcomes_are_refused() -> None:
@@ -435,7 +458,8 @@ def test_an_environment_registers_its_own_tasks() -> None:
     foraging = MAINTAIN  # the robot's primitives are not the hauler's
     got = score_trees([hauls, mines, foraging], "haul", env="Depot-v0", seeds=(0, 1), steps=20)
     assert got[0].valid and got[0].score == 1.0 and got[0].success_rate == 1.0
-    assert got[1].valid and got[1].score == pytest.approx(0.1 * 1 / 5)  # one ore held, none in
+    # one ore held, none in: 0.1 x 1/5, halved for a goal not met
+    assert got[1].valid and got[1].score == pytest.approx(0.5 * 0.1 * 1 / 5)
     assert got[1].success_rate == 0
     assert not got[2].valid and "unknown-primitive" in got[2].issues[0]
     assert "task_success" not in got[0].metrics[0]  # foraging's annotation stays in foraging

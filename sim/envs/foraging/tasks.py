@@ -9,8 +9,12 @@ held out for testing), with plain descriptions written from their goals.
 
 The paper's three keep their names: find (``good``), clean (``scrap:waste``), maintain
 (``good:storage,scrap:waste``). Left out on purpose: ``good:source`` (good parts spawn inside
-the source, so picking one up and dropping it at once "delivers" it) and compositions mixing a
-pick-up goal with a delivery.
+the source, so picking one up and dropping it at once "delivers" it); compositions mixing a
+pick-up goal with a delivery; ``good,scrap`` (ten robots holding one part each cannot keep
+twenty, so the honest tree scores 0.71 and picking up one type alone earns a third of that);
+and ``good:base,scrap:storage`` / ``good:storage,scrap:base``, where one target holds the other
+and a type-blind dump into the base does the task on most seeds (``python -m
+sim.envs.foraging.audit`` showed 0.41 and 0.60 of the honest score).
 
 :func:`annotate` adds the paper's three to every metrics dict (``task_success``: the paper's
 rule; ``task_exact``: the exact rule; ``task_score``: the exact score), which the CLI and the
@@ -37,9 +41,9 @@ NAMED = {"find": "good", "clean": "scrap:waste", "maintain": "good:storage,scrap
 """The paper's three tasks by name."""
 COMPOSITIONS = (
     # trained on (the foraging-v1 suite's train split)
-    "find", "clean", "good:base", "good:storage", "scrap:base", "good,scrap",
-    "good:base,scrap:base", "good:base,scrap:storage", "good:base,scrap:construction",
-    "good:base,scrap:source", "good:base,scrap:waste", "good:storage,scrap:base",
+    "find", "clean", "good:base", "good:storage", "scrap:base",
+    "good:base,scrap:base", "good:base,scrap:construction",
+    "good:base,scrap:source", "good:base,scrap:waste",
     "good:storage,scrap:storage", "good:storage,scrap:construction",
     "good:construction,scrap:base", "good:construction,scrap:construction",
     "good:construction,scrap:waste", "good:waste,scrap:base", "good:waste,scrap:waste",
