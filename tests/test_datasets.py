@@ -144,7 +144,9 @@ def test_check_catches_paper_prompts_exact_and_near_overlaps(tmp_path: Path) -> 
     b = _write(tmp_path / "b.jsonl", [_row("Grab every good piece you see.")])
     c = _write(tmp_path / "c.jsonl", [_row("Grab every good piece you can see.")])
     d = _write(tmp_path / "d.jsonl", [_row("Find a good part and pick it up.", task="clean")])
-    e = _write(tmp_path / "e.jsonl", [_row("Grab every good piece you can see.", task="scrap")])
+    e = _write(
+        tmp_path / "e.jsonl", [_row("Grab every good piece you can see.", task="good:storage")]
+    )
     assert check_files([a]).ok
     report = check_files([a, b])
     assert not report.ok and len(report.exact) == 1
@@ -234,7 +236,12 @@ def test_hindsight_labels_the_most_specific_accomplished_task() -> None:
 
 
 def test_search_finds_trees_and_rows_round_trip(tmp_path: Path) -> None:
-    result = Search(["find", "clean"], config=TINY, seed=0, progress=False).run()
+    from dataclasses import replace
+
+    # the exact score gives a random tree almost nothing (a side effect caps it at 0.25, an
+    # unmet goal counts half): none of 40 sampled trees scores above 0 on find, 200 hold some
+    config = replace(TINY, initial=200)
+    result = Search(["find", "clean"], config=config, seed=0, progress=False).run()
     find = result.found["find"]
     assert find and find[0].score > 0.5
     assert len({f.xml for f in find}) == len(find)
@@ -303,7 +310,7 @@ def test_default_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
     assert {r["task"] for r in dev} == set(summary["dev_tasks"])
     assert not {r["task"] for r in train} & {r["task"] for r in dev}
     assert check_files([tmp_path / "ds" / "train.jsonl", tmp_path / "ds" / "dev.jsonl"]).ok
-    assert summary["tasks"]["maintain"]["reference"] is not None
+    assert summary["tasks"]["clean"]["reference"] is not None  # a hand-written tree's score
     before = (tmp_path / "ds" / "train.jsonl").read_bytes()
     with pytest.raises(ConfigError, match="--resume"):
         build_default(tmp_path / "ds", recipe, progress=False)
@@ -312,13 +319,17 @@ def test_default_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
 
 
 def test_default_recipe_splits_by_task() -> None:
-    names = [t.name for t in tasks.list_tasks()]
+    names = [t.name for t in tasks.train_tasks()]
     train, dev = split_tasks(names, Recipe(seed=1))
-    assert dev and not set(train) & set(dev) and {"find", "clean", "maintain"} <= set(train)
-    train, dev = split_tasks(names, Recipe(exclude=("find", "clean", "maintain")))
-    assert not {"find", "clean", "maintain"} & set(train + dev)
+    assert dev and not set(train) & set(dev) and {"find", "clean"} <= set(train)
+    pair = "good:construction,scrap:waste"
+    train, dev = split_tasks(names, Recipe(exclude=("find", "clean", pair)))
+    assert not {"find", "clean", pair} & set(train + dev)
     with pytest.raises(ConfigError, match="unknown task"):
         split_tasks(names, Recipe(dev=("nonsense",)))
+    # every registered task includes the benchmark's test tasks: a recipe refuses them
+    with pytest.raises(ConfigError, match=r"test task.*maintain"):
+        split_tasks([t.name for t in tasks.list_tasks()], Recipe(seed=1))
 
 
 # -- Method A -------------------------------------------------------------------------------------

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import pytest
 
-from minions import ConfigError, Validator, default_grammar, parse_xml
+from minions import ConfigError, Validator, default_grammar, parse_xml, to_xml
 from minions.cli import main
 from minions.core.primitives import Primitive, PrimitiveSet, primitives_of
 from sim.envs.foraging.robot import RobotAgent
+from sim.envs.foraging.trees import task_tree
 from trainers.datasets import tasks
 from trainers.datasets.compose import candidates, compose
 from trainers.datasets.recipe import Recipe, build_default
-from trainers.datasets.search import SearchConfig, reference_scores
+from trainers.datasets.search import SearchConfig, Simulations, reference_scores
 
 SEEDS = (100, 101, 102, 103)
 
@@ -42,15 +43,29 @@ def test_candidates_are_valid_and_the_canonical_one_first() -> None:
 
 
 def test_composed_trees_match_the_hand_written_ones_on_the_paper_tasks() -> None:
-    found = compose(["find", "clean", "maintain"], seeds=SEEDS, steps=500)
-    for name in ("find", "clean", "maintain"):
+    # maintain is a test task now; good:construction,scrap:waste (two deliveries, the same
+    # scrap goal) takes its place, against the hand-written tree sim's oracle writes for it
+    pair = "good:construction,scrap:waste"
+    found = compose(["find", "clean", pair], seeds=SEEDS, steps=500)
+    oracle = to_xml(parse_xml(task_tree(pair)), pretty=False)
+    runs = Simulations(steps=500).run([oracle], SEEDS)[0]
+    assert runs is not None
+    refs = {
+        "find": reference_scores("find", SEEDS, steps=500),
+        "clean": reference_scores("clean", SEEDS, steps=500),
+        pair: tasks.mean_score(tasks.get_task(pair), runs),
+    }
+    for name, ref in refs.items():
         assert found[name], name
         best = found[name][0]
-        ref = reference_scores(name, SEEDS, steps=500)
         assert ref is not None
         assert best.score >= ref - 1e-6, (name, best.score, ref)
         assert best.seeds == SEEDS and len(best.metrics) == len(SEEDS)
         assert best.success_rate >= 0.5
+    with pytest.raises(ConfigError, match=r"test task.*maintain"):
+        compose(["find", "maintain"], seeds=SEEDS, steps=500)
+    with pytest.raises(ConfigError, match="1,000,000"):
+        compose(["find"], seeds=(1_000_000,), steps=500)
 
 
 def test_a_task_no_variant_solves_maps_to_nothing() -> None:
@@ -80,11 +95,13 @@ def test_a_missing_primitive_is_a_clear_error() -> None:
 
 def test_compose_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
     search = SearchConfig(steps=500, final_seeds=(1, 2))
-    recipe = Recipe(source="compose", trees=1, prompts=2, search=search, exclude=("maintain",))
+    pair = "good:construction,scrap:waste"
+    recipe = Recipe(source="compose", trees=1, prompts=2, search=search, exclude=(pair,))
     summary = build_default(tmp_path / "ds", recipe, progress=False)
     rows = [json.loads(x) for x in (tmp_path / "ds" / "train.jsonl").read_text().splitlines()]
     assert rows and {r["method"] for r in rows} == {"compose"}
-    assert "maintain" not in {r["task"] for r in rows} | set(summary["dev_tasks"])
+    assert pair not in {r["task"] for r in rows} | set(summary["dev_tasks"])
+    assert "maintain" not in summary["tasks"]  # a test task: never in a recipe
     assert {r["style"] for r in rows} == {"layman", "technical", "spoonfed"}
     for r in rows:
         assert r["seeds"] == [1, 2] and len(r["metrics"]) == 2 and r["steps"] == 500
@@ -102,7 +119,7 @@ def test_compose_recipe_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     args = ["dataset", "recipe", "compose", "-o", str(out), "--trees", "1", "--prompts", "1"]
     assert main([*args, "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "maintain" in text and "train" in text
+    assert "clean" in text and "train" in text and "maintain" not in text
     assert main(["dataset", "check", str(out / "train.jsonl"), str(out / "dev.jsonl")]) == 0
 
 
@@ -113,11 +130,12 @@ def test_search_starts_from_the_composed_trees_and_refuses_invalid_ones() -> Non
     tiny = SearchConfig(
         steps=250, seeds=(0,), final_seeds=(1,), initial=20, generations=1, children=4, keep=1
     )
-    trees = composed_candidates(["maintain"], "Foraging-v1")
+    task = "good:storage,scrap:construction"  # maintain's role: two deliveries, one to storage
+    trees = composed_candidates([task], "Foraging-v1")
     assert trees and all("is_agent_in_storage_area" in t for t in trees)
-    search = Search(["maintain"], config=tiny, progress=False, initial_trees=trees)
+    search = Search([task], config=tiny, progress=False, initial_trees=trees)
     search.run()
     assert set(trees) <= search.seen
     bad = "<BehaviorTree><Selector><Condition>no_such_thing</Condition></Selector></BehaviorTree>"
     with pytest.raises(ConfigError, match="initial tree"):
-        Search(["maintain"], config=tiny, progress=False, initial_trees=[bad])
+        Search([task], config=tiny, progress=False, initial_trees=[bad])

@@ -129,6 +129,6 @@ def test_suite_experiment_end_to_end(tmp_path: Path) -> None:
     table = (out / "suite.md").read_text()
     assert "best constant tree (floor)" in table and "oracle tree per task (ceiling)" in table
     recs = records(rows, floors)
-    assert [r["row"] for r in recs][0].startswith("oracle")
+    assert recs[0]["row"].startswith("oracle")
     assert main([*argv]) == 0  # resumes: nothing left to run
     assert len(load_trials(out)) == 4

@@ -22,9 +22,25 @@ FIND = (
     "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
     "<StateAction>state_seek_source_area</StateAction></Selector></BehaviorTree>"
 )
-SCRAP = FIND.replace("is_good_part_detected", "is_scrap_part_detected").replace(
-    "state_seek_source_area", "state_random_walk"
+CLEAN = (
+    "<BehaviorTree><Selector>"
+    "<Sequence><Condition>is_agent_holding_scrap_part</Condition>"
+    "<Condition>is_agent_in_waste_area</Condition><ActuatorAction>drop_part</ActuatorAction>"
+    "</Sequence><Sequence><Condition>is_agent_holding_scrap_part</Condition>"
+    "<StateAction>state_seek_waste_area</StateAction></Sequence>"
+    "<Sequence><Condition>is_scrap_part_detected</Condition>"
+    "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
+    "<StateAction>state_random_walk</StateAction></Selector></BehaviorTree>"
 )
+"""The composed clean tree (``trainers.datasets.compose``); clean is a train task, picking up
+scrap alone (``!good,scrap``) is one of the benchmark's test tasks."""
+PROMPTS = [
+    {"prompt": f"Grab the good parts you {verb}.", "task": "good"}
+    for verb in ("see", "find", "meet", "spot")
+] + [
+    {"prompt": f"Put the scrap parts you {verb} in the dump.", "task": "clean"}
+    for verb in ("see", "find", "meet", "spot")
+]
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -123,9 +139,9 @@ def test_rft_default_prompts_are_new_phrasings_of_the_tasks() -> None:
     from trainers.datasets.search import Found
     from trainers.rft import PROMPTS_PER_STYLE, _trainable_base, training_prompts
 
-    rows = training_prompts(RFTConfig(tasks=("clean", "maintain")))
+    rows = training_prompts(RFTConfig(tasks=("clean", "good:construction,scrap:waste")))
     assert len(rows) == 2 * 3 * PROMPTS_PER_STYLE
-    assert {r.task for r in rows} == {"clean", "maintain"}
+    assert {r.task for r in rows} == {"clean", "good:construction,scrap:waste"}
     assert {r.style for r in rows} == {"layman", "technical", "spoonfed"}
     assert not {r.prompt for r in rows} & evaluation_prompts()
     found = [Found("clean", FIND, 1.0, 1.0, (0,), ({},), 3)]
@@ -144,7 +160,7 @@ pytest_train = pytest.mark.slow
 def _tiny_rows(path: Path) -> Path:
     rows = [
         {"prompt": "Grab the good parts you see.", "tree": FIND, "task": "good"},
-        {"prompt": "Grab the scrap parts you see.", "tree": SCRAP, "task": "scrap"},
+        {"prompt": "Put the scrap parts you see in the dump.", "tree": CLEAN, "task": "clean"},
     ]
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     return path
@@ -338,16 +354,7 @@ def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
     from trainers.rft import run_rft
 
     prompts = tmp_path / "prompts.jsonl"
-    prompts.write_text(
-        "".join(
-            json.dumps(r) + "\n"
-            for r in [
-                {"prompt": f"Grab the {kind} parts you {verb}.", "task": kind}
-                for kind in ("good", "scrap")
-                for verb in ("see", "find", "meet", "spot")
-            ]
-        )
-    )
+    prompts.write_text("".join(json.dumps(r) + "\n" for r in PROMPTS))
     cfg = RFTConfig(
         output_dir=str(tmp_path / "rft"),
         prompts=str(prompts),

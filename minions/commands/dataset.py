@@ -4,13 +4,19 @@ Subcommands (the work is in :mod:`trainers.datasets`, imported when a subcommand
 
 * ``search --task TASK -n N -o FILE`` — simulator-guided search for N good trees for a task,
   each paired with prompts in the three styles;
-* ``recipe default -o DIR`` — the trainer's training set: every task, split train/dev by task
-  (``recipe compose``: readable trees composed from each task's goals instead of searched ones);
+* ``recipe default -o DIR`` — the trainer's training set: every train task, split train/dev by
+  task (``recipe compose``: readable trees composed from each task's goals instead of searched
+  ones);
 * ``a`` / ``b`` — the paper's Method A and Method B, with the simulator filter;
 * ``enrich FILE --examples EXAMPLES.json -o FILE`` — user examples with generated prompts;
-* ``check FILE...`` — exit 1 when a row is invalid or prompts overlap (exact or near-duplicate,
-  across files and against the paper's nine evaluation prompts);
+* ``check FILE...`` — exit 1 when a row is invalid, holds a benchmark suite's test task or
+  evaluation seeds, or its prompt leaks (a near-copy of one of the paper's nine evaluation
+  prompts, a run of five words shared with any evaluation prompt, or an exact or near-duplicate
+  across files);
 * ``stats FILE`` — rows per task, style and method, tree sizes, primitives, scores; ``--plot``.
+
+No subcommand makes evaluation data: a benchmark suite's test task (``minions bench suite show
+foraging-v1``) or a seed from 1,000,000 up is an error naming it.
 """
 
 from __future__ import annotations
@@ -58,8 +64,16 @@ def register(sub: Any) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write")
     p.add_argument("--trees", type=int, default=3, metavar="N", help="distinct trees per task")
     p.add_argument("--prompts", type=int, default=2, metavar="K", help="prompts per style per tree")
-    p.add_argument("--dev", default=None, metavar="T,T", help="dev tasks (default: 2 drawn)")
-    p.add_argument("--exclude", default="", metavar="T,T", help="tasks left out entirely")
+    p.add_argument(
+        "--dev",
+        default=None,
+        metavar="T,T",
+        help="dev tasks (default: 2 drawn); separate them with ';' where a task has commas "
+        "('find; good:construction,scrap:waste')",
+    )
+    p.add_argument(
+        "--exclude", default="", metavar="T,T", help="tasks left out entirely (';' as for --dev)"
+    )
     _search_args(p)
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     p.add_argument("--resume", action="store_true", help="continue a killed build")
@@ -175,19 +189,21 @@ def _config(args: argparse.Namespace, base: Any) -> Any:
         if value is not None:
             changes[name] = value
     if args.search_seeds is not None:
-        changes["seeds"] = _seeds(args.search_seeds)
+        changes["seeds"] = _seeds(args.search_seeds, "--search-seeds")
     return replace(base, **changes)
 
 
 def _search(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from trainers.datasets import tasks as T
     from trainers.datasets.io import JsonlWriter
     from trainers.datasets.recipe import composed_candidates, search_rows
     from trainers.datasets.search import Search, SearchConfig, reference_scores
 
     if args.n < 1:
         raise ConfigError(f"-n must be >= 1, got {args.n}")
+    T.refuse_test([args.task], args.env, what="dataset")  # before the output file is made
     config = _config(args, SearchConfig(keep=args.n))
     out = Path(args.output)
     writer = JsonlWriter(out, resume=args.resume)  # refuses to overwrite before the search runs
@@ -235,19 +251,24 @@ def _search(args: argparse.Namespace) -> int:
     return 0
 
 
-def _seeds(text: str) -> tuple[int, ...]:
+def _seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:
+    """Simulation seeds from the command line: never the benchmark's evaluation seeds."""
+    from sim.suites import check_train_seeds
+
     try:
         seeds = tuple(int(x) for x in text.split(",") if x.strip())
     except ValueError:
-        raise ConfigError(f"--seeds must be integers separated by commas, got {text!r}") from None
+        raise ConfigError(f"{flag} must be integers separated by commas, got {text!r}") from None
     if not seeds:
-        raise ConfigError("--seeds needs at least one seed")
+        raise ConfigError(f"{flag} needs at least one seed")
+    check_train_seeds(seeds, what=flag)
     return seeds
 
 
 def _method_a(args: argparse.Namespace) -> int:
     from trainers.datasets.method_a import method_a
 
+    seeds = _seeds(args.seeds)  # before a teacher loads
     rephrase = None
     if args.teacher:
         from trainers.datasets.teacher import Teacher
@@ -262,7 +283,7 @@ def _method_a(args: argparse.Namespace) -> int:
         grammar=args.grammar,
         env=args.env,
         steps=args.steps,
-        seeds=_seeds(args.seeds),
+        seeds=seeds,
         attempts=args.attempts,
         rephrase=rephrase,
         hindsight=args.hindsight,
@@ -287,6 +308,7 @@ def _method_b(args: argparse.Namespace) -> int:
     from trainers.datasets.method_b import method_b
     from trainers.datasets.teacher import Teacher
 
+    seeds = _seeds(args.seeds)  # before the teacher loads
     stats = method_b(
         args.n,
         args.output,
@@ -297,7 +319,7 @@ def _method_b(args: argparse.Namespace) -> int:
         grammar=args.grammar,
         env=args.env,
         steps=args.steps,
-        seeds=_seeds(args.seeds),
+        seeds=seeds,
         attempts=args.attempts,
         resume=args.resume,
         progress=not args.quiet,
@@ -330,6 +352,13 @@ def _enrich(args: argparse.Namespace) -> int:
     return 0
 
 
+def _task_list(text: str) -> tuple[str, ...]:
+    """Tasks from the command line: ``a,b``, or ``a; b,c`` where a task is a composition with
+    commas (as the trainers' list flags)."""
+    sep = ";" if ";" in text else ","
+    return tuple(x.strip() for x in text.split(sep) if x.strip())
+
+
 def _recipe(args: argparse.Namespace) -> int:
     from trainers.datasets.recipe import Recipe, build_default
 
@@ -340,8 +369,8 @@ def _recipe(args: argparse.Namespace) -> int:
         seed=args.seed,
         trees=args.trees,
         prompts=args.prompts,
-        dev=tuple(x for x in args.dev.split(",") if x) if args.dev is not None else None,
-        exclude=tuple(x for x in args.exclude.split(",") if x),
+        dev=_task_list(args.dev) if args.dev is not None else None,
+        exclude=_task_list(args.exclude),
         search=_config(args, base.search),
     )
     summary = build_default(args.output, recipe, progress=not args.quiet, resume=args.resume)

@@ -5,8 +5,13 @@ Each row is checked by the grammar and scored by the simulator. Methods: simulat
 hindsight labels, enrichment with user examples. ``minions dataset ...`` is the command line.
 
     from trainers.datasets import Search, SearchConfig, search_rows, build_default
-    result = Search(["maintain"], config=SearchConfig(generations=10)).run()
-    rows = search_rows(result.found["maintain"], "maintain")
+    task = "good:construction,scrap:waste"
+    result = Search([task], config=SearchConfig(generations=10)).run()
+    rows = search_rows(result.found[task], task)
+
+Training data never holds a benchmark suite's test task (``maintain`` is one: ``minions bench
+suite show foraging-v1``) nor its evaluation seeds (10^6 up): asking for either is a
+:class:`~minions.ConfigError`, and ``minions dataset check`` fails a file that holds them.
 """
 
 from __future__ import annotations

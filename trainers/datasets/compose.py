@@ -131,10 +131,15 @@ def compose(
     sims: Simulations | None = None,
 ) -> dict[str, list[Found]]:
     """Per task name, up to ``keep`` composed trees that succeed on at least ``min_success`` of
-    the seeds, best first (ties: the canonical variant first); ``[]`` when none does."""
+    the seeds, best first (ties: the canonical variant first); ``[]`` when none does.
+
+    These are dataset rows: a benchmark suite's test task, or a seed in the evaluation range,
+    is a :class:`~minions.ConfigError`."""
+    resolved = [T.get_task(t, env) for t in tasks]
+    T.refuse_test(resolved, env, what="composed dataset")
+    T.check_seeds(seeds, what="compose seeds")
     _, _, prims = resolve(agent, None, env)
     sims = sims or Simulations(env=env, steps=steps, agent=agent)
-    resolved = [T.get_task(t, env) for t in tasks]
     per_task = {t.name: candidates(T.goals_of(t), prims) for t in resolved}
     everything = list(dict.fromkeys(x for xs in per_task.values() for x in xs))
     runs = dict(zip(everything, sims.run(everything, seeds), strict=True))

@@ -5,7 +5,9 @@ The examples file has the format of ``minions/data/examples.json``
 (``{"examples": [{"task": "...", "tree": "<BehaviorTree>..."}]}``; a task may also be a dict of
 styles). Each tree must be valid for the agent and grammar; it is simulated like every row
 (``seeds``, ``steps``) so its row carries metrics, and its ``task`` is its hindsight label. A
-layman text that copies one of the paper's evaluation prompts is an error.
+layman text that copies one of the paper's evaluation prompts, or shares a run of five words
+with any evaluation prompt (:func:`~trainers.datasets.leakage.shared_run`: the paper's nine and
+the benchmark suites' test prompts), is an error, and so are seeds in the evaluation range.
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ def enrich(
     resume: bool = False,
 ) -> int:
     """Write ``source``'s rows then the examples' rows to ``out``; returns the rows added."""
+    from . import tasks as T
+
+    T.check_seeds(seeds, what="enrich seeds")
     agent_cls, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
     items = ExampleSet.load(examples).examples
@@ -55,6 +60,13 @@ def enrich(
                     f"{examples}: example {i}: its {style} task copies the paper's "
                     f"{held.task}/{held.style} evaluation prompt"
                 )
+            shared = leakage.shared_run(text)
+            if shared is not None:
+                words, item = shared
+                raise ConfigError(
+                    f"{examples}: example {i}: its {style} task shares the words {words!r} "
+                    f"with the {item.task}/{item.style} evaluation prompt {item.text!r}"
+                )
         trees.append(node)
     xmls = [to_xml(t, pretty=False) for t in trees]
     sims = Simulations(env=env, steps=steps, agent=agent, grammar=grammar)
@@ -66,6 +78,7 @@ def enrich(
             raise ConfigError(f"{examples}: example {i}: its simulation failed")
         labels = hindsight_labels(metrics, env=env)
         prompts = {style: describe(node, prims, style) for style in ("technical", "spoonfed")}
+        prompts = leakage.without_held_out(prompts)  # the user's own texts are checked above
         prompts.update(example.task)
         for style, text in sorted(prompts.items()):
             rows.append(

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from difflib import SequenceMatcher
 from functools import cache
@@ -136,3 +136,14 @@ def shared_run(text: str) -> tuple[str, HeldOut] | None:
         if run in held:
             return " ".join(run), held[run]
     return None
+
+
+def without_held_out(prompts: Mapping[str, str]) -> dict[str, str]:
+    """``prompts`` (by style) without those that copy an evaluation prompt or share a run of
+    :data:`RUN` words with one: a generated description ("... and you are in the waste area")
+    often does, and such a row would be evaluation text in training data."""
+    return {
+        style: text
+        for style, text in prompts.items()
+        if leaks(text, held_out()) is None and shared_run(text) is None
+    }

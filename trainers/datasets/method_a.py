@@ -33,6 +33,7 @@ from minions import ConfigError, GenotypeParams, Node, Sampler, describe, to_xml
 from .filters import Filter
 from .hindsight import labels as hindsight_labels
 from .io import JsonlWriter
+from .leakage import without_held_out
 from .rows import make_row, tree_id
 from .search import Simulations, resolve
 from .templates import STYLES, task_prompts
@@ -108,12 +109,16 @@ def method_a(
     """Write rows for ``n`` accepted trees to ``out`` (see the module docstring).
 
     Stops after ``max_structures`` structures (default ``max(1000, 100 * n)``) even when fewer
-    trees passed the filter; ``stats.accepted`` says how many did.
+    trees passed the filter; ``stats.accepted`` says how many did. ``seeds`` in the benchmark's
+    evaluation range (10^6 up) are a :class:`~minions.ConfigError`.
     """
     if n < 1:
         raise ConfigError(f"n must be >= 1, got {n}")
     if attempts < 1:
         raise ConfigError(f"attempts must be >= 1, got {attempts}")
+    from . import tasks as T
+
+    T.check_seeds(seeds, what="Method A seeds")
     filt = Filter.parse(rules)
     agent_cls, gram, prims = resolve(agent, grammar, env)
     sampler = Sampler(gram, sampling or GenotypeParams(max_nodes=30), None)
@@ -230,13 +235,14 @@ def _rows(
     if layman is None and task is not None:
         from . import tasks as T
 
-        t = T.get_task(task)
+        t = T.get_task(task, env)
         found = task_prompts(
             T.goals_of(t), "layman", 1, seed=seed * 7919 + sid, leave=T.left_alone(t)
         )
         layman = found[0] if found else None
     if layman is not None:
         prompts["layman"] = layman
+    prompts = without_held_out(prompts)
     common: dict[str, Any] = dict(
         tree=xml,
         env=env,
@@ -257,7 +263,7 @@ def _rows(
         from . import tasks as T
 
         for name, _ in labels:
-            t = T.get_task(name)
+            t = T.get_task(name, env)
             goals, leave = T.goals_of(t), T.left_alone(t)
             for style in STYLES:
                 found = task_prompts(goals, style, 1, seed=seed * 7919 + sid, leave=leave)

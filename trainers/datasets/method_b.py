@@ -32,6 +32,7 @@ from minions import (
 )
 from minions.generation.prompts import DEFAULT_ENVIRONMENT, system_prompt
 
+from . import leakage
 from .filters import Filter
 from .hindsight import labels as hindsight_labels
 from .io import JsonlWriter
@@ -79,9 +80,13 @@ def method_b(
     progress: bool = True,
     max_structures: int | None = None,
 ) -> MethodBStats:
-    """Write rows for ``n`` accepted trees to ``out`` (see the module docstring)."""
+    """Write rows for ``n`` accepted trees to ``out`` (see the module docstring); ``seeds`` in
+    the benchmark's evaluation range (10^6 up) are a :class:`~minions.ConfigError`."""
     if n < 1 or attempts < 1:
         raise ConfigError("n and attempts must be >= 1")
+    from . import tasks as T
+
+    T.check_seeds(seeds, what="Method B seeds")
     filt = Filter.parse(rules)
     agent_cls, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
@@ -191,6 +196,7 @@ def _structure(
         task = labels[0][0] if labels else None
         prompts = {"layman": text}
         prompts.update({s: describe(tree, prims, s) for s in ("technical", "spoonfed")})
+        prompts = leakage.without_held_out(prompts)
         return [
             make_row(
                 tree=compact,

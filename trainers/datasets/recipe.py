@@ -4,13 +4,19 @@
 three styles (:mod:`trainers.datasets.templates`; distinct prompts across the task's trees).
 
 :func:`build_default` is ``minions dataset recipe default -o DIR``: one search over every
-registered task of the environment except the excluded ones (or, with ``source="compose"``,
+train task of the environment (the registered tasks no benchmark suite holds out,
+:func:`sim.suites.train_tasks`) except the excluded ones (or, with ``source="compose"``,
 ``minions dataset recipe compose``, the readable trees of :mod:`.compose`), a few distinct good
 trees per task,
 several prompts per style, split into ``train.jsonl`` and ``dev.jsonl`` by task (dev tasks never
 appear in train), plus ``search.json`` (per task: best score, the hand-written reference tree's
 score on the same seeds, trees found) and ``cache.jsonl`` (every simulation, so a killed build
 resumes without simulating again and writes the same files).
+
+A recipe never asks for evaluation data: a test task among its dev tasks (or in the task list
+given to :func:`split_tasks`, :func:`search_rows`, :func:`composed_candidates`) and seeds in the
+evaluation range (its search's ``seeds``, ``select_seeds``, ``final_seeds``) are a
+:class:`~minions.ConfigError` when the recipe is built, naming the task or the seeds.
 """
 
 from __future__ import annotations
@@ -53,8 +59,11 @@ def search_rows(
     method: str = "search",
 ) -> list[dict[str, Any]]:
     """Rows for the trees ``found`` for ``task``: ``prompts_per_style`` prompts per style each,
-    different prompts for different trees."""
-    t = T.get_task(task)
+    different prompts for different trees. A test task is a :class:`~minions.ConfigError`."""
+    T.refuse_test([task], env, what="dataset")
+    if not found:  # no tree for the task (none succeeded): no rows, and no prompts to write
+        return []
+    t = T.get_task(task, env)
     goals, leave = T.goals_of(t), T.left_alone(t)
     rows = []
     k = max(1, prompts_per_style)
@@ -110,6 +119,13 @@ class Recipe:
     search: SearchConfig = field(
         default_factory=lambda: SearchConfig(initial=600, generations=30, children=24, keep=3)
     )
+    """the search (its seeds are checked there: none in the evaluation range)"""
+
+    def __post_init__(self) -> None:
+        if self.source not in ("search", "compose"):
+            raise ConfigError(f"recipe source must be search or compose, not {self.source!r}")
+        if self.dev is not None:
+            T.refuse_test(list(self.dev), self.env, what="the recipe's dev")
 
 
 def composed_candidates(
@@ -121,6 +137,7 @@ def composed_candidates(
 
     from .search import resolve
 
+    T.refuse_test(list(tasks), env, what="dataset search")
     _, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
     out: list[str] = []
@@ -133,11 +150,13 @@ def composed_candidates(
 
 
 def split_tasks(names: Sequence[str], recipe: Recipe) -> tuple[list[str], list[str]]:
-    """``(train, dev)`` task names."""
-    excluded = {T.get_task(e).name for e in recipe.exclude}
+    """``(train, dev)`` task names; a test task among ``names`` is a
+    :class:`~minions.ConfigError` (pass :func:`~trainers.datasets.tasks.train_tasks`)."""
+    excluded = {T.get_task(e, recipe.env).name for e in recipe.exclude}
     names = [n for n in names if n not in excluded]
+    T.refuse_test(names, recipe.env, what="dataset recipe")
     if recipe.dev is not None:
-        dev = [T.get_task(d).name for d in recipe.dev]
+        dev = [T.get_task(d, recipe.env).name for d in recipe.dev]
         missing = [d for d in dev if d not in names]
         if missing:
             raise ConfigError(f"dev task(s) {', '.join(missing)} not among the tasks")
@@ -168,8 +187,6 @@ def build_default(
     names = [t.name for t in T.train_tasks(recipe.env)]
     train, dev = split_tasks(names, recipe)
     config = replace(recipe.search, keep=recipe.trees)
-    if recipe.source not in ("search", "compose"):
-        raise ConfigError(f"recipe source must be search or compose, not {recipe.source!r}")
     start = time.perf_counter()
     if recipe.source == "compose":
         sims = Simulations(env=recipe.env, steps=config.steps, cache=folder / "cache.jsonl")

@@ -66,7 +66,7 @@ def make_row(
         "grammar": grammar,
     }
     if task is not None and metrics:
-        t = T.get_task(task)
+        t = T.get_task(task, env)
         row["score"] = round(T.mean_score(t, metrics), 6)
         row["success_rate"] = T.success_rate(t, metrics)
     row.update(extra)

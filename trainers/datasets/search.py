@@ -76,6 +76,8 @@ class SearchConfig:
             raise ConfigError("search needs at least one seed and one final seed")
         if self.steps < 1:
             raise ConfigError("search steps must be >= 1")
+        for name in ("seeds", "select_seeds", "final_seeds"):
+            T.check_seeds(getattr(self, name), what=f"search {name}")
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,8 @@ class Simulations:
 
     def run(self, xmls: Sequence[str], seeds: Sequence[int]) -> list[list[dict[str, Any]] | None]:
         """Per tree: its metrics on each seed, or None when a simulation failed or it is
-        invalid."""
+        invalid. Dataset simulations never run on the benchmark's evaluation seeds."""
+        T.check_seeds(seeds, what="dataset simulation seeds")
         todo = sorted(
             {x for x in xmls if any((x, s) not in self.memo for s in seeds)},
             key=list(xmls).index,
@@ -238,8 +241,10 @@ class Search:
         initial_trees: Sequence[str] = (),
     ) -> None:
         """``helpers``: ``"goals"`` tracks each goal of a composed task as a task of its own;
-        ``"all"`` tracks every task the environment registers too (more donors, more diverse
-        elites; each helper gets a quarter of a task's mutants). ``initial_trees``: XML trees
+        ``"all"`` tracks every train task the environment registers too (more donors, more
+        diverse elites; each helper gets a quarter of a task's mutants). A benchmark suite's
+        test task is never searched for: as a task it is a :class:`~minions.ConfigError`, as a
+        goal helper it is left out. ``initial_trees``: XML trees
         added to the sampled initial population (e.g. :func:`.compose.candidates`, so the search
         starts from the readable trees and mutates them); an invalid one is a ConfigError."""
         if not tasks:
@@ -248,6 +253,7 @@ class Search:
             raise ConfigError(f"helpers must be goals or all, got {helpers!r}")
         self.config = config or SearchConfig()
         self.tasks = [T.get_task(t, env) for t in tasks]
+        T.refuse_test(self.tasks, env, what="dataset search")
         names = [t.name for t in self.tasks]
         extra: list[Any] = []
         for task in self.tasks:  # each goal of a composed task, as a task of its own
@@ -255,7 +261,9 @@ class Search:
             if len(goals) > 1:
                 for part, area in goals:
                     sub = T.get_task(part if area is None else f"{part}:{area}", env)
-                    if sub.name not in names and sub.name not in [h.name for h in extra]:
+                    if sub.name in names or sub.name in [h.name for h in extra]:
+                        continue
+                    if not T.is_test(sub, env):  # never evolved, not even as a donor
                         extra.append(sub)
         if helpers == "all":
             known = set(names) | {h.name for h in extra}
@@ -515,7 +523,7 @@ def reference_scores(
     """The mean score of the hand-written tree for ``task`` (``sim.trees``), or None."""
     import sim.envs.foraging.trees
 
-    t = T.get_task(task)
+    t = T.get_task(task, env)
     xml = getattr(sim.trees, "TREES", {}).get(t.name)
     if xml is None:
         return None

@@ -55,6 +55,14 @@ def refuse_test(tasks: Sequence[Any], env: str = "Foraging-v1", *, what: str = "
     refuse_test_tasks([get_task(t, env) for t in tasks], env, what=what)
 
 
+def is_test(task: Any, env: str = "Foraging-v1") -> bool:
+    """Whether ``task`` is held out by a benchmark suite of ``env`` (compared by effect)."""
+    from sim.suites import suites_of
+
+    t = get_task(task, env)
+    return any(s.is_test(t) for s in suites_of(env))
+
+
 def check_seeds(seeds: Sequence[int], *, what: str = "seeds") -> None:
     """Raise :class:`ConfigError` for seeds in the benchmark's evaluation range (10^6 up)."""
     from sim.suites import check_train_seeds

@@ -461,8 +461,8 @@ def run_experiment(
     write_run(config.out, meta)
     new_rows: list[dict[str, Any]] = []
     shot_options = _shot_options(the_plan, say) if config.suite and pending else {}
-    if config.suite and pending:
-        _write_floors(the_plan, say)
+    if config.suite:
+        _write_floors(the_plan, say)  # once per settings; a deleted floors.json is rewritten
     from tqdm import tqdm
 
     bar = tqdm(total=len(pending), desc="trials", unit="trial", disable=not config.progress)

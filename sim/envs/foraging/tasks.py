@@ -14,7 +14,11 @@ pick-up goal with a delivery; ``good,scrap`` (ten robots holding one part each c
 twenty, so the honest tree scores 0.71 and picking up one type alone earns a third of that);
 and ``good:base,scrap:storage`` / ``good:storage,scrap:base``, where one target holds the other
 and a type-blind dump into the base does the task on most seeds (``python -m
-sim.envs.foraging.audit`` showed 0.41 and 0.60 of the honest score).
+sim.envs.foraging.audit`` showed 0.41 and 0.60 of the honest score). And ``good:base`` paired
+with the scrap goal of a test task that delivers good parts to the storage
+(``good:base,scrap:waste``, ``good:base,scrap:source``): the robots bring good parts from the
+source on the left, so a delivery "to the base" lands in the storage every time, and the
+trained tree would solve ``maintain`` or ``good:storage,scrap:source`` as it stands.
 
 :func:`annotate` adds the paper's three to every metrics dict (``task_success``: the paper's
 rule; ``task_exact``: the exact rule; ``task_score``: the exact score), which the CLI and the
@@ -43,7 +47,7 @@ COMPOSITIONS = (
     # trained on (the foraging-v1 suite's train split)
     "find", "clean", "good:base", "good:storage", "scrap:base",
     "good:base,scrap:base", "good:base,scrap:construction",
-    "good:base,scrap:source", "good:base,scrap:waste",
+
     "good:storage,scrap:storage", "good:storage,scrap:construction",
     "good:construction,scrap:base", "good:construction,scrap:construction",
     "good:construction,scrap:waste", "good:waste,scrap:base", "good:waste,scrap:waste",
