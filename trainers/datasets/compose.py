@@ -8,8 +8,8 @@ trees a person would: one Selector whose children are, for each goal in the task
 * a delivery goal ``(part, area)``: ``holding part & in area → drop`` and ``holding part → seek
   area``;
 * every goal: ``part detected → pick up``;
-* last, a way to look for parts (:data:`TAILS`: a random walk, heading for the source, or both
-  by where the robot is),
+* last, a way to look for parts (:data:`TAILS`: a random walk, heading for the source, both by
+  where the robot is, or a sweep between the source and the waste),
 
 so trees of different tasks share their pieces and a task's words name them (the pieces are
 the same for "bring scrap to the waste" in every task that says it). A few variants (the order
@@ -45,11 +45,17 @@ TAILS: tuple[Tail, ...] = (
         ("is_agent_in_waste_area", "state_seek_source_area"),
     ),
     (("state_seek_source_area",),),
+    (
+        ("is_agent_in_source_area", "state_seek_waste_area"),
+        ("is_agent_in_base_area", "state_seek_source_area"),
+        ("is_agent_in_waste_area", "state_seek_source_area"),
+    ),
 )
 """How to look for parts, tried in this order (ties go to the earlier one, so tasks share tails):
 wander; wander around the source and head back to it from the base or the waste (the hand-written
-maintain tree's explore, ``sim/envs/foraging/trees.py``); head for the source. A tail the agent
-lacks a primitive of is skipped."""
+maintain tree's explore, ``sim/envs/foraging/trees.py``); head for the source; sweep between the
+source and the waste, across the scrap's band (what a task with both part types and a base
+target needs to find its scrap). A tail the agent lacks a primitive of is skipped."""
 
 
 @dataclass(frozen=True)
