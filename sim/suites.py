@@ -173,8 +173,12 @@ def register_suite(name: str, path: str | Path) -> None:
 
 
 def _ensure_builtin() -> None:
-    from . import envs  # noqa: F401  (registers the environments)
-    from .envs.foraging import tasks  # noqa: F401  (registers foraging's suites)
+    """Load every registered environment: an environment registers its suites on import (the
+    shipped ones when ``sim`` is imported, Foraging-v1's in ``sim.envs.foraging.tasks``)."""
+    from .env import registry
+
+    for env_id in registry:
+        registry[env_id].env_class()
 
 
 def list_suites() -> list[str]:

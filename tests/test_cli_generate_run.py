@@ -109,7 +109,7 @@ def test_run_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     )
     printed = capsys.readouterr().out
     assert code == 0, printed
-    assert "BehaviorTree" in printed and "task find" in printed and "success" in printed
+    assert "BehaviorTree" in printed and "task find" in printed and "exact" in printed
     xml = (out / "tree.xml").read_text()
     assert xml.startswith("<BehaviorTree>")
     metrics = json.loads((out / "metrics.json").read_text())

@@ -11,7 +11,7 @@ import pytest
 
 import sim
 import sim.envs.foraging.trees
-from minions import ConfigError, Validator, condition, default_grammar, parse_xml
+from minions import ConfigError, Validator, condition, default_grammar, describe, parse_xml
 from minions.cli import main
 from sim.envs.foraging.env import ForagingEnv
 from trainers.datasets import leakage, tasks
@@ -351,9 +351,9 @@ def _method_a(out: Path, n: int, **kw: Any) -> Any:
 
 def test_method_a_filter_keeps_exactly_what_the_rule_says(tmp_path: Path) -> None:
     out = tmp_path / "a.jsonl"
-    stats = _method_a(out, 4)
+    stats = _method_a(out, 4, max_structures=256)  # prompts copying evaluation text drop some
     rows = read_rows(out)
-    trees = {r["tree"] for r in rows if r["method"] == "a"}
+    trees = {r["tree"] for r in rows}  # a tree's rows: method a, or hindsight labels alone
     assert len(trees) == 4 == stats.accepted
     assert all(r["metrics"][0]["good_parts_picked_up"] > 0 for r in rows)
     # every candidate the rule accepts, in the structures the run finished, was kept
@@ -652,10 +652,17 @@ def test_enrich_appends_examples_with_generated_prompts(tmp_path: Path) -> None:
     argv = ["dataset", "enrich", str(base), "--examples", str(examples), "-o", str(out)]
     assert main([*argv, "--steps", "250"]) == 0
     rows = read_rows(out)
-    assert len(rows) == 4 and rows[0]["prompt"] == "Grab every good piece you see."
+    assert len(rows) >= 2 and rows[0]["prompt"] == "Grab every good piece you see."
     added = rows[1:]
-    assert {r["style"] for r in added} == set(STYLES) and {r["method"] for r in added} == {"enrich"}
+    assert {r["method"] for r in added} == {"enrich"} and "layman" in {r["style"] for r in added}
+    assert {r["style"] for r in added} <= set(STYLES)
     assert all(RowChecker().issues(r) == [] for r in added)
+    # CLEAN's generated technical and spoon-fed descriptions share five-word runs with the
+    # paper's clean prompts (written in the same style), so they are not rows
+    from trainers.datasets import leakage
+
+    assert all(leakage.shared_run(r["prompt"]) is None for r in added)
+    assert leakage.shared_run(describe(parse_xml(tree), sim.RobotAgent, "spoonfed")) is not None
     leaky = tmp_path / "leaky.json"
     leaky.write_text(
         json.dumps({"examples": [{"task": "Find a good part and pick it up.", "tree": tree}]}),

@@ -296,8 +296,9 @@ def test_small_grid_end_to_end(small_run: tuple[ExperimentConfig, Any]) -> None:
     for row in rows:
         for key in ("model", "task", "style", "shots", "prompt", "tree", "valid", "hallucinated"):
             assert key in row
-        assert row["seeds"] == [0]
+        assert row["seeds"] == [1_000_000]  # evaluation seeds: no trainer may use them
         assert row["env"] == "Foraging-v1"
+        assert len(row["exact"]) == len(row["paper_success"]) == len(row["score"]) == 1
         assert row["decoding"]["temperature"] == 0.0
         assert row["decoding"]["grammar"] is (row["condition"] == "constrained")
         assert row["prompt"] == "Find a good part and pick it up."
@@ -378,5 +379,7 @@ def test_settings_check_on_resume() -> None:
     _check_settings(ExperimentConfig(out=Path("x"), models="default,gemma3-270m"), old)
     with pytest.raises(ConfigError, match="prompt_format: 'chat' there, 'compact' now"):
         _check_settings(ExperimentConfig(out=Path("x"), prompt_format="compact"), old)
-    with pytest.raises(ConfigError, match="seeds: \\[0, 1, 2\\] there, \\[0\\] now"):
+    with pytest.raises(
+        ConfigError, match="seeds: \\[1000000, 1000001, 1000002\\] there, \\[1000000\\] now"
+    ):
         _check_settings(ExperimentConfig(out=Path("x"), seeds=1), old)

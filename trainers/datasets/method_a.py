@@ -177,7 +177,7 @@ def method_a(
                 if stats.accepted >= n:
                     break
                 tree, metrics, attempt = kept[sid]
-                rows += _rows(
+                mine = _rows(
                     tree,
                     metrics,
                     sid,
@@ -192,6 +192,9 @@ def method_a(
                     agent=agent_name,
                     grammar=grammar_name,
                 )
+                if not mine:
+                    continue  # every prompt of it copies evaluation text: not a row, not kept
+                rows += mine
                 stats.accepted += 1
                 bar.update(1)
             stats.rows += writer.write_batch(rows)
