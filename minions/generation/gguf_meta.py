@@ -14,6 +14,8 @@ carries what ``minions.json`` says about inference, as GGUF metadata:
 memory map (the tokenizer's 98k strings in ~0.1 s, where ``gguf.GGUFReader`` takes seconds), so
 :func:`~minions.generation.models.resolve_model` can read it for every ``.gguf`` path and the
 llama extra need not install ``gguf``.
+:mod:`.gguf_check` walks the same header (:class:`Header`) to check a file before llama.cpp
+opens it.
 """
 
 from __future__ import annotations
@@ -30,45 +32,61 @@ SAMPLING = "minions.sampling."
 Value = str | int | float | bool
 
 # GGUF value types (gguf.GGUFValueType): struct format of each scalar
-_SCALARS = {0: "<B", 1: "<b", 2: "<H", 3: "<h", 4: "<I", 5: "<i", 6: "<f", 7: "<?", 10: "<Q"}
-_SCALARS |= {11: "<q", 12: "<d"}
-_STRING, _ARRAY = 8, 9
+SCALARS = {0: "<B", 1: "<b", 2: "<H", 3: "<h", 4: "<I", 5: "<i", 6: "<f", 7: "<?", 10: "<Q"}
+SCALARS |= {11: "<q", 12: "<d"}
+STRING, ARRAY = 8, 9
+_MIN_SIZE = {STRING: 8, ARRAY: 12}  # an empty string: its length; an empty array: type, count
 
 
-class _Header:
-    """A cursor over the bytes of a GGUF header."""
+class HeaderEnd(ValueError):
+    """A read ran past the end of the file (a truncated header)."""
+
+
+class Header:
+    """A cursor over the bytes of a GGUF header; a read past the end is :class:`HeaderEnd`."""
 
     def __init__(self, data: mmap.mmap) -> None:
         self.data = data
         self.pos = 0
 
+    def skip(self, n: int) -> None:
+        if n > len(self.data) - self.pos:
+            raise HeaderEnd("past the end of the file")
+        self.pos += n
+
     def unpack(self, fmt: str) -> Value:
+        size = struct.calcsize(fmt)
+        if size > len(self.data) - self.pos:
+            raise HeaderEnd("past the end of the file")
         (value,) = struct.unpack_from(fmt, self.data, self.pos)
-        self.pos += struct.calcsize(fmt)
+        self.pos += size
         return value  # type: ignore[no-any-return]
 
     def string(self) -> bytes:
         n = int(self.unpack("<Q"))
-        if n > len(self.data) - self.pos:
-            raise ValueError("string past the end of the file")
-        start, self.pos = self.pos, self.pos + n
+        start = self.pos
+        self.skip(n)
         return self.data[start : self.pos]
 
     def value(self, vtype: int, keep: bool) -> Value | None:
-        if vtype == _STRING:
+        if vtype == STRING:
             text = self.string()
             return text.decode("utf-8", "replace") if keep else None
-        if vtype == _ARRAY:
+        if vtype == ARRAY:
             sub, count = int(self.unpack("<I")), int(self.unpack("<Q"))
-            if sub in _SCALARS:
-                self.pos += struct.calcsize(_SCALARS[sub]) * count
-            else:
+            if sub in SCALARS:
+                self.skip(struct.calcsize(SCALARS[sub]) * count)
+            elif sub in _MIN_SIZE:
+                if _MIN_SIZE[sub] * count > len(self.data) - self.pos:
+                    raise HeaderEnd("past the end of the file")  # also a garbage count: fail fast
                 for _ in range(count):
                     self.value(sub, keep=False)
+            else:
+                raise ValueError(f"unknown GGUF value type {sub}")
             return None
-        if vtype not in _SCALARS:
+        if vtype not in SCALARS:
             raise ValueError(f"unknown GGUF value type {vtype}")
-        return self.unpack(_SCALARS[vtype])
+        return self.unpack(SCALARS[vtype])
 
 
 def read_minions_metadata(path: str | Path) -> dict[str, Value]:
@@ -76,12 +94,12 @@ def read_minions_metadata(path: str | Path) -> dict[str, Value]:
     not a little-endian GGUF v2/v3 file (llama.cpp then reports what is wrong when it loads)."""
     try:
         with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
-            return _read(_Header(data))
+            return _read(Header(data))
     except (OSError, ValueError, struct.error):
         return {}
 
 
-def _read(header: _Header) -> dict[str, Value]:
+def _read(header: Header) -> dict[str, Value]:
     if header.data[:4] != b"GGUF":
         return {}
     header.pos = 4

@@ -32,6 +32,7 @@ from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
 from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, file_identity
 from ..decoding.sampler import SequenceDecoder
+from ..gguf_check import check_llama_files
 from .base import (
     DEFAULT_PARAMS,
     Completion,
@@ -107,6 +108,9 @@ class LlamaCppBackend:
         self.n_threads = threads
         self.n_threads_prompt = n_threads_batch or threads
         started = time.perf_counter()
+        # llama.cpp trusts a GGUF header: a truncated adapter crashes the process (see
+        # :mod:`..gguf_check`), so the files are checked first, with an error naming what is wrong
+        check_llama_files(self.model, lora_path)
         try:
             self.llm = llama_cpp.Llama(
                 model_path=self.model,
@@ -121,6 +125,15 @@ class LlamaCppBackend:
             )
         except (ValueError, RuntimeError) as exc:
             raise BackendError(f"llama.cpp could not load {self.model}: {exc}") from exc
+        if lora_path and not getattr(self.llm, "_lora_adapter", None):
+            # llama-cpp-python tests the adapter pointer against None, and a failed load returns
+            # a NULL pointer, which is not None: decoding through it would crash the process
+            self.llm._lora_adapter = None
+            self.llm.close()
+            raise BackendError(
+                f"llama.cpp could not load the LoRA adapter {lora_path} over {self.model} "
+                "(verbose=True shows its reason)"
+            )
         self.load_seconds = time.perf_counter() - started
         self.n_ctx = n_ctx
         self.n_vocab = int(self.llm.n_vocab())

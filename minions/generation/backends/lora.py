@@ -192,7 +192,10 @@ def read_lora_gguf(
 ) -> tuple[dict[str, np.ndarray[Any, Any]], float]:
     """A LoRA GGUF back as peft-named float32 arrays (Q/K rows back in transformers' order)
     and its alpha."""
+    from ..gguf_check import check_file
+
     gguf = _import_gguf()
+    check_file(path, role="LoRA adapter")  # GGUFReader's errors on a cut file say nothing useful
     reader = gguf.GGUFReader(str(path))
     fields = reader.fields
 
