@@ -320,3 +320,20 @@ def test_a_null_adapter_from_llama_cpp_is_an_error(
     monkeypatch.setattr(llamacpp, "check_llama_files", lambda *args: None)
     with pytest.raises(BackendError, match="could not load the LoRA adapter"):
         llamacpp.LlamaCppBackend(str(base_path), lora_path=str(adapter_dir / "adapter.gguf"))
+
+
+def test_an_experiment_plan_refuses_a_broken_adapter_before_any_trial(
+    tmp_path: Path, adapter_dir: Path
+) -> None:
+    """The plan checks every model's files, so a broken second model fails before the first
+    model's trials run."""
+    from minions.generation.gguf_check import GGUFFileError
+    from trainers.experiment import ExperimentConfig, plan
+
+    _cut(adapter_dir / "adapter.gguf", 100_000)
+    config = ExperimentConfig(
+        out=tmp_path / "exp", models=("smollm2-135m", str(adapter_dir)), conditions=("constrained",)
+    )
+    with pytest.raises(GGUFFileError, match=r"adapter\.gguf: truncated"):
+        plan(config)
+    assert not (tmp_path / "exp").exists()

@@ -159,6 +159,20 @@ class ModelSpec:
             raise MissingDependency(need[0].replace("_", "-"), need[1])
         if self.backend == "openai" and importlib.util.find_spec("httpx") is None:
             raise MissingDependency("httpx", "server")
+        if self.backend == "llama":
+            self._check_files()
+
+    def _check_files(self) -> None:
+        """A broken GGUF (the model, or the adapter over it) fails the plan, before any trial
+        of an earlier model runs (reads headers only; writes nothing)."""
+        from minions.generation.gguf_check import check_llama_files
+        from minions.generation.models import resolve_model
+
+        ref = resolve_model(self.model)
+        if ref.kind != "gguf":
+            return
+        adapter = Path(ref.adapter) / "adapter.gguf" if ref.adapter else None
+        check_llama_files(ref.path, adapter if adapter is not None and adapter.exists() else None)
 
     def fingerprint(self) -> str:
         """What identifies this model's weights: a changed file is a new model, not a done cell.
