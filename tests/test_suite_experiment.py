@@ -132,3 +132,48 @@ def test_suite_experiment_end_to_end(tmp_path: Path) -> None:
     assert recs[0]["row"].startswith("oracle")
     assert main([*argv]) == 0  # resumes: nothing left to run
     assert len(load_trials(out)) == 4
+
+
+def _suite(tasks: list[dict[str, str]], prompts: dict[str, Any] | None = None) -> dict[str, Any]:
+    one = [{"register": "terse", "text": "Do it."}]
+    return {
+        "name": "mini",
+        "env": "Foraging-v1",
+        "tasks": tasks,
+        "prompts": prompts if prompts is not None else {t["task"]: one for t in tasks},
+    }
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        (_suite([{"task": "clean", "split": "dev"}]), "has split 'dev'"),
+        (
+            _suite(
+                [{"task": "clean", "split": "test"}, {"task": "!good,scrap:waste", "split": "test"}]
+            ),
+            "have the same effect",
+        ),
+        (
+            _suite(
+                [
+                    {"task": "clean", "split": "test"},
+                    {"task": "!good,scrap:waste", "split": "train"},
+                ]
+            ),
+            "have a test task's effect",
+        ),
+        (_suite([{"task": "clean", "split": "test"}], prompts={}), "has no prompts"),
+        (
+            _suite([{"task": "clean", "split": "train"}], prompts={"find": []}),
+            "prompts for tasks it does not list",
+        ),
+        (_suite([{"task": "good:moon", "split": "train"}]), "unknown area 'moon'"),
+        ({"name": "x"}, "bad suite file: KeyError"),
+    ],
+)
+def test_a_bad_suite_file_is_a_clear_error(data: dict[str, Any], match: str) -> None:
+    from sim.suites import suite_from_dict
+
+    with pytest.raises(ConfigError, match=match):
+        suite_from_dict(data)
