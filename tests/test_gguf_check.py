@@ -35,8 +35,8 @@ def base_path() -> Path:
 @pytest.fixture
 def adapter_dir(tmp_path: Path) -> Path:
     """A copy of the shipped trained model directory (adapter.gguf, minions.json, ...)."""
-    if not (SHIPPED_ADAPTER / "adapter.gguf").is_file():
-        pytest.skip("the shipped adapter is not installed")
+    # the product ships it: a missing adapter is a broken install, not a skip
+    assert (SHIPPED_ADAPTER / "adapter.gguf").is_file(), f"{SHIPPED_ADAPTER} is not installed"
     target = tmp_path / "foraging-smollm2"
     shutil.copytree(SHIPPED_ADAPTER, target)
     return target
@@ -337,3 +337,13 @@ def test_an_experiment_plan_refuses_a_broken_adapter_before_any_trial(
     with pytest.raises(GGUFFileError, match=r"adapter\.gguf: truncated"):
         plan(config)
     assert not (tmp_path / "exp").exists()
+
+
+def test_export_refuses_a_truncated_adapter(tmp_path: Path, adapter_dir: Path) -> None:
+    from minions.generation.gguf_check import GGUFFileError
+    from trainers.export import export_merged_gguf
+
+    _cut(adapter_dir / "adapter.gguf", 100_000)
+    with pytest.raises(GGUFFileError, match=r"adapter\.gguf: truncated"):
+        export_merged_gguf(adapter_dir, tmp_path / "merged.gguf")
+    assert not (tmp_path / "merged.gguf").exists()

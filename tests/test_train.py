@@ -446,8 +446,8 @@ def test_the_shipped_default_is_the_trained_adapter() -> None:
     from minions.generation.generate import TreeGenerator
     from minions.generation.models import SHIPPED_ADAPTER, resolve_model, smollm2_path
 
-    if not (SHIPPED_ADAPTER / "minions.json").is_file():
-        pytest.skip("no adapter shipped in this tree")
+    # the product ships it: a missing adapter is a broken install, not a skip
+    assert (SHIPPED_ADAPTER / "minions.json").is_file(), f"{SHIPPED_ADAPTER} is not installed"
     ref = resolve_model("default")
     assert ref.adapter == str(SHIPPED_ADAPTER) and ref.path == str(smollm2_path())
     assert ref.prompt_format == "compact" and dict(ref.sampling)["repetition_penalty"] == 1.0

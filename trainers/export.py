@@ -103,11 +103,15 @@ def export_merged_gguf(directory: Path, out: Path, *, quant: str = "q8_0") -> Pa
         raise ConfigError(
             f"{directory}: its base {info.base!r} is not a GGUF model; export it with --format hf"
         )
+    from minions.generation.gguf_check import check_llama_files
+
+    lora = str(ref.lora_gguf)
+    check_llama_files(ref.path, lora)  # a broken base or adapter: an error naming the file
     base = gguf.GGUFReader(ref.path)
     if base.byte_order != "I":
         raise ConfigError(f"{ref.path}: a big-endian GGUF cannot be merged")
     arch = _field(base, "general.architecture")
-    deltas, alpha = _lora_pairs(gguf, str(ref.lora_gguf))
+    deltas, alpha = _lora_pairs(gguf, lora)
 
     overrides: dict[str, Any] = {
         "general.name": f"{_field(base, 'general.name') or info.base} + {directory.name} (merged)",
