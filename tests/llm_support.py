@@ -16,6 +16,16 @@ TASKS = (
 )
 """Task texts of every kind: plain, multi-step, odd, impossible."""
 
+TRAIN_PROMPTS = [
+    {"prompt": f"Grab the good parts you {verb}.", "task": "good"}
+    for verb in ("see", "find", "meet", "spot")
+] + [
+    {"prompt": f"Put the scrap parts you {verb} in the dump.", "task": "clean"}
+    for verb in ("see", "find", "meet", "spot")
+]
+"""Training prompts of the RFT and GRPO tests: find and clean, both training tasks of the
+benchmark (picking up scrap alone, ``!good,scrap``, is one of its test tasks)."""
+
 
 @functools.cache
 def llama_backend() -> Any:

@@ -17,6 +17,8 @@ from minions.core.errors import ConfigError
 from trainers.config import RFTConfig, SFTConfig, dump_toml, load_toml, make_config
 from trainers.data import Row, check_not_evaluation, read_rows, row_from_dict, split_dev
 
+from .llm_support import TRAIN_PROMPTS
+
 FIND = (
     "<BehaviorTree><Selector><Sequence><Condition>is_good_part_detected</Condition>"
     "<ActuatorAction>pick_up_part</ActuatorAction></Sequence>"
@@ -34,13 +36,7 @@ CLEAN = (
 )
 """The composed clean tree (``trainers.datasets.compose``); clean is a train task, picking up
 scrap alone (``!good,scrap``) is one of the benchmark's test tasks."""
-PROMPTS = [
-    {"prompt": f"Grab the good parts you {verb}.", "task": "good"}
-    for verb in ("see", "find", "meet", "spot")
-] + [
-    {"prompt": f"Put the scrap parts you {verb} in the dump.", "task": "clean"}
-    for verb in ("see", "find", "meet", "spot")
-]
+PROMPTS = TRAIN_PROMPTS
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -13,14 +13,9 @@ from minions.core.errors import ConfigError
 from trainers.config import GRPOConfig, make_config
 from trainers.data import Row
 
-# good and clean (train tasks; picking up scrap alone, !good,scrap, is a test task)
-PROMPTS = [
-    {"prompt": f"Grab the good parts you {verb}.", "task": "good"}
-    for verb in ("see", "find", "meet", "spot")
-] + [
-    {"prompt": f"Put the scrap parts you {verb} in the dump.", "task": "clean"}
-    for verb in ("see", "find", "meet", "spot")
-]
+from .llm_support import TRAIN_PROMPTS
+
+PROMPTS = TRAIN_PROMPTS
 
 
 @pytest.mark.parametrize(

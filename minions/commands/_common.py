@@ -37,3 +37,18 @@ def resolve_grammar(spec: str | None) -> Any:
     from ..core.grammar import load_grammar
 
     return load_grammar(spec)
+
+
+def paper_task_lines(metrics: dict[str, Any]) -> list[str]:
+    """One line per paper task of a metrics dict: the paper's rule, the exact rule, the exact
+    score (what ``simulate`` and ``run`` print)."""
+    success = metrics.get("task_success", {})
+    exact = metrics.get("task_exact", {})
+    score = metrics.get("task_score", {})
+    lines = []
+    for task in success:
+        mark = "yes" if success[task] else "no"
+        ex = "yes" if exact.get(task) else "no"
+        value = float(score.get(task, 0.0))
+        lines.append(f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {value:.3f}")
+    return lines

@@ -167,14 +167,10 @@ def _show_metrics(metrics: dict[str, Any], args: argparse.Namespace) -> None:
     for key in SHOWN:
         if key in metrics:
             _say(f"  {key:28s} {metrics[key]}")
-    success = metrics.get("task_success", {})
-    exact = metrics.get("task_exact", {})
-    score = metrics.get("task_score", {})
-    for task in success:
-        mark = "yes" if success[task] else "no"
-        ex = "yes" if exact.get(task) else "no"
-        value = float(score.get(task, 0.0))
-        _say(f"  task {task:23s} paper rule {mark:3s}  exact {ex:3s}  score {value:.3f}")
+    from ._common import paper_task_lines
+
+    for line in paper_task_lines(metrics):
+        _say(line)
 
 
 def _write_metrics(out: Path, record: dict[str, Any]) -> None:

@@ -179,14 +179,10 @@ def run(args: argparse.Namespace) -> int:
     if table is not None:
         _print_tasks(table)
     else:
-        success = metrics.get("task_success", {})
-        exact = metrics.get("task_exact", {})
-        score = metrics.get("task_score", {})
-        for task in success:
-            mark = "yes" if success[task] else "no"
-            ex = "yes" if exact.get(task) else "no"
-            value = score.get(task, 0.0)
-            print(f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {value:.3f}")
+        from ._common import paper_task_lines
+
+        for line in paper_task_lines(metrics):
+            print(line)
     if args.render:
         print(f"wrote {args.render}")
     return 0

@@ -44,7 +44,7 @@ def compute_floors(
 ) -> dict[str, Any]:
     """The floors and ceiling of ``suite``'s ``split`` (see the module docstring)."""
     from minions import default_grammar, load_agent, sample_trees
-    from sim.envs.foraging.trees import paper_tree, task_trees
+    from sim.envs.foraging.trees import paper_tree, pick_best, task_trees
     from sim.tasks import list_tasks, score_trees
 
     from ..datasets import tasks as T
@@ -60,15 +60,13 @@ def compute_floors(
 
     # the oracle: each task's best variant on training seeds, then on the evaluation seeds
     oracle: dict[str, Any] = {}
-    variants = {t.name: list(task_trees(t).values()) for t in tasks}
-    flat = [(t, x) for t in tasks for x in variants[t.name]]
-    got = score([x for _, x in flat], [t for t, _ in flat], train_seeds)
-    best: dict[str, tuple[float, float, str]] = {}
-    for (t, x), s in zip(flat, got, strict=True):
-        key = (s.score, s.success_rate, x)
-        if t.name not in best or key[:2] > best[t.name][:2]:
-            best[t.name] = key
-    chosen = [best[t.name][2] for t in tasks]
+    variants = {t.name: task_trees(t) for t in tasks}
+    flat = [(t, v) for t in tasks for v in variants[t.name]]
+    got = score([variants[t.name][v] for t, v in flat], [t for t, _ in flat], train_seeds)
+    by_task: dict[str, dict[str, Any]] = {t.name: {} for t in tasks}
+    for (t, v), s in zip(flat, got, strict=True):
+        by_task[t.name][v] = s
+    chosen = [variants[t.name][pick_best(by_task[t.name])] for t in tasks]
     for t, x, s in zip(tasks, chosen, score(chosen, tasks, seeds), strict=True):
         oracle[t.name] = {"tree": x, **_rates([s])}
 

@@ -164,20 +164,22 @@ def score(row: Mapping[str, Any]) -> float:
     return mean_over(per_seed)
 
 
-def exact(row: Mapping[str, Any]) -> float:
-    """The share of the trial's seeds where the task succeeded under the exact rule (goals
-    met, no side effect); an invalid tree or a failed seed counts 0."""
+def _seed_flags(row: Mapping[str, Any], key: str) -> float:
+    """The share of the trial's seeds whose ``row[key]`` flag is set; an invalid tree, a failed
+    or a missing seed counts 0."""
     if not row.get("valid"):
         return 0.0
-    flags = list(row.get("exact") or [])
+    flags = list(row.get(key) or [])
     n = max(len(flags), len(row.get("seeds") or []))
     return mean_over([*map(bool, flags), *([None] * (n - len(flags)))]) if n else 0.0
+
+
+def exact(row: Mapping[str, Any]) -> float:
+    """The share of the trial's seeds where the task succeeded under the exact rule (goals
+    met, no side effect)."""
+    return _seed_flags(row, "exact")
 
 
 def paper_success(row: Mapping[str, Any]) -> float:
     """The share of the trial's seeds passing the paper's rule (as recorded per seed)."""
-    if not row.get("valid"):
-        return 0.0
-    flags = list(row.get("paper_success") or [])
-    n = max(len(flags), len(row.get("seeds") or []))
-    return mean_over([*map(bool, flags), *([None] * (n - len(flags)))]) if n else 0.0
+    return _seed_flags(row, "paper_success")
