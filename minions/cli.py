@@ -3,6 +3,11 @@
 Each module in :mod:`minions.commands` exposes ``register(subparsers)``, which adds its parser
 and sets ``func(args) -> int`` on it. ``main(argv)`` returns the exit status: 0 success, 1 a
 failure of the thing checked (an invalid tree, a failed run), 2 a usage error.
+
+``main`` imports only the module of the command it runs: the others are listed by name and
+help line (:data:`COMMANDS`) without being imported, so ``minions --help`` loads no numpy, lxml
+or model code (``tests/test_cli.py`` checks both the import set and that each module's help line
+is the one listed here).
 """
 
 from __future__ import annotations
@@ -14,20 +19,24 @@ from collections.abc import Sequence
 
 from .core.errors import MinionsError
 
-COMMANDS = (
-    "validate",
-    "grammar",
-    "tree",
-    "simulate",
-    "generate",
-    "run",
-    "experiment",
-    "train",
-    "serve",
-    "bench",
-    "dataset",
-)
-"""Subcommand modules under :mod:`minions.commands`, in the order ``--help`` lists them."""
+COMMANDS = {
+    "validate": "validate behavior trees (.xml files, or .jsonl with a 'tree' key)",
+    "grammar": "compile a grammar, sample trees from it, check it",
+    "tree": "draw a tree, convert it to/from BehaviorTree.CPP, write its prompts",
+    "simulate": "run a tree in the simulator and print its metrics",
+    "generate": "write behavior trees for tasks with an LLM",
+    "run": "the main job: task → tree → simulation → picture",
+    "experiment": "the paper's experiment grid and its tables",
+    "train": "fine-tune a model on trees (SFT, rejection sampling) and export it",
+    "serve": "serve tree generation, validation and simulation over HTTP",
+    "bench": "run a benchmark and print its figures",
+    "dataset": "build, check and describe training datasets",
+}
+"""Subcommand modules under :mod:`minions.commands` and their help lines, in the order
+``--help`` lists them."""
+
+ALL = "*"
+"""``build_parser(ALL)``: every subcommand's module imported and its parser registered."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,10 +45,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = ALL) -> argparse.ArgumentParser:
+    """The parser with ``command``'s module registered (:data:`ALL`: every module); the other
+    subcommands are listed by name and help line only."""
     parser = _Parser(prog="minions", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMANDS:
+    for name, help_line in COMMANDS.items():
+        if command not in (ALL, name):
+            sub.add_parser(name, help=help_line, add_help=False)
+            continue
         try:
             module = importlib.import_module(f".commands.{name}", __package__)
         except ModuleNotFoundError as exc:
@@ -50,9 +64,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), if any."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in COMMANDS else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(list(argv) if argv is not None else None)
+    words = list(argv) if argv is not None else sys.argv[1:]
+    parser = build_parser(_command_of(words))
+    args = parser.parse_args(words)
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()

@@ -210,6 +210,36 @@ def train_tasks(env: str) -> list[Task]:
     return [t for t in list_tasks(env) if t.effect not in held]
 
 
+def test_tasks(env: str) -> list[Task]:
+    """The test tasks of every suite of ``env`` (what no training data may hold, nor solve)."""
+    return [t.task for s in suites_of(env) for t in s.split("test")]
+
+
+def cover_tasks(env: str, *, size: int = 2) -> list[Task]:
+    """Every composition of at most ``size`` goals over the part types and areas of ``env``
+    (a pick-up, a delivery to each area, or a negation per part type; at least one goal that is
+    not a negation) whose effect is no suite's test effect: the task space training may cover,
+    registered or not. Whether each is doable is for the simulator to say (a dataset keeps the
+    tasks whose composed trees succeed)."""
+    from itertools import combinations, product
+
+    from .tasks import Goal, composition, env_goals, get_task
+
+    parts, areas = env_goals(env)
+    held = frozenset().union(*(s.test_effects for s in suites_of(env)))
+    options = {p: [Goal(p), *(Goal(p, a) for a in areas), Goal(p, None, True)] for p in parts}
+    out: dict[str, Task] = {}
+    for k in range(1, size + 1):
+        for chosen in combinations(parts, k):
+            for goals in product(*(options[p] for p in chosen)):
+                if all(g.never for g in goals):
+                    continue
+                task = get_task(composition(goals), env=env)
+                if task.effect not in held:
+                    out.setdefault(task.name, task)
+    return list(out.values())
+
+
 def refuse_test_tasks(tasks: Iterable[str | Task], env: str, *, what: str = "training") -> None:
     """Raise :class:`ConfigError` when any of ``tasks`` is a test task of a suite of ``env``."""
     items = list(tasks)

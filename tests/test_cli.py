@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -30,6 +31,38 @@ def test_every_written_command_is_listed() -> None:
     names = {cmd[0] for cmd in _subcommands()}
     assert {"validate", "grammar", "bench"} <= names
     assert names <= set(COMMANDS)
+
+
+def test_the_listed_help_lines_are_the_modules_own() -> None:
+    sub: Any = next(
+        a for a in build_parser()._actions if isinstance(getattr(a, "choices", None), dict)
+    )
+    listed = {a.dest: a.help for a in sub._choices_actions}
+    assert listed == COMMANDS
+
+
+def test_help_imports_only_what_the_command_needs() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from minions.cli import main\n"
+        "try: main({argv!r})\n"
+        "except SystemExit: pass\n"
+        "print(sorted(m for m in ('numpy', 'lxml', 'minions.core.tree', 'sim', 'trainers') "
+        "if m in sys.modules))"
+    )
+    for argv, expected in ((["--help"], "[]"), (["nope"], "[]")):
+        out = subprocess.run(
+            [sys.executable, "-c", code.format(argv=argv)], capture_output=True, text=True
+        )
+        assert out.stdout.strip().splitlines()[-1] == expected, (argv, out.stdout, out.stderr)
+    out = subprocess.run(
+        [sys.executable, "-c", code.format(argv=["validate", "--help"])],
+        capture_output=True,
+        text=True,
+    )
+    assert "usage: minions validate" in out.stdout and "'trainers'" not in out.stdout
 
 
 @pytest.mark.parametrize("argv", [[], *_subcommands()], ids=lambda a: " ".join(a) or "minions")

@@ -139,3 +139,39 @@ def test_search_starts_from_the_composed_trees_and_refuses_invalid_ones() -> Non
     bad = "<BehaviorTree><Selector><Condition>no_such_thing</Condition></Selector></BehaviorTree>"
     with pytest.raises(ConfigError, match="initial tree"):
         Search([task], config=tiny, progress=False, initial_trees=[bad])
+
+
+def test_cover_tasks_span_the_goal_vocabulary_but_no_test_effect() -> None:
+    from sim.suites import get_suite, test_tasks
+
+    covered = tasks.cover_tasks()
+    names = {t.name for t in covered}
+    held = get_suite("foraging-v1").test_effects
+    assert not {t.effect for t in covered} & held
+    assert {t.name for t in tasks.train_tasks()} <= names  # the registered train tasks too
+    # a delivery to every area for some part type, and source (no registered train task has it)
+    assert "good:source,scrap:source" in names and "good:base,scrap:source" in names
+    assert not any(t.name == "scrap:source" for t in covered)  # !good,scrap:source's effect
+    assert len(test_tasks("Foraging-v1")) == 13
+
+
+def test_solved_tests_flags_a_tree_that_does_a_test_task() -> None:
+    # good parts delivered "to the base" land in the storage: maintain's job
+    sims = Simulations(env="Foraging-v1", steps=1000)
+    leaky, clean = sims.run([task_tree("good:base,scrap:waste"), task_tree("clean")], SEEDS)
+    sims.close()
+    assert leaky is not None and clean is not None
+    assert "maintain" in tasks.solved_tests(leaky)
+    assert tasks.solved_tests(clean) == [] and tasks.solved_tests([]) == []
+
+
+def test_a_covering_recipe_drops_trees_that_solve_a_test_task(tmp_path: Path) -> None:
+    search = SearchConfig(steps=1000, final_seeds=(100, 101))
+    recipe = Recipe(source="compose", trees=1, prompts=1, search=search, cover=True, dev=("find",))
+    summary = build_default(tmp_path / "ds", recipe, progress=False)
+    assert "good:base,scrap:waste" in summary["leaks"]
+    assert summary["tasks"]["good:base,scrap:waste"]["trees"] == []
+    rows = [json.loads(x) for x in (tmp_path / "ds" / "train.jsonl").read_text().splitlines()]
+    trained = {r["task"] for r in rows}
+    assert "good:source,scrap:source" in trained and "good:base,scrap:waste" not in trained
+    assert main(["dataset", "check", str(tmp_path / "ds" / "train.jsonl")]) == 0

@@ -74,6 +74,13 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--exclude", default="", metavar="T,T", help="tasks left out entirely (';' as for --dev)"
     )
+    p.add_argument(
+        "--cover",
+        action="store_true",
+        help="every composition of the environment's goals that no suite holds out, registered "
+        "or not (the simulator keeps the doable ones); trees that solve a test task are dropped "
+        "either way",
+    )
     _search_args(p)
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     p.add_argument("--resume", action="store_true", help="continue a killed build")
@@ -371,6 +378,7 @@ def _recipe(args: argparse.Namespace) -> int:
         prompts=args.prompts,
         dev=_task_list(args.dev) if args.dev is not None else None,
         exclude=_task_list(args.exclude),
+        cover=args.cover,
         search=_config(args, base.search),
     )
     summary = build_default(args.output, recipe, progress=not args.quiet, resume=args.resume)
@@ -379,6 +387,9 @@ def _recipe(args: argparse.Namespace) -> int:
         ref = "" if info["reference"] is None else f"{info['reference']:.3f}"
         best = "" if info["best"] is None else f"{info['best']:.3f}"
         print(f"{name:34s} {info['split']:5s} {best:>6s} {ref:>6s}  {len(info['trees'])}")
+    for name, leaks in summary["leaks"].items():
+        solved = sorted({s for leak in leaks for s in leak["solves"]})
+        print(f"dropped {len(leaks)} tree(s) of {name}: they do test task(s) {', '.join(solved)}")
     print(
         f"train {summary['train_rows']} rows, dev {summary['dev_rows']} rows in {args.output}; "
         f"{summary['trees_evaluated']} trees, {summary['simulations']} simulations, "

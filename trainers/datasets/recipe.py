@@ -109,6 +109,10 @@ class Recipe:
     dev_count: int = 2
     exclude: tuple[str, ...] = ()
     """task compositions left out entirely (neither train nor dev)"""
+    cover: bool = False
+    """add every composition of the environment's goal vocabulary that no suite holds out
+    (:func:`~trainers.datasets.tasks.cover_tasks`), registered or not; the simulator keeps the
+    doable ones (a task whose trees all fail gets no rows)"""
     env: str = "Foraging-v1"
     source: str = "search"
     """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
@@ -185,6 +189,8 @@ def build_default(
     if not resume and any((folder / f).exists() for f in ("train.jsonl", "dev.jsonl")):
         raise ConfigError(f"{folder} already holds a dataset; pass --resume or choose another")
     names = [t.name for t in T.train_tasks(recipe.env)]
+    if recipe.cover:
+        names += [t.name for t in T.cover_tasks(recipe.env) if t.name not in names]
     train, dev = split_tasks(names, recipe)
     config = replace(recipe.search, keep=recipe.trees)
     start = time.perf_counter()
@@ -223,7 +229,17 @@ def build_default(
         "simulations": simulations,
         "search_seconds": round(time.perf_counter() - start, 1),
         "tasks": {},
+        "leaks": {},
     }
+    for name, found in found_by_task.items():
+        kept = []
+        for f in found:
+            solved = T.solved_tests(f.metrics, recipe.env)
+            if solved:
+                summary["leaks"].setdefault(name, []).append({"tree": f.xml, "solves": solved})
+            else:
+                kept.append(f)
+        found_by_task[name] = kept
     for split, names_ in (("train", train), ("dev", dev)):
         rows: list[dict[str, Any]] = []
         for name in names_:

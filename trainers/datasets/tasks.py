@@ -48,6 +48,28 @@ def train_tasks(env: str = "Foraging-v1") -> list[Any]:
     return list(suite_train_tasks(env))
 
 
+def cover_tasks(env: str = "Foraging-v1") -> list[Any]:
+    """Every composition of the goal vocabulary of ``env`` whose effect no suite holds out
+    (:func:`sim.suites.cover_tasks`): registered or not, for a dataset that covers the task
+    space."""
+    from sim.suites import cover_tasks as suite_cover_tasks
+
+    return list(suite_cover_tasks(env))
+
+
+def solved_tests(
+    runs: Sequence[Mapping[str, Any]], env: str = "Foraging-v1", *, min_success: float = 0.5
+) -> list[str]:
+    """The test tasks of the suites of ``env`` that a tree's runs solve exactly on at least
+    ``min_success`` of them: a training tree that does a test task's job (whatever its own
+    task says) leaks that task, so datasets drop it."""
+    from sim.suites import test_tasks
+
+    if not runs:
+        return []
+    return [t.name for t in test_tasks(env) if success_rate(t, runs) >= min_success]
+
+
 def refuse_test(tasks: Sequence[Any], env: str = "Foraging-v1", *, what: str = "training") -> None:
     """Raise :class:`ConfigError` when a task is held out by a benchmark suite of ``env``."""
     from sim.suites import refuse_test_tasks
