@@ -31,6 +31,7 @@ COMMANDS = {
     "serve": "serve tree generation, validation and simulation over HTTP",
     "bench": "run a benchmark and print its figures",
     "dataset": "build, check and describe training datasets",
+    "env": "list the simulation environments, or show one's primitives, tasks and suites",
 }
 """Subcommand modules under :mod:`minions.commands` and their help lines, in the order
 ``--help`` lists them."""
