@@ -253,7 +253,7 @@ def test_trainer_configs_refuse_the_evaluation_seeds(cls: str, field: str) -> No
     import trainers.config as C
 
     with pytest.raises(ConfigError, match=rf"{field} \[1000000\].*evaluation seeds"):
-        getattr(C, cls)(**{field: (0, EVAL_SEED_START)})
+        C.make_config(getattr(C, cls), {field: [0, EVAL_SEED_START]})
 
 
 def _rows_file(path: Path, rows: list[dict[str, Any]]) -> Path:

@@ -1,14 +1,17 @@
-"""The prompt prefix on disk: checked files, atomic writes, backends that never trust a bad one."""
+"""The prompt prefix on disk: checked files, atomic writes, a size cap (LRU), backends that never
+trust a bad one."""
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
 
+from minions.core.errors import ConfigError
 from minions.generation.backends import DecodingParams, load_backend
-from minions.generation.decoding.prefix_store import MAGIC, PrefixStore
+from minions.generation.decoding.prefix_store import CAP_ENV, DEFAULT_CAP_MB, MAGIC, PrefixStore
 from minions.generation.generate import TreeGenerator
 
 KEY = {"kind": "test", "model": {"path": "/m.gguf", "size": 1, "mtime_ns": 2}, "tokens": 3}
@@ -66,6 +69,81 @@ def test_an_unwritable_cache_costs_time_not_correctness(tmp_path: Path) -> None:
     store = PrefixStore(blocker / "prefix")
     assert store.save(KEY, b"x") is False
     assert store.load(KEY) is None
+
+
+def _key(n: int) -> dict[str, object]:
+    return {**KEY, "tokens": n}
+
+
+def _used(store: PrefixStore, n: int, seconds_ago: int) -> None:
+    """Mark key ``n``'s file as last used ``seconds_ago`` (mtime is the store's clock)."""
+    t = time.time_ns() - seconds_ago * 10**9
+    os.utime(store.path(_key(n)), ns=(t, t))
+
+
+def _kept(store: PrefixStore, n: int) -> list[int]:
+    return [i for i in range(n) if store.path(_key(i)).exists()]
+
+
+def test_the_store_prunes_the_least_recently_used_files_to_its_cap(tmp_path: Path) -> None:
+    payload = b"x" * 1000
+    store = PrefixStore(tmp_path, max_bytes=0)
+    store.save(_key(0), payload)
+    store.max_bytes = store.path(_key(0)).stat().st_size * 7 // 2  # three files fit, not four
+    for i in range(3):
+        assert store.save(_key(i), payload)
+        _used(store, i, seconds_ago=100 - i)  # 0 the oldest
+    (tmp_path / "other-writer.bin.part").write_bytes(b"y" * 5000)  # not the store's: left alone
+    assert _kept(store, 3) == [0, 1, 2] and store.pruned == 0
+    assert store.load(_key(0)) == payload  # a read is a use: 0 is now the newest
+    assert store.save(_key(3), payload)
+    assert _kept(store, 4) == [0, 2, 3] and store.pruned == 1  # 1 was the least recently used
+    assert (tmp_path / "other-writer.bin.part").exists()
+    total = sum(p.stat().st_size for p in tmp_path.glob("*.bin"))
+    assert total <= store.max_bytes
+
+
+def test_a_file_over_the_cap_alone_is_kept_and_zero_is_no_cap(tmp_path: Path) -> None:
+    small = PrefixStore(tmp_path, max_bytes=10)
+    small.save(_key(0), b"a" * 100)
+    small.save(_key(1), b"b" * 100)
+    assert _kept(small, 2) == [1]  # the file just written stays
+    unlimited = PrefixStore(tmp_path, max_bytes=0)
+    for i in range(2, 6):
+        unlimited.save(_key(i), b"c" * 100)
+    assert _kept(unlimited, 6) == [1, 2, 3, 4, 5] and unlimited.pruned == 0
+
+
+@pytest.mark.parametrize(
+    ("env", "cap"),
+    [
+        (None, DEFAULT_CAP_MB * 2**20),
+        ("", DEFAULT_CAP_MB * 2**20),
+        ("64", 64 * 2**20),
+        ("0.5", 2**19),
+        ("0", 0),
+    ],
+)
+def test_the_cap_comes_from_the_environment(
+    env: str | None, cap: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if env is None:
+        monkeypatch.delenv(CAP_ENV, raising=False)
+    else:
+        monkeypatch.setenv(CAP_ENV, env)
+    assert PrefixStore(tmp_path).max_bytes == cap
+    assert PrefixStore(tmp_path, max_bytes=123).max_bytes == 123  # the argument wins
+
+
+@pytest.mark.parametrize("env", ["lots", "-1", "nan"])
+def test_a_bad_cap_is_a_clear_error(
+    env: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(CAP_ENV, env)
+    with pytest.raises(ConfigError, match=f"{CAP_ENV} must be a size in megabytes"):
+        PrefixStore(tmp_path)
+    with pytest.raises(ConfigError, match="max_bytes must be >= 0"):
+        PrefixStore(tmp_path, max_bytes=-1)
 
 
 def _tree(backend: object) -> str:

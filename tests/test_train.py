@@ -1,4 +1,5 @@
-"""Training: config, rows, LoRA SFT (loss, kill + resume, reload), LoRA GGUF export, RFT."""
+"""Training: rows, LoRA SFT (loss, kill + resume, reload), LoRA GGUF export, RFT (the configs:
+test_trainer_configs.py)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from typing import Any
 import pytest
 
 from minions.core.errors import ConfigError
-from trainers.config import RFTConfig, SFTConfig, dump_toml, load_toml, make_config
+from trainers.config import EvalSettings, LoraSettings, RFTConfig, SFTConfig
 from trainers.data import Row, check_not_evaluation, read_rows, row_from_dict, split_dev
 
 from .llm_support import TRAIN_PROMPTS
@@ -40,46 +41,7 @@ PROMPTS = TRAIN_PROMPTS
 ROOT = Path(__file__).resolve().parent.parent
 
 
-# ----- config ----------------------------------------------------------------------------------
-
-
-def test_config_round_trips_through_toml(tmp_path: Path) -> None:
-    cfg = SFTConfig(data="d.jsonl", output_dir="out", shots=(0, 2), learning_rate=5e-4)
-    path = tmp_path / "c.toml"
-    path.write_text(dump_toml(cfg))
-    assert make_config(SFTConfig, load_toml(path)) == cfg
-
-
-@pytest.mark.parametrize(
-    ("values", "message"),
-    [
-        ({"lora_rank": 8}, "unknown keys \\['lora_rank'\\]"),
-        ({"lora_r": "eight"}, "config key 'lora_r': expected int"),
-        ({"lora_r": 0}, "lora_r must be >= 1"),
-        ({"shots": [7]}, "shots must be"),
-        ({"prompt_format": "long"}, "prompt_format must be one of"),
-        ({"device": "tpu"}, "device must be one of"),
-        ({"qlora": "maybe"}, "config key 'qlora': expected bool"),
-    ],
-)
-def test_bad_config_is_a_clear_error(values: dict[str, Any], message: str) -> None:
-    with pytest.raises(ConfigError, match=message):
-        make_config(SFTConfig, values)
-
-
-def test_list_flags_split_on_semicolons_when_an_item_has_commas() -> None:
-    cfg = make_config(RFTConfig, {"tasks": "find; good:construction,scrap:waste"})
-    assert cfg.tasks == ("find", "good:construction,scrap:waste")
-    assert make_config(RFTConfig, {"tasks": "find,clean"}).tasks == ("find", "clean")
-
-
-def test_rft_config_checks_its_own_fields() -> None:
-    with pytest.raises(ConfigError, match="k must be >= 1"):
-        make_config(RFTConfig, {"k": 0})
-    with pytest.raises(ConfigError, match="threshold"):
-        make_config(RFTConfig, {"threshold": 2})
-    with pytest.raises(ConfigError, match="min_success must be in"):
-        make_config(RFTConfig, {"min_success": -0.5})
+# ----- RFT selection ---------------------------------------------------------------------------
 
 
 def test_rft_keeps_only_trees_that_succeed_when_asked() -> None:
@@ -91,13 +53,6 @@ def test_rft_keeps_only_trees_that_succeed_when_asked() -> None:
     scored = [sample("a", 0.76, 0.0), sample("b", 0.72, 1.0), sample("c", 0.1, 0.0)]
     assert [s["tree"] for s in select(scored, RFTConfig())] == ["a", "b"]  # partial "a" kept
     assert [s["tree"] for s in select(scored, RFTConfig(min_success=0.5))] == ["b"]
-
-
-def test_broken_toml_names_the_file(tmp_path: Path) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text("lora_r = [\n")
-    with pytest.raises(ConfigError, match=r"bad\.toml"):
-        load_toml(path)
 
 
 # ----- rows ------------------------------------------------------------------------------------
@@ -363,8 +318,7 @@ def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
         max_steps=1,
         batch_size=2,
         shots=(0,),
-        dev_trees=1,
-        dev_steps=200,
+        dev=EvalSettings(trees=1, steps=200),
     )
     table = run_rft(cfg, progress=False)
     (row,) = table["rows"]
@@ -401,7 +355,7 @@ def test_qlora_on_a_gpu(tmp_path: Path) -> None:
         shots=(0,),
         dev_fraction=0.0,
         device="cuda",
-        qlora=True,
+        lora=LoraSettings(qlora=True),
     )
     result = train_sft(cfg, evaluate=False, progress=False)
     assert result.steps == 2 and (tmp_path / "q" / "adapter.gguf").is_file()
@@ -413,7 +367,11 @@ def test_qlora_needs_a_gpu(tmp_path: Path) -> None:
 
     data = _tiny_rows(tmp_path / "rows.jsonl")
     cfg = SFTConfig(
-        data=str(data), output_dir=str(tmp_path / "q"), qlora=True, device="cpu", max_steps=1
+        data=str(data),
+        output_dir=str(tmp_path / "q"),
+        lora=LoraSettings(qlora=True),
+        device="cpu",
+        max_steps=1,
     )
     with pytest.raises(ConfigError, match="qlora needs a GPU"):
         train_sft(cfg, evaluate=False, progress=False)

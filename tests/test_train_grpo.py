@@ -35,14 +35,15 @@ def test_bad_grpo_config_is_a_clear_error(values: dict[str, Any], message: str) 
 
 
 def test_grpo_trains_on_the_prompts_rft_trains_on(tmp_path: Path) -> None:
-    from trainers.config import RFTConfig
+    from trainers.config import EvalSettings, RFTConfig
     from trainers.data import split_dev
     from trainers.rft import DEV_FRACTION, prompt_split, training_prompts
 
     path = tmp_path / "p.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in PROMPTS))
-    train, dev = prompt_split(GRPOConfig(prompts=str(path), dev_trees=5))
-    assert (train, dev) == prompt_split(RFTConfig(prompts=str(path), dev_trees=5))
+    dev5 = EvalSettings(trees=5)
+    train, dev = prompt_split(GRPOConfig(prompts=str(path), dev=dev5))
+    assert (train, dev) == prompt_split(RFTConfig(prompts=str(path), dev=dev5))
     expected = split_dev(training_prompts(RFTConfig(prompts=str(path))), DEV_FRACTION, 0)
     assert (train, dev) == expected and len(train) == 7 and len(dev) == 1
 
@@ -100,15 +101,15 @@ def _cfg(tmp_path: Path, **kw: Any) -> GRPOConfig:
         "num_generations": 2,
         "max_tokens": 160,
         "steps": 200,
-        "seeds": (0,),
-        "shots": (0,),
+        "seeds": [0],
+        "shots": [0],
         "save_steps": 1,
         "dev_trees": 1,
         "dev_steps": 200,
         "learning_rate": 1e-3,
         **kw,
     }
-    return GRPOConfig(**values)
+    return make_config(GRPOConfig, values)
 
 
 @pytest.mark.slow

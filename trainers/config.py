@@ -1,74 +1,129 @@
-"""Training configs: one frozen dataclass per command that is also its command line and a TOML file.
+"""Training configs: frozen dataclasses composed like trl's, each a command line and a TOML file.
 
-Every field of :class:`SFTConfig` / :class:`RFTConfig` / :class:`GRPOConfig` is a ``--flag`` of
-``minions train sft`` / ``rft`` / ``grpo`` (underscores become dashes) and a key of the
-``--config`` TOML file. The file is read first, the flags given on the command line override
-it; unknown keys, wrong types and bad values are :class:`~minions.core.errors.ConfigError`
-naming the key and the allowed ones.
+Like trl's ``SFTConfig`` and ``GRPOConfig``, which both extend ``TrainingArguments``, the three
+trainers' configs extend one base and share three groups, one dataclass each::
+
+    TrainerConfig               model, output_dir, prompt_format, shots, seed, max_steps,
+    │                           save_steps, save_total_limit, logging_steps, threads, device,
+    │   lora:  LoraSettings     lora_r, lora_alpha, lora_dropout, target_modules, qlora
+    │   optim: OptimSettings    learning_rate, warmup_ratio, weight_decay
+    │   dev:   EvalSettings     dev_trees, dev_steps, dev_seeds
+    ├── SFTConfig               + data, init_adapter, dev_data, dev_fraction, epochs, batch_size,
+    │                             grad_accum, max_length
+    ├── RFTConfig               + the rejection-sampling loop, and its SFT's epochs, batch_size, ...
+    └── GRPOConfig              + the GRPO objective and its sampling
+
+Every setting has one flat name (above; a group's field ``lora.r`` is ``lora_r``): it is the
+``--flag`` of ``minions train sft`` / ``rft`` / ``grpo`` (underscores become dashes) and the key of
+the ``--config`` TOML file, so the flat files written before the groups existed load unchanged.
+The file is read first, the flags given on the command line override it; unknown keys, wrong
+types and bad values are :class:`~minions.core.errors.ConfigError` naming the key and the allowed
+ones. :func:`dump_toml` writes the flat keys back, each group under a comment.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import tomllib
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
 from minions.core.errors import ConfigError
 
-C = TypeVar("C")
-
 DEVICES = ("auto", "cpu", "cuda")
+TARGET_MODULES = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
+
+
+def _key(name: str) -> dict[str, str]:
+    """Field metadata: the flat key of a group's field (default: the field's own name)."""
+    return {"key": name}
+
+
+# ----- the shared groups ----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class SFTConfig:
-    """Supervised LoRA fine-tuning on a dataset of (task, tree) rows."""
+class LoraSettings:
+    """The LoRA adapter (a trained start model brings its own rank, alpha and modules)."""
 
-    data: str = ""
-    """JSONL dataset (issue 9 rows: at least ``prompt``, ``tree``; ``style`` optional)."""
-    output_dir: str = ""
-    model: str = "smollm2-135m"
-    """Base model: an embedded name (its GGUF dequantised into transformers), a transformers
-    directory, or hf:owner/name."""
-    init_adapter: str = ""
-    """A trained model (``default`` or a trained directory) of the same base whose LoRA weights
-    start this run (its rank, alpha and target modules are used); empty: a fresh adapter."""
-    prompt_format: str = "compact"
-    shots: tuple[int, ...] = (0, 1, 2)
-    """Row ``i`` is trained with ``shots[i % len(shots)]`` examples in its prompt."""
-    dev_data: str = ""
-    """Dev rows (default: ``dev_fraction`` of ``data``, split by task text)."""
-    dev_fraction: float = 0.1
-    dev_trees: int = 12
-    """Dev prompts whose generated trees are simulated at the end (validity, score)."""
-    dev_steps: int = 500
-    dev_seeds: tuple[int, ...] = (0,)
-    epochs: float = 2.0
-    max_steps: int = -1
-    batch_size: int = 4
-    grad_accum: int = 1
+    r: int = field(default=8, metadata=_key("lora_r"))
+    alpha: int = field(default=16, metadata=_key("lora_alpha"))
+    dropout: float = field(default=0.0, metadata=_key("lora_dropout"))
+    target_modules: tuple[str, ...] = TARGET_MODULES
+    qlora: bool = False
+    """GPU only: the base in 4-bit through bitsandbytes (QLoRA, as the paper did)."""
+
+    def __post_init__(self) -> None:
+        for name, value in (("lora_r", self.r), ("lora_alpha", self.alpha)):
+            if value < 1:
+                raise ConfigError(f"{name} must be >= 1, got {value}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"lora_dropout must be in [0, 1), got {self.dropout}")
+        if not self.target_modules:
+            raise ConfigError("target_modules must name at least one module")
+
+
+@dataclass(frozen=True)
+class OptimSettings:
+    """The optimiser (AdamW, as trl's trainers default to)."""
+
     learning_rate: float = 1e-3
     warmup_ratio: float = 0.05
+    """Below 1: a share of the steps (trl's ``warmup_steps``)."""
     weight_decay: float = 0.0
-    lora_r: int = 8
-    lora_alpha: int = 16
-    lora_dropout: float = 0.0
-    target_modules: tuple[str, ...] = (
-        "q_proj",
-        "k_proj",
-        "v_proj",
-        "o_proj",
-        "gate_proj",
-        "up_proj",
-        "down_proj",
-    )
-    max_length: int = 1024
+
+    def __post_init__(self) -> None:
+        if self.learning_rate <= 0:
+            raise ConfigError(f"learning_rate must be positive, got {self.learning_rate}")
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """The dev evaluation: greedy trees for dev prompts, simulated (validity, score, success)."""
+
+    trees: int = field(default=12, metadata=_key("dev_trees"))
+    """Dev prompts whose trees are simulated (0: no dev evaluation)."""
+    steps: int = field(default=500, metadata=_key("dev_steps"))
+    seeds: tuple[int, ...] = field(default=(0,), metadata=_key("dev_seeds"))
+
+    def __post_init__(self) -> None:
+        from .datasets import tasks as T
+
+        if self.trees < 0:
+            raise ConfigError(f"dev_trees must be >= 0, got {self.trees}")
+        if self.steps < 1:
+            raise ConfigError(f"dev_steps must be >= 1, got {self.steps}")
+        T.check_seeds(self.seeds, what="dev_seeds")
+
+
+GROUPS = (LoraSettings, OptimSettings, EvalSettings)
+
+
+# ----- the trainers' configs ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrainerConfig:
+    """What every trainer has: its model and output, prompts, seed, checkpoints, hardware."""
+
+    output_dir: str = ""
+    model: str = "smollm2-135m"
+    """SFT: the base model (an embedded name, its GGUF dequantised into transformers; a
+    transformers directory; or hf:owner/name). RFT and GRPO: the model they start from, a base
+    or a trained model (``default``, a trained directory), whose base is trained."""
+    prompt_format: str = "compact"
+    """Used for a base model; a trained model GRPO starts from is prompted in its own format."""
+    shots: tuple[int, ...] = (0, 1, 2)
+    """Row ``i`` is trained with ``shots[i % len(shots)]`` examples in its prompt (RFT, GRPO: a
+    sample's shot count is drawn from them)."""
     seed: int = 0
+    max_steps: int = -1
+    """Optimizer steps (-1: as many as ``epochs`` make)."""
     save_steps: int = 25
     save_total_limit: int = 2
     logging_steps: int = 5
@@ -76,11 +131,44 @@ class SFTConfig:
     """CPU threads for torch (one thread was faster than two on 2 busy cores)."""
     device: str = "auto"
     """auto: cuda when present (bf16), else cpu (fp32)."""
-    qlora: bool = False
-    """GPU only: the base in 4-bit through bitsandbytes (QLoRA, as the paper did)."""
+    lora: LoraSettings = field(default_factory=LoraSettings)
+    optim: OptimSettings = field(default_factory=OptimSettings)
+    dev: EvalSettings = field(default_factory=EvalSettings)
 
     def __post_init__(self) -> None:
-        _check_common(self)
+        from minions.generation.prompts import FORMATS, MAX_SHOTS
+
+        if self.prompt_format not in FORMATS:
+            raise ConfigError(
+                f"prompt_format must be one of {', '.join(FORMATS)}, got {self.prompt_format!r}"
+            )
+        if not self.shots or any(not 0 <= s <= MAX_SHOTS for s in self.shots):
+            raise ConfigError(f"shots must be a non-empty list of 0..{MAX_SHOTS}, got {self.shots}")
+        if self.device not in DEVICES:
+            raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
+        _at_least_one(self, "threads", "save_steps", "save_total_limit", "logging_steps")
+
+
+@dataclass(frozen=True)
+class SFTConfig(TrainerConfig):
+    """Supervised LoRA fine-tuning on a dataset of (task, tree) rows."""
+
+    data: str = ""
+    """JSONL dataset (issue 9 rows: at least ``prompt``, ``tree``; ``style`` optional)."""
+    init_adapter: str = ""
+    """A trained model (``default`` or a trained directory) of the same base whose LoRA weights
+    start this run (its rank, alpha and target modules are used); empty: a fresh adapter."""
+    dev_data: str = ""
+    """Dev rows (default: ``dev_fraction`` of ``data``, split by task text)."""
+    dev_fraction: float = 0.1
+    epochs: float = 2.0
+    batch_size: int = 4
+    grad_accum: int = 1
+    max_length: int = 1024
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _at_least_one(self, "batch_size", "grad_accum", "max_length")
         if not 0.0 <= self.dev_fraction < 1.0:
             raise ConfigError(f"dev_fraction must be in [0, 1), got {self.dev_fraction}")
         if self.epochs <= 0 and self.max_steps <= 0:
@@ -88,14 +176,12 @@ class SFTConfig:
 
 
 @dataclass(frozen=True)
-class RFTConfig:
-    """Rejection-sampling fine-tuning: sample under the grammar, simulate, keep the best, SFT."""
+class RFTConfig(TrainerConfig):
+    """Rejection-sampling fine-tuning: sample under the grammar, simulate, keep the best, SFT.
 
-    output_dir: str = ""
-    model: str = "smollm2-135m"
-    """The model sampled from first: a base model (trained from each iteration), or a trained
-    model (``default``, a trained directory: the loop goes on from its SFT; its base is
-    trained)."""
+    ``epochs`` .. ``max_length`` (and the base's training fields, the groups) are each
+    iteration's SFT (:func:`trainers.rft.sft_config`)."""
+
     prompts: str = ""
     """JSONL of training prompts (``prompt``, ``task``, optional ``style``); default: the
     prompts of ``data``, else prompts written from the tasks' descriptions."""
@@ -121,37 +207,17 @@ class RFTConfig:
     restart_from_base: bool = True
     """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
     False: it goes on training the current model's adapter on them (cheaper per iteration)."""
-    prompt_format: str = "compact"
-    shots: tuple[int, ...] = (0, 1, 2)
+    max_rows: int = 1000
     epochs: float = 2.0
-    max_steps: int = -1
     batch_size: int = 4
     grad_accum: int = 1
-    learning_rate: float = 1e-3
-    warmup_ratio: float = 0.05
-    weight_decay: float = 0.0
-    lora_r: int = 8
-    lora_alpha: int = 16
-    lora_dropout: float = 0.0
-    target_modules: tuple[str, ...] = SFTConfig.target_modules
     max_length: int = 1024
-    max_rows: int = 1000
-    seed: int = 0
-    save_steps: int = 25
-    save_total_limit: int = 2
-    logging_steps: int = 5
-    threads: int = 1
-    device: str = "auto"
-    qlora: bool = False
-    dev_trees: int = 12
-    dev_steps: int = 500
-    dev_seeds: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
-        _check_common(self)
-        for name in ("iterations", "k", "sample_batch", "keep_per_prompt", "max_rows"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        super().__post_init__()
+        _check_sampling(self)
+        _at_least_one(self, "batch_size", "grad_accum", "max_length")
+        _at_least_one(self, "iterations", "k", "sample_batch", "keep_per_prompt", "max_rows")
         for name in ("threshold", "min_success"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
@@ -162,13 +228,9 @@ GRPO_SCALES = ("group", "batch", "none")
 
 
 @dataclass(frozen=True)
-class GRPOConfig:
+class GRPOConfig(TrainerConfig):
     """GRPO (trl's ``GRPOTrainer``) with the simulator as the reward, sampling under the grammar."""
 
-    output_dir: str = ""
-    model: str = "smollm2-135m"
-    """The policy it starts from: a base model (a fresh LoRA adapter) or a trained model
-    (``default``, a trained directory: its adapter is trained on)."""
     prompts: str = ""
     """JSONL of training prompts (``prompt``, ``task``, optional ``style``); default: as
     ``minions train rft`` writes them (the same split into training and dev prompts)."""
@@ -197,32 +259,16 @@ class GRPOConfig:
     epsilon: float = 0.2
     loss_type: str = "dapo"
     scale_rewards: str = "group"
-    prompt_format: str = "compact"
-    """Used for a base model; a trained model is prompted in its own format."""
-    shots: tuple[int, ...] = (0, 1, 2)
-    learning_rate: float = 1e-4
-    warmup_ratio: float = 0.0
-    weight_decay: float = 0.0
-    lora_r: int = 8
-    lora_alpha: int = 16
-    lora_dropout: float = 0.0
-    target_modules: tuple[str, ...] = SFTConfig.target_modules
-    seed: int = 0
     save_steps: int = 5
-    save_total_limit: int = 2
     logging_steps: int = 1
-    threads: int = 1
-    device: str = "auto"
-    qlora: bool = False
-    dev_trees: int = 12
-    dev_steps: int = 500
-    dev_seeds: tuple[int, ...] = (0,)
+    optim: OptimSettings = field(
+        default_factory=lambda: OptimSettings(learning_rate=1e-4, warmup_ratio=0.0)
+    )
 
     def __post_init__(self) -> None:
-        _check_common(self)
-        for name in ("num_generations", "prompts_per_step", "max_steps", "max_tokens"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        super().__post_init__()
+        _check_sampling(self)
+        _at_least_one(self, "num_generations", "prompts_per_step", "max_steps", "max_tokens")
         if self.num_generations < 2:
             raise ConfigError("num_generations must be >= 2 (GRPO compares a prompt's samples)")
         if self.time_budget < 0:
@@ -235,50 +281,67 @@ class GRPOConfig:
             raise ConfigError(
                 f"scale_rewards must be one of {', '.join(GRPO_SCALES)}, got {self.scale_rewards!r}"
             )
-        if not self.seeds:
-            raise ConfigError("seeds must name at least one simulation seed")
 
 
-def _check_common(cfg: Any) -> None:
-    from minions.generation.prompts import FORMATS, MAX_SHOTS
+def _at_least_one(cfg: TrainerConfig, *names: str) -> None:
+    for name in names:
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"{name} must be >= 1, got {getattr(cfg, name)}")
 
+
+def _check_sampling(cfg: RFTConfig | GRPOConfig) -> None:
+    """The simulation seeds and training tasks of a loop that samples (RFT, GRPO)."""
     from .datasets import tasks as T
 
-    for name in ("seeds", "dev_seeds"):
-        if hasattr(cfg, name):
-            T.check_seeds(getattr(cfg, name), what=name)
-    if getattr(cfg, "tasks", ()):
+    if not cfg.seeds:
+        raise ConfigError("seeds must name at least one simulation seed")
+    T.check_seeds(cfg.seeds, what="seeds")
+    if cfg.tasks:
         T.refuse_test(list(cfg.tasks))
 
-    if cfg.prompt_format not in FORMATS:
-        raise ConfigError(
-            f"prompt_format must be one of {', '.join(FORMATS)}, got {cfg.prompt_format!r}"
-        )
-    if not cfg.shots or any(not 0 <= s <= MAX_SHOTS for s in cfg.shots):
-        raise ConfigError(f"shots must be a non-empty list of 0..{MAX_SHOTS}, got {cfg.shots}")
-    if cfg.device not in DEVICES:
-        raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {cfg.device!r}")
-    for name in ("batch_size", "grad_accum", "lora_r", "lora_alpha", "max_length", "threads"):
-        if getattr(cfg, name, 1) < 1:
-            raise ConfigError(f"{name} must be >= 1, got {getattr(cfg, name)}")
-    if cfg.learning_rate <= 0:
-        raise ConfigError(f"learning_rate must be positive, got {cfg.learning_rate}")
-    if not cfg.target_modules:
-        raise ConfigError("target_modules must name at least one module")
+
+# ----- flat keys: TOML and the command line ---------------------------------------------------
+
+C = TypeVar("C", bound=TrainerConfig)
 
 
-# ----- TOML and the command line --------------------------------------------------------------
+@dataclass(frozen=True)
+class Key:
+    """One flat setting of a config: ``group`` (None: a field of the config itself) ``.attr``."""
+
+    name: str
+    group: str | None
+    attr: str
+    hint: Any
+    default: Any
 
 
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+def _default(f: dataclasses.Field[Any]) -> Any:
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
 
 
-def _coerce(cls: type, key: str, value: Any) -> Any:
-    hint = _hints(cls)[key]
-    origin = typing.get_origin(hint)
+def keys(cls: type[TrainerConfig]) -> dict[str, Key]:
+    """``cls``'s flat keys in field order, a group's fields where the group stands."""
+    out: dict[str, Key] = {}
+    hints = typing.get_type_hints(cls)
+    for f in fields(cls):
+        hint = hints[f.name]
+        if hint in GROUPS:
+            group_default, group_hints = _default(f), typing.get_type_hints(hint)
+            for g in fields(hint):
+                name = g.metadata.get("key", g.name)
+                out[name] = Key(
+                    name, f.name, g.name, group_hints[g.name], getattr(group_default, g.name)
+                )
+        else:
+            out[f.name] = Key(f.name, None, f.name, hint, _default(f))
+    return out
+
+
+def _coerce(key: Key, value: Any) -> Any:
+    hint = key.hint
     try:
-        if origin is tuple:
+        if typing.get_origin(hint) is tuple:
             (item,) = {a for a in typing.get_args(hint) if a is not Ellipsis}
             if isinstance(value, str):  # "a,b"; "a;b" where an item has commas (a composition)
                 sep = ";" if ";" in value else ","
@@ -301,17 +364,35 @@ def _coerce(cls: type, key: str, value: Any) -> Any:
         raise TypeError
     except (TypeError, ValueError):
         raise ConfigError(
-            f"config key {key!r}: expected {getattr(hint, '__name__', hint)}, got {value!r}"
+            f"config key {key.name!r}: expected {getattr(hint, '__name__', hint)}, got {value!r}"
         ) from None
 
 
 def make_config(cls: type[C], values: Mapping[str, Any], *, source: str = "config") -> C:
-    """``cls(**values)`` with types coerced; unknown keys are a :class:`ConfigError`."""
-    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
-    unknown = sorted(set(values) - set(names))
+    """``cls`` from flat keys (types coerced; a group's keys fill that group over ``cls``'s
+    default for it); unknown keys are a :class:`ConfigError`."""
+    table = keys(cls)
+    unknown = sorted(set(values) - set(table))
     if unknown:
-        raise ConfigError(f"{source}: unknown keys {unknown}; allowed: {', '.join(names)}")
-    return cls(**{k: _coerce(cls, k, v) for k, v in values.items()})
+        raise ConfigError(f"{source}: unknown keys {unknown}; allowed: {', '.join(table)}")
+    own: dict[str, Any] = {}
+    grouped: dict[str, dict[str, Any]] = {}
+    for name, value in values.items():
+        key = table[name]
+        target = own if key.group is None else grouped.setdefault(key.group, {})
+        target[key.attr] = _coerce(key, value)
+    by_name = {f.name: f for f in fields(cls)}
+    for group, given in grouped.items():
+        own[group] = replace(_default(by_name[group]), **given)
+    return cls(**own)
+
+
+def flat(cfg: TrainerConfig) -> dict[str, Any]:
+    """Every flat key of ``cfg`` with its value."""
+    return {
+        name: getattr(cfg if k.group is None else getattr(cfg, k.group), k.attr)
+        for name, k in keys(type(cfg)).items()
+    }
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -325,51 +406,50 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 
 def add_config_args(
-    parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[str] = ()
+    parser: argparse.ArgumentParser, cls: type[TrainerConfig], *, skip: Sequence[str] = ()
 ) -> None:
-    """One ``--flag`` per field (default: not given, so the TOML file or the field wins)."""
-    for f in fields(cls):
-        if f.name in skip:
+    """One ``--flag`` per flat key (default: not given, so the TOML file or the field wins)."""
+    for key in keys(cls).values():
+        if key.name in skip:
             continue
-        flag = "--" + f.name.replace("_", "-")
-        hint = _hints(cls)[f.name]
-        default = f.default if f.default is not dataclasses.MISSING else None
+        flag = "--" + key.name.replace("_", "-")
+        default = key.default
         shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
-        help_text = f"(default: {shown})"
-        if hint is bool:
-            parser.add_argument(
-                flag,
-                dest=f.name,
-                default=None,
-                metavar="BOOL",
-                help=help_text,
-            )
+        if key.hint is bool:
+            metavar = "BOOL"
+        elif typing.get_origin(key.hint) is tuple:
+            metavar = "A,B"
         else:
-            metavar = "A,B" if typing.get_origin(hint) is tuple else f.name.split("_")[-1].upper()
-            parser.add_argument(flag, dest=f.name, default=None, metavar=metavar, help=help_text)
+            metavar = key.name.split("_")[-1].upper()
+        parser.add_argument(
+            flag, dest=key.name, default=None, metavar=metavar, help=f"(default: {shown})"
+        )
 
 
 def config_from_args(cls: type[C], args: argparse.Namespace, **fixed: Any) -> C:
     """The TOML file of ``args.config`` (if any), then every flag given, then ``fixed``."""
     values: dict[str, Any] = load_toml(args.config) if getattr(args, "config", None) else {}
-    for f in fields(cls):  # type: ignore[arg-type]
-        given = getattr(args, f.name, None)
+    for name in keys(cls):
+        given = getattr(args, name, None)
         if given is not None:
-            values[f.name] = given
+            values[name] = given
     values.update({k: v for k, v in fixed.items() if v is not None})
     return make_config(cls, values, source=getattr(args, "config", None) or "command line")
 
 
-def to_dict(cfg: Any) -> dict[str, Any]:
-    """The config as TOML-able data (tuples become lists)."""
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(cfg).items()}
+def to_dict(cfg: TrainerConfig) -> dict[str, Any]:
+    """The config's flat keys as TOML-able data (tuples become lists)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in flat(cfg).items()}
 
 
-def dump_toml(cfg: Any) -> str:
-    """A TOML file that :func:`load_toml` + :func:`make_config` read back to ``cfg``."""
-    import json
-
-    lines = []
-    for key, value in to_dict(cfg).items():
-        lines.append(f"{key} = {json.dumps(value)}")
+def dump_toml(cfg: TrainerConfig) -> str:
+    """A flat TOML file (each group's keys under a comment) that :func:`load_toml` +
+    :func:`make_config` read back to ``cfg``."""
+    table = keys(type(cfg))
+    values = to_dict(cfg)
+    lines = [f"{n} = {json.dumps(v)}" for n, v in values.items() if table[n].group is None]
+    for f in fields(cfg):
+        if table_group := [n for n, k in table.items() if k.group == f.name]:
+            lines += ["", f"# {f.name}: {type(getattr(cfg, f.name)).__name__}"]
+            lines += [f"{n} = {json.dumps(values[n])}" for n in table_group]
     return "\n".join(lines) + "\n"

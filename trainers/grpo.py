@@ -261,7 +261,7 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
         start_dir, policy_cfg = trained_adapter(cfg.model, policy_cfg)
         policy_cfg = replace(policy_cfg, prompt_format=start.prompt_format or cfg.prompt_format)
     tok, base = load_base(policy_cfg, device)
-    model = adapter_model(base, policy_cfg, start_dir)
+    model = adapter_model(base, policy_cfg.lora, start_dir)
     backend = TransformersBackend.from_model(model, tok, name=f"{cfg.model} (GRPO policy)")
     generator = TreeGenerator(backend, prompt_format=policy_cfg.prompt_format)
     rollout = Rollout(generator, train_rows, cfg)
@@ -330,8 +330,8 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
             str(out / "model"),
             dev,
             shots=cfg.shots,
-            steps=cfg.dev_steps,
-            seeds=cfg.dev_seeds,
+            steps=cfg.dev.steps,
+            seeds=cfg.dev.seeds,
             progress=progress,
         )
         (out / "eval.json").write_text(json.dumps(ev, indent=2))

@@ -24,7 +24,6 @@ rows kept, the dev score, and seconds per phase. ``DIR/model`` is the last itera
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import random
 import shutil
@@ -35,7 +34,7 @@ from typing import Any
 
 from minions.core.errors import ConfigError
 
-from .config import GRPOConfig, RFTConfig, SFTConfig, dump_toml
+from .config import EvalSettings, GRPOConfig, RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
@@ -228,28 +227,32 @@ def merge(
     return sorted(rows.values(), key=lambda r: -r["reward"])[:limit]
 
 
-_NOT_SFT = frozenset({"data", "dev_trees", "dev_steps", "dev_seeds"})
-"""RFTConfig fields that mean something else in one iteration's SFT (its rows come from the
-loop; its dev evaluation is the loop's own)."""
-
-
-def _sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") -> SFTConfig:
-    """One iteration's SFT: every training field the two configs share, copied; from a fresh
-    adapter on ``model`` or from ``init_adapter``'s."""
-    shared = {
-        f.name: getattr(cfg, f.name)
-        for f in dataclasses.fields(SFTConfig)
-        if f.name not in _NOT_SFT and hasattr(cfg, f.name)
-    }
+def sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") -> SFTConfig:
+    """One iteration's SFT, field by field: ``cfg``'s LoRA and optimiser settings and its SFT
+    fields, training ``model`` into ``out`` from a fresh adapter or from ``init_adapter``'s. Its
+    rows come from the loop (no ``data``, no dev split) and its dev evaluation is the loop's own
+    (``dev_trees = 0``)."""
     return SFTConfig(
-        **{
-            **shared,
-            "output_dir": str(out),
-            "model": model,
-            "init_adapter": init_adapter,
-            "dev_fraction": 0.0,
-            "dev_trees": 0,
-        }
+        output_dir=str(out),
+        model=model,
+        init_adapter=init_adapter,
+        prompt_format=cfg.prompt_format,
+        shots=cfg.shots,
+        seed=cfg.seed,
+        epochs=cfg.epochs,
+        max_steps=cfg.max_steps,
+        batch_size=cfg.batch_size,
+        grad_accum=cfg.grad_accum,
+        max_length=cfg.max_length,
+        save_steps=cfg.save_steps,
+        save_total_limit=cfg.save_total_limit,
+        logging_steps=cfg.logging_steps,
+        threads=cfg.threads,
+        device=cfg.device,
+        lora=cfg.lora,
+        optim=cfg.optim,
+        dev_fraction=0.0,
+        dev=EvalSettings(trees=0),
     )
 
 
@@ -260,11 +263,11 @@ def _rows(items: Sequence[dict[str, Any]]) -> list[Row]:
 
 
 def prompt_split(cfg: RFTConfig | GRPOConfig) -> tuple[list[Row], list[Row]]:
-    """The training prompts and (at most ``cfg.dev_trees``) dev prompts, split by text; ``rft``
+    """The training prompts and (at most ``cfg.dev.trees``) dev prompts, split by text; ``rft``
     and ``grpo`` split alike, so both train on the same prompts."""
     prompts = training_prompts(cfg)
     train, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
-    return train, dev[: cfg.dev_trees]
+    return train, dev[: cfg.dev.trees]
 
 
 def prepare_output(cfg: RFTConfig | GRPOConfig, resume: bool) -> Path:
@@ -298,7 +301,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             from .sft import train_sft
 
             train_sft(
-                _sft_config(cfg, seed_dir, base),
+                sft_config(cfg, seed_dir, base),
                 rows=read_rows(cfg.data),
                 dev_rows=[],
                 resume=resume,
@@ -309,7 +312,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
 
     def dev_eval(model: str) -> dict[str, Any]:
         return evaluate_rows(
-            model, dev, shots=cfg.shots, steps=cfg.dev_steps, seeds=cfg.dev_seeds, progress=progress
+            model, dev, shots=cfg.shots, steps=cfg.dev.steps, seeds=cfg.dev.seeds, progress=progress
         )
 
     if dev and "baselines" not in table:  # the curve starts from the untrained and start models
@@ -358,7 +361,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
 
             goes_on = not cfg.restart_from_base and current != base
             train_sft(
-                _sft_config(cfg, model_dir, base, current if goes_on else ""),
+                sft_config(cfg, model_dir, base, current if goes_on else ""),
                 rows=_rows(kept_all),
                 dev_rows=[],
                 resume=resume,

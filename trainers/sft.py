@@ -22,13 +22,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import Any, TypeVar
 
 import minions
 from minions.core.errors import ConfigError, MissingDependency
 from minions.generation.backends.lora import GGUF_ARCHS, GGUF_FILE, AdapterInfo, export_peft_dir
 
-from .config import SFTConfig, dump_toml
+from .config import LoraSettings, SFTConfig, TrainerConfig, dump_toml
 from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
 
 
@@ -67,7 +67,7 @@ def resolve_device(device: str) -> str:
     return device
 
 
-def load_base(cfg: Any, device: str) -> tuple[Any, Any]:
+def load_base(cfg: TrainerConfig, device: str) -> tuple[Any, Any]:
     """Tokenizer and base model for training (float32 on CPU, bf16 on a GPU, 4-bit for QLoRA)."""
     import torch
 
@@ -79,7 +79,7 @@ def load_base(cfg: Any, device: str) -> tuple[Any, Any]:
         raise ConfigError(
             f"--model {cfg.model!r} is a trained adapter; train from its base ({ref.base_name})"
         )
-    if cfg.qlora:
+    if cfg.lora.qlora:
         if device != "cuda":
             raise ConfigError("qlora needs a GPU (bitsandbytes 4-bit); use device cuda")
         return _load_qlora(ref)  # pragma: no cover - GPU only
@@ -121,7 +121,7 @@ def _heads(lm: Any) -> list[int]:
     return [n_head, int(getattr(config, "num_key_value_heads", None) or n_head)]
 
 
-def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any) -> Path:
+def save_adapter(model: Any, out: Path, cfg: TrainerConfig, base_model: Any, **extra: Any) -> Path:
     """peft files + minions.json + adapter.gguf into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     model.save_pretrained(str(out))
@@ -132,8 +132,8 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
         extra={
             "heads": _heads(base_model),
             "arch": GGUF_ARCHS.get(str(base_model.config.model_type)),
-            "lora_r": cfg.lora_r,
-            "lora_alpha": cfg.lora_alpha,
+            "lora_r": cfg.lora.r,
+            "lora_alpha": cfg.lora.alpha,
             "shots": list(cfg.shots),
             "sampling": {"repetition_penalty": 1.0},
             **extra,
@@ -144,7 +144,7 @@ def save_adapter(model: Any, out: Path, cfg: Any, base_model: Any, **extra: Any)
     return out
 
 
-def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -> Path:
+def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: TrainerConfig) -> Path:
     """A trained model directory from a checkpoint of a run (e.g. one stopped early)."""
     import shutil
 
@@ -172,8 +172,8 @@ def adapter_from_checkpoint(checkpoint: str | Path, out: str | Path, cfg: Any) -
         extra={
             "heads": _heads(type("M", (), {"config": config})()),
             "arch": GGUF_ARCHS.get(str(config.model_type)),
-            "lora_r": cfg.lora_r,
-            "lora_alpha": cfg.lora_alpha,
+            "lora_r": cfg.lora.r,
+            "lora_alpha": cfg.lora.alpha,
             "shots": list(cfg.shots),
             "sampling": {"repetition_penalty": 1.0},
             "checkpoint": checkpoint.name,
@@ -251,7 +251,7 @@ def train_sft(
     tokens = sum(len(e["input_ids"]) for e in encoded)
     dataset = datasets.Dataset.from_list(encoded)
 
-    model = adapter_model(base, cfg, start)
+    model = adapter_model(base, cfg.lora, start)
     args = trl.SFTConfig(
         **trainer_args(cfg, out, device, progress),
         num_train_epochs=cfg.epochs,
@@ -304,15 +304,15 @@ def train_sft(
     )
     plot_loss(history, out / "loss.png", title=f"SFT {cfg.model}: {len(train_rows)} rows")
     dev = None
-    if evaluate and dev_rows and cfg.dev_trees > 0:
+    if evaluate and dev_rows and cfg.dev.trees > 0:
         from .evaluate import evaluate_rows
 
         dev = evaluate_rows(
             str(out),
-            dev_rows[: cfg.dev_trees],
+            dev_rows[: cfg.dev.trees],
             shots=cfg.shots,
-            steps=cfg.dev_steps,
-            seeds=cfg.dev_seeds,
+            steps=cfg.dev.steps,
+            seeds=cfg.dev.seeds,
             progress=progress,
         )
         (out / "dev.json").write_text(json.dumps(dev, indent=2))
@@ -329,35 +329,35 @@ def train_sft(
     )
 
 
-def adapter_model(base: Any, cfg: Any, start: Path | None = None) -> Any:
+def adapter_model(base: Any, lora: LoraSettings, start: Path | None = None) -> Any:
     """A trainable peft model over ``base``: the LoRA weights of the trained directory
-    ``start``, or a fresh adapter with ``cfg``'s rank, alpha, dropout and target modules."""
+    ``start``, or a fresh adapter with ``lora``'s rank, alpha, dropout and target modules."""
     if start is not None:
         from minions.generation.backends.hf import lora_model
 
         return lora_model(base, start, trainable=True)
     import peft
 
-    lora = peft.LoraConfig(
-        r=cfg.lora_r,
-        lora_alpha=cfg.lora_alpha,
-        lora_dropout=cfg.lora_dropout,
-        target_modules=list(cfg.target_modules),
+    config = peft.LoraConfig(
+        r=lora.r,
+        lora_alpha=lora.alpha,
+        lora_dropout=lora.dropout,
+        target_modules=list(lora.target_modules),
         task_type="CAUSAL_LM",
         bias="none",
     )
-    return peft.get_peft_model(base, lora)
+    return peft.get_peft_model(base, config)
 
 
-def trainer_args(cfg: Any, out: Path, device: str, progress: bool) -> dict[str, Any]:
+def trainer_args(cfg: TrainerConfig, out: Path, device: str, progress: bool) -> dict[str, Any]:
     """The arguments trl's SFT and GRPO configs share: checkpoints under ``out``, optimiser,
     logging and saving from ``cfg``, seeded, fp32 on CPU and bf16 on a GPU, no reporting."""
     gpu = device != "cpu"
     return {
         "output_dir": str(out / "checkpoints"),
-        "learning_rate": cfg.learning_rate,
-        "warmup_steps": cfg.warmup_ratio,  # below 1: a share of the steps
-        "weight_decay": cfg.weight_decay,
+        "learning_rate": cfg.optim.learning_rate,
+        "warmup_steps": cfg.optim.warmup_ratio,  # below 1: a share of the steps
+        "weight_decay": cfg.optim.weight_decay,
         "logging_steps": cfg.logging_steps,
         "save_strategy": "steps",
         "save_steps": cfg.save_steps,
@@ -373,20 +373,7 @@ def trainer_args(cfg: Any, out: Path, device: str, progress: bool) -> dict[str, 
     }
 
 
-class LoRASettings(Protocol):
-    """What a training config says of its base and adapter (SFT, RFT and GRPO configs)."""
-
-    @property
-    def model(self) -> str: ...
-    @property
-    def lora_r(self) -> int: ...
-    @property
-    def lora_alpha(self) -> int: ...
-    @property
-    def target_modules(self) -> tuple[str, ...]: ...
-
-
-C = TypeVar("C", bound=LoRASettings)
+C = TypeVar("C", bound=TrainerConfig)
 
 
 def trained_adapter(name: str, cfg: C) -> tuple[Path, C]:
@@ -406,13 +393,14 @@ def trained_adapter(name: str, cfg: C) -> tuple[Path, C]:
     if ref.base_name != model and resolve_model(model).path != ref.path:
         raise ConfigError(f"{name!r} was trained on {ref.base_name!r}, not on {model!r}")
     peft_cfg = json.loads(config_file.read_text(encoding="utf-8"))
-    modules = peft_cfg.get("target_modules") or cfg.target_modules
-    return directory, replace(  # type: ignore[type-var]
-        cfg,
-        lora_r=int(peft_cfg.get("r", cfg.lora_r)),
-        lora_alpha=int(peft_cfg.get("lora_alpha", cfg.lora_alpha)),
+    modules = peft_cfg.get("target_modules") or cfg.lora.target_modules
+    lora = replace(
+        cfg.lora,
+        r=int(peft_cfg.get("r", cfg.lora.r)),
+        alpha=int(peft_cfg.get("lora_alpha", cfg.lora.alpha)),
         target_modules=tuple(sorted(modules)),
     )
+    return directory, replace(cfg, lora=lora)
 
 
 def checkpoint_state(checkpoint: str | None) -> dict[str, Any]:

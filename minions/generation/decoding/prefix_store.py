@@ -15,10 +15,17 @@ A file that fails a check is removed and the prefix is evaluated again and rewri
 to a temporary file in the same folder and are renamed into place, so a reader never sees half
 a file, and a failed write (full disk, read-only cache) only costs the next process the prompt's
 evaluation.
+
+**Size cap.** The folder is kept under ``max_bytes`` (default ``$MINIONS_PREFIX_CACHE_MB``
+megabytes, else :data:`DEFAULT_CAP_MB`; 0: no cap): after each write the least recently used
+files go, oldest first, until the rest fit. A file's modification time is its last use: a read
+that trusts it touches it. The file just written is always kept, even when it alone is over the
+cap. Pruning is best effort: files another process removes or is writing are skipped.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -28,9 +35,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from ...core.errors import ConfigError
+
 MAGIC = b"MINIONS-PREFIX\n"
 FORMAT = 1
 _LEN = struct.Struct("<I")
+DEFAULT_CAP_MB = 512
+"""The store's default size cap in megabytes (a prefix file is 5 to 40 MB)."""
+CAP_ENV = "MINIONS_PREFIX_CACHE_MB"
+SUFFIX = ".bin"
 
 
 def file_identity(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -53,14 +66,23 @@ def dir_identity(path: str | os.PathLike[str]) -> dict[str, Any]:
 class PrefixStore:
     """Evaluated prompt prefixes as checked files in ``root`` (one file per key)."""
 
-    def __init__(self, root: str | os.PathLike[str] | None = None) -> None:
+    def __init__(
+        self, root: str | os.PathLike[str] | None = None, *, max_bytes: int | None = None
+    ) -> None:
+        """``max_bytes``: the size cap (None: ``$MINIONS_PREFIX_CACHE_MB`` megabytes, else
+        :data:`DEFAULT_CAP_MB`; 0: no cap)."""
         if root is None:
             from ..models import cache_dir
 
             root = cache_dir() / "prefix"
         self.root = Path(root)
+        self.max_bytes = default_cap() if max_bytes is None else max_bytes
+        if self.max_bytes < 0:
+            raise ConfigError(f"max_bytes must be >= 0 (0: no cap), got {self.max_bytes}")
         self.rebuilt = 0
         """Files found but not trusted (stale or corrupt) since this store was made."""
+        self.pruned = 0
+        """Files removed to keep the folder under the cap since this store was made."""
 
     @staticmethod
     def _canonical(key: Mapping[str, Any]) -> str:
@@ -68,7 +90,7 @@ class PrefixStore:
 
     def path(self, key: Mapping[str, Any]) -> Path:
         digest = hashlib.sha256(self._canonical(key).encode()).hexdigest()[:32]
-        return self.root / f"{key.get('kind', 'prefix')}-{digest}.bin"
+        return self.root / f"{key.get('kind', 'prefix')}-{digest}{SUFFIX}"
 
     def load(self, key: Mapping[str, Any]) -> bytes | None:
         """The payload stored for ``key``, or None (absent, stale or corrupt: then removed)."""
@@ -81,6 +103,9 @@ class PrefixStore:
         if payload is None:
             self.rebuilt += 1
             path.unlink(missing_ok=True)
+            return None
+        with contextlib.suppress(OSError):  # used now: the last file the cap removes
+            os.utime(path)
         return payload
 
     def _check(self, data: bytes, key: Mapping[str, Any]) -> bytes | None:
@@ -130,9 +155,56 @@ class PrefixStore:
                 f.write(header)
                 f.write(payload)
             os.replace(tmp, path)
-            return True
         except OSError:
             return False
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+        self.prune(keep=path)
+        return True
+
+    def prune(self, *, keep: Path | None = None) -> int:
+        """Remove the least recently used files until the folder fits :attr:`max_bytes`
+        (``keep`` stays whatever its size); returns how many went."""
+        if not self.max_bytes:
+            return 0
+        files: list[tuple[int, int, Path]] = []  # (last use, size, path)
+        try:
+            for p in self.root.glob(f"*{SUFFIX}"):
+                with contextlib.suppress(OSError):  # gone meanwhile
+                    st = p.stat()
+                    files.append((st.st_mtime_ns, st.st_size, p))
+        except OSError:
+            return 0
+        total = sum(size for _, size, _ in files)
+        removed = 0
+        for _, size, p in sorted(files, key=lambda f: (f[0], f[2].name)):
+            if total <= self.max_bytes:
+                break
+            if p == keep:
+                continue
+            try:
+                p.unlink()
+            except FileNotFoundError:  # another process pruned it
+                pass
+            except OSError:
+                continue
+            total -= size
+            removed += 1
+        self.pruned += removed
+        return removed
+
+
+def default_cap() -> int:
+    """The size cap in bytes: ``$MINIONS_PREFIX_CACHE_MB`` megabytes, else
+    :data:`DEFAULT_CAP_MB`; 0: no cap."""
+    text = os.environ.get(CAP_ENV, "").strip()
+    if not text:
+        return DEFAULT_CAP_MB * 1024 * 1024
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = -1.0
+    if not mb >= 0:  # also NaN
+        raise ConfigError(f"{CAP_ENV} must be a size in megabytes >= 0 (0: no cap), got {text!r}")
+    return int(mb * 1024 * 1024)
