@@ -31,7 +31,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from minions.core.errors import ConfigError
 
@@ -208,19 +208,63 @@ class RFTConfig(TrainerConfig):
     """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
     False: it goes on training the current model's adapter on them (cheaper per iteration)."""
     max_rows: int = 1000
+    replay: str = ""
+    """Rows (a dataset JSONL, e.g. the start model's training set) of which ``replay_rows``,
+    drawn afresh each iteration, are trained on beside the kept rows, so the tasks the loop does
+    not sample keep their trees (each iteration's ``train.jsonl`` marks them ``replay``)."""
+    replay_rows: int = 200
     epochs: float = 2.0
     batch_size: int = 4
     grad_accum: int = 1
     max_length: int = 1024
+
+    specs_only: ClassVar[bool] = False
+    """Whether ``tasks`` may name a benchmark's test tasks (as specs: never their prompts,
+    never evaluation seeds); only :class:`AdaptConfig`."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_sampling(self)
         _at_least_one(self, "batch_size", "grad_accum", "max_length")
         _at_least_one(self, "iterations", "k", "sample_batch", "keep_per_prompt", "max_rows")
+        if self.replay_rows < 0:
+            raise ConfigError(f"replay_rows must be >= 0, got {self.replay_rows}")
         for name in ("threshold", "min_success"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class AdaptConfig(RFTConfig):
+    """Task-adaptive RFT (``minions train adapt``): the user gives task specs only (goal strings
+    such as ``good:waste,scrap:storage``; no trees, no prompts). The loop writes its own prompts
+    for them, samples ``k`` trees per prompt under the grammar, keeps the best distinct trees
+    that succeed (the exact rule) on ``min_success`` of the training ``seeds``, trains the
+    current model's adapter on them beside a replay of ``replay``'s rows, and repeats.
+
+    The specs may be a benchmark suite's test tasks (that is what adapting to a new task means);
+    their hand-written prompts and the evaluation seeds stay out of reach, so the suite's test
+    prompts still measure the adapted model on instructions it never read."""
+
+    model: str = "default"
+    iterations: int = 3
+    min_success: float = 0.5
+    keep_per_prompt: int = 2
+    restart_from_base: bool = False
+    epochs: float = 1.0
+    shots: tuple[int, ...] = (0,)
+
+    specs_only: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.tasks:
+            raise ConfigError("adapt needs task specs (--tasks 'good:waste,scrap:storage;...')")
+        if self.prompts or self.data:
+            raise ConfigError(
+                "adapt takes task specs only: it writes its own prompts (no --prompts, no --data; "
+                "--replay gives rows to keep training on)"
+            )
 
 
 GRPO_LOSSES = ("dapo", "grpo", "dr_grpo", "bnpo")
@@ -296,8 +340,10 @@ def _check_sampling(cfg: RFTConfig | GRPOConfig) -> None:
     if not cfg.seeds:
         raise ConfigError("seeds must name at least one simulation seed")
     T.check_seeds(cfg.seeds, what="seeds")
-    if cfg.tasks:
+    if cfg.tasks and not getattr(cfg, "specs_only", False):
         T.refuse_test(list(cfg.tasks))
+    for name in cfg.tasks:
+        T.get_task(name)  # a spec that does not parse is an error now, not after sampling
 
 
 # ----- flat keys: TOML and the command line ---------------------------------------------------

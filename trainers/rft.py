@@ -12,10 +12,17 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    ``threshold`` and above that prompt's mean and that succeed on ``min_success`` of the seeds
    (at most ``keep_per_prompt``), merged with what earlier iterations kept (deduplicated:
    replay), at most ``max_rows``;
-4. **train** (``model/``) — LoRA SFT on the merged rows: a fresh adapter on the base model each
-   iteration (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
+4. **train** (``train.jsonl``, ``model/``) — LoRA SFT on the merged rows plus ``replay_rows``
+   rows of ``replay`` (a dataset the start model was trained on, so the tasks not sampled keep
+   their trees; marked ``replay``): a fresh adapter on the base model each iteration
+   (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
    (``restart_from_base = false``: cheaper, and what a loop started from a trained model wants);
 5. **evaluate** (``eval.json``) — greedy trees for the dev prompts: validity, score, success.
+
+**Task-adaptive** (:class:`~trainers.config.AdaptConfig`, ``minions train adapt``): the same
+loop given task specs only; the specs may be a benchmark's test tasks, whose hand-written prompts
+and evaluation seeds stay out of reach (:func:`~trainers.data.check_not_evaluation`), and the
+trained model's ``minions.json`` lists them as ``adapted_tasks``.
 
 ``DIR/iterations.json``, ``iterations.md`` and ``iterations.png`` hold the table: per iteration,
 mean reward, task success and validity of the samples, distinct trees (to catch collapse),
@@ -82,8 +89,30 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
             unique.append(r)
     if not unique:
         raise ConfigError("no training prompts (with a task) for the rejection-sampling loop")
-    check_not_evaluation(unique)
+    check_not_evaluation(unique, specs=_specs(cfg))
     return unique
+
+
+def _specs(cfg: RFTConfig | GRPOConfig) -> tuple[str, ...]:
+    """The task specs a task-adaptive run may train on though a suite holds them out."""
+    return tuple(cfg.tasks) if getattr(cfg, "specs_only", False) else ()
+
+
+def replay_rows(cfg: RFTConfig, iteration: int) -> list[dict[str, Any]]:
+    """``cfg.replay_rows`` rows of ``cfg.replay`` (none without one), drawn with a seed of the
+    iteration's own, as kept rows (``replay: true``, reward 1) for the iteration's training."""
+    if not cfg.replay or cfg.replay_rows == 0:
+        return []
+    rows = read_rows(cfg.replay)
+    check_not_evaluation(rows)  # a replay is training data: never a test task's rows
+    picked = random.Random(cfg.seed * 7919 + iteration).sample(
+        rows, min(cfg.replay_rows, len(rows))
+    )
+    return [
+        {"prompt": r.prompt, "tree": r.tree, "style": r.style, "task": r.task, "reward": 1.0,
+         "replay": True}
+        for r in picked
+    ]  # fmt: skip
 
 
 _EMPTY = "<BehaviorTree><Sequence/></BehaviorTree>"
@@ -356,18 +385,22 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         kept_all = _read_jsonl(folder / "kept.jsonl")
         t = time.perf_counter()
         model_dir = folder / "model"
+        if kept_all and not (folder / "train.jsonl").is_file():
+            _write_jsonl(folder / "train.jsonl", [*kept_all, *replay_rows(cfg, it)])
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 
             goes_on = not cfg.restart_from_base and current != base
             train_sft(
                 sft_config(cfg, model_dir, base, current if goes_on else ""),
-                rows=_rows(kept_all),
+                rows=_rows(_read_jsonl(folder / "train.jsonl")),
                 dev_rows=[],
                 resume=resume,
                 evaluate=False,
                 progress=progress,
+                specs=_specs(cfg),
             )
+            _record_specs(model_dir, cfg)
         times["train"] = time.perf_counter() - t
         if kept_all:
             current = str(model_dir)
@@ -393,6 +426,12 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
                 "distinct_trees": len({s["tree"] for s in scored if s["tree"]}),
                 "kept_new": len(select(scored, cfg)),
                 "rows": len(kept_all),
+                "replay_rows": sum(
+                    1 for r in _read_jsonl(folder / "train.jsonl") if r.get("replay")
+                )
+                if (folder / "train.jsonl").is_file()
+                else 0,
+                "distinct_per_task": _distinct_per_task(scored),
                 "dev_score": ev["score"] if ev else None,
                 "dev_success": ev["success"] if ev else None,
                 "dev_validity": ev["validity"] if ev else None,
@@ -408,6 +447,27 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         shutil.rmtree(out / "model", ignore_errors=True)
         shutil.copytree(final, out / "model", ignore=shutil.ignore_patterns("checkpoints"))
     return table
+
+
+def _distinct_per_task(scored: Sequence[dict[str, Any]]) -> dict[str, int]:
+    """Distinct valid trees sampled per task (1 everywhere: the policy collapsed)."""
+    trees: dict[str, set[str]] = {}
+    for s in scored:
+        if s["tree"]:
+            trees.setdefault(s["task"], set()).add(s["tree"])
+    return {task: len(found) for task, found in sorted(trees.items())}
+
+
+def _record_specs(model_dir: Path, cfg: RFTConfig) -> None:
+    """Write the specs a task-adaptive run trained on into the model's ``minions.json``
+    (``adapted_tasks``), so a benchmark of it can say which test tasks it adapted to."""
+    specs = _specs(cfg)
+    meta_path = model_dir / "minions.json"
+    if not specs or not meta_path.is_file():
+        return
+    meta = json.loads(meta_path.read_text())
+    meta["adapted_tasks"] = sorted({*meta.get("adapted_tasks", []), *specs})
+    meta_path.write_text(json.dumps(meta, indent=2))
 
 
 def _trainable_base(model: str) -> str:

@@ -209,8 +209,12 @@ def train_sft(
     resume: bool = False,
     evaluate: bool = True,
     progress: bool = True,
+    specs: Sequence[str] = (),
 ) -> SFTResult:
-    """Fine-tune ``cfg.model`` with LoRA on ``rows`` (default: ``cfg.data``); see the module doc."""
+    """Fine-tune ``cfg.model`` with LoRA on ``rows`` (default: ``cfg.data``); see the module doc.
+
+    Rows of a benchmark's test task are refused unless the task is among ``specs`` (the
+    task-adaptive loop's own rows for the specs it was given); its test prompts always are."""
     if not cfg.output_dir:
         raise ConfigError("an output directory is needed (-o DIR)")
     torch, _peft, trl, datasets = _import_train()
@@ -229,7 +233,7 @@ def train_sft(
             train_rows, dev_rows = split_dev(rows, cfg.dev_fraction, cfg.seed)
     else:
         train_rows = list(rows)
-    check_not_evaluation([*train_rows, *dev_rows])
+    check_not_evaluation([*train_rows, *dev_rows], specs=specs)
     if not train_rows:
         raise ConfigError("no training rows left after the dev split")
     start: Path | None = None

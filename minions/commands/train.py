@@ -1,7 +1,9 @@
-"""``minions train sft|rft|grpo|export``: LoRA fine-tuning, rejection sampling, GRPO, export.
+"""``minions train sft|rft|adapt|grpo|export``: LoRA fine-tuning, rejection sampling, the
+task-adaptive loop, GRPO, export.
 
-Every option of ``sft``, ``rft`` and ``grpo`` is a field of :class:`trainers.config.SFTConfig` /
-:class:`~trainers.config.RFTConfig` / :class:`~trainers.config.GRPOConfig`; ``--config FILE``
+Every option of ``sft``, ``rft``, ``adapt`` and ``grpo`` is a field of
+:class:`trainers.config.SFTConfig` / :class:`~trainers.config.RFTConfig` /
+:class:`~trainers.config.AdaptConfig` / :class:`~trainers.config.GRPOConfig`; ``--config FILE``
 reads the same keys from TOML, and options given on the command line override the file.
 """
 
@@ -13,7 +15,7 @@ from typing import Any
 
 
 def register(sub: Any) -> None:
-    from trainers.config import GRPOConfig, RFTConfig, SFTConfig, add_config_args
+    from trainers.config import AdaptConfig, GRPOConfig, RFTConfig, SFTConfig, add_config_args
 
     parser = sub.add_parser(
         "train",
@@ -52,6 +54,22 @@ def register(sub: Any) -> None:
     rft.add_argument("--resume", action="store_true", help="continue after the last iteration")
     add_config_args(rft, RFTConfig, skip=("output_dir", "k"))
     rft.set_defaults(func=run_rft)
+
+    adapt = tsub.add_parser(
+        "adapt",
+        help="adapt a model to new tasks from their specs alone, the simulator as teacher",
+        description="Task-adaptive RFT: give task specs (--tasks 'good:waste,scrap:storage;"
+        "good:waste'), no trees, no prompts. Each iteration writes prompts for the specs, "
+        "samples K trees per prompt under the grammar, keeps the best distinct trees that "
+        "succeed on --min-success of the training seeds, trains the current model on them beside "
+        "a replay of --replay's rows, evaluates. Writes iterations.json/.md/.png and model/.",
+    )
+    adapt.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
+    adapt.add_argument("-k", dest="k", default=None, metavar="K", help="samples per prompt")
+    adapt.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
+    adapt.add_argument("--resume", action="store_true", help="continue after a kill")
+    add_config_args(adapt, AdaptConfig, skip=("output_dir", "k", "prompts", "data"))
+    adapt.set_defaults(func=run_adapt)
 
     grpo = tsub.add_parser(
         "grpo",
@@ -124,6 +142,16 @@ def run_rft(args: argparse.Namespace) -> int:
     from trainers.rft import run_rft as loop
 
     cfg = config_from_args(RFTConfig, args, output_dir=args.output_dir, k=args.k)
+    table = loop(cfg, resume=args.resume)
+    print(json.dumps(table, indent=2))
+    return 0
+
+
+def run_adapt(args: argparse.Namespace) -> int:
+    from trainers.config import AdaptConfig, config_from_args
+    from trainers.rft import run_rft as loop
+
+    cfg = config_from_args(AdaptConfig, args, output_dir=args.output_dir, k=args.k)
     table = loop(cfg, resume=args.resume)
     print(json.dumps(table, indent=2))
     return 0

@@ -1,0 +1,116 @@
+"""``minions train adapt``: the task-adaptive loop from task specs alone (issue 17 §2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from minions import ConfigError
+from sim.envs.foraging.trees import task_tree
+from sim.suites import EVAL_SEED_START, get_suite
+from trainers.config import AdaptConfig, RFTConfig
+from trainers.data import Row, check_not_evaluation
+from trainers.rft import replay_rows, training_prompts
+
+SPEC = "good:waste"  # a test task of foraging-v1: adapt may take it as a spec, never its prompts
+TEST_PROMPTS = {p.text for t in get_suite("foraging-v1").split("test") for p in t.prompts}
+
+
+def _replay(path: Path, tasks: tuple[str, ...] = ("clean", "good:storage")) -> Path:
+    rows = [
+        {
+            "prompt": f"Replay prompt {i} for {t}.",
+            "tree": task_tree(t),
+            "style": "layman",
+            "task": t,
+        }
+        for t in tasks
+        for i in range(3)
+    ]
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return path
+
+
+def test_adapt_takes_test_task_specs_but_rft_does_not() -> None:
+    cfg = AdaptConfig(tasks=(SPEC, "!good,scrap:source"))
+    assert cfg.model == "default" and not cfg.restart_from_base and cfg.min_success == 0.5
+    with pytest.raises(ConfigError, match="held out"):
+        RFTConfig(tasks=(SPEC,))
+    with pytest.raises(ConfigError, match="task specs"):
+        AdaptConfig()
+    with pytest.raises(ConfigError, match="specs only"):
+        AdaptConfig(tasks=(SPEC,), prompts="prompts.jsonl")
+    with pytest.raises(ConfigError, match="seeds"):
+        AdaptConfig(tasks=(SPEC,), seeds=(EVAL_SEED_START,))
+    with pytest.raises(ConfigError, match="unknown"):
+        AdaptConfig(tasks=("good:moon",))
+
+
+def test_the_prompts_adapt_writes_are_never_test_prompts() -> None:
+    specs = tuple(t.name for t in get_suite("foraging-v1").split("test"))
+    rows = training_prompts(AdaptConfig(tasks=specs))
+    assert {r.task for r in rows} == set(specs)
+    assert not {r.prompt for r in rows} & TEST_PROMPTS
+    # a test prompt handed to the loop is refused even for a spec it adapts to
+    leaked = Row(prompt=sorted(TEST_PROMPTS)[0], tree=task_tree("clean"), task=SPEC)
+    with pytest.raises(ConfigError, match="evaluation prompts"):
+        check_not_evaluation([leaked], specs=(SPEC,))
+    with pytest.raises(ConfigError, match="held out"):  # and a spec not given stays refused
+        check_not_evaluation([Row(prompt="Bring good parts to waste.", tree="x", task=SPEC)])
+
+
+def test_replay_rows_are_drawn_per_iteration_and_never_test_rows(tmp_path: Path) -> None:
+    replay = _replay(tmp_path / "replay.jsonl")
+    cfg = AdaptConfig(tasks=(SPEC,), replay=str(replay), replay_rows=4)
+    first, second = replay_rows(cfg, 1), replay_rows(cfg, 2)
+    assert len(first) == 4 and all(r["replay"] for r in first)
+    assert first == replay_rows(cfg, 1) and first != second  # seeded per iteration
+    assert replay_rows(AdaptConfig(tasks=(SPEC,)), 1) == []
+    bad = _replay(tmp_path / "bad.jsonl", tasks=("good:waste",))
+    with pytest.raises(ConfigError, match="held out"):
+        replay_rows(AdaptConfig(tasks=(SPEC,), replay=str(bad)), 1)
+
+
+@pytest.mark.slow
+def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
+    pytest.importorskip("trl")
+    from minions.cli import main
+
+    out = tmp_path / "adapt"
+    replay = _replay(tmp_path / "replay.jsonl")
+    argv = [
+        "train", "adapt", "-o", str(out), "--tasks", SPEC, "-k", "2", "--iterations", "1",
+        "--max-tokens", "320", "--steps", "1000", "--seeds", "0,1", "--max-steps", "1",
+        "--batch-size", "2", "--dev-trees", "0", "--replay", str(replay), "--replay-rows", "3",
+        "--threshold", "0", "--min-success", "0.5", "--sample-batch", "2",
+    ]  # fmt: skip
+    code = f"import sys; from minions.cli import main; sys.exit(main({argv!r}))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL)
+    samples = out / "iter-1" / "samples.jsonl"
+    deadline = time.monotonic() + 600
+    while not samples.is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+    proc.kill()  # killed as soon as the samples are written: simulate, select and train remain
+    proc.wait()
+    assert samples.is_file()
+    before = samples.read_bytes()
+    assert main([*argv, "--resume"]) == 0
+    assert samples.read_bytes() == before  # resumed, not sampled again
+    table = json.loads((out / "iterations.json").read_text())
+    (row,) = table["rows"]
+    assert row["samples"] == len(before.splitlines()) and row["validity"] == 1.0
+    drawn = [json.loads(x) for x in before.decode().splitlines()]
+    assert {s["task"] for s in drawn} == {SPEC} and not {s["prompt"] for s in drawn} & TEST_PROMPTS
+    kept = [json.loads(x) for x in (out / "iter-1" / "kept.jsonl").read_text().splitlines()]
+    assert all(k["success"] >= 0.5 for k in kept)  # min_success, on the training seeds 0 and 1
+    assert row["distinct_per_task"][SPEC] >= 1
+    if kept:  # a kept tree trains the model beside the replay
+        trained = [json.loads(x) for x in (out / "iter-1" / "train.jsonl").read_text().splitlines()]
+        assert sum(bool(r.get("replay")) for r in trained) == 3 == row["replay_rows"]
+        meta = json.loads((out / "model" / "minions.json").read_text())
+        assert meta["adapted_tasks"] == [SPEC]
