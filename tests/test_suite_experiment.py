@@ -117,6 +117,7 @@ def test_suite_experiment_end_to_end(tmp_path: Path) -> None:
     assert len(rows) == 4
     for r in rows:
         assert r["suite"] == SUITE and r["split"] == "test" and r["register"] == "terse"
+        assert r["adapted"] is False  # the untrained base was adapted to nothing
         assert r["task_kind"] in {"reversal", "held-out-paper"}
         assert r["seeds"] == [EVAL_SEED_START]
         assert len(r["exact"]) == len(r["paper_success"]) == len(r["score"]) == 1
@@ -132,6 +133,18 @@ def test_suite_experiment_end_to_end(tmp_path: Path) -> None:
     assert recs[0]["row"].startswith("oracle")
     assert main([*argv]) == 0  # resumes: nothing left to run
     assert len(load_trials(out)) == 4
+
+
+def test_a_model_adapted_to_a_task_says_so(tmp_path: Path) -> None:
+    from trainers.experiment.runner import adapted_tasks
+
+    model = tmp_path / "adapted"
+    model.mkdir()
+    (model / "minions.json").write_text(json.dumps({"adapted_tasks": ["good:waste"]}))
+    assert adapted_tasks(str(model)) == {"good:waste"}
+    (model / "minions.json").write_text("{not json")
+    assert adapted_tasks(str(model)) == frozenset()
+    assert adapted_tasks("default") == frozenset() == adapted_tasks(str(tmp_path / "none"))
 
 
 def _suite(tasks: list[dict[str, str]], prompts: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 from minions import ConfigError, Generation, TreeGenerator, Validator, load_grammar, to_xml
@@ -318,11 +319,28 @@ def _row(
         item = get_suite(config.suite).get(cell.task.name)
         row |= {"suite": config.suite, "split": item.split, "task_kind": item.kind}
         row["register"] = cell.style
+        # a model `minions train adapt` adapted to this task (from its spec, never its prompts)
+        row["adapted"] = cell.task.name in adapted_tasks(cell.model.model)
     if not valid:
         row["text"] = gen.text[:4000]
         n = len(config.seed_list)
         row |= {"score": [0.0] * n, "exact": [False] * n, "paper_success": [False] * n}
     return row
+
+
+def adapted_tasks(model: str) -> frozenset[str]:
+    """The tasks a trained model was adapted to by ``minions train adapt`` (its
+    ``minions.json``'s ``adapted_tasks``); none for any other model."""
+    import json
+
+    meta = Path(model) / "minions.json"
+    if not meta.is_file():
+        return frozenset()
+    try:
+        listed = json.loads(meta.read_text()).get("adapted_tasks", [])
+        return frozenset(str(t) for t in listed)
+    except (OSError, ValueError, AttributeError):
+        return frozenset()
 
 
 def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:

@@ -140,6 +140,18 @@ def table_md(
         cells += [_pct(rec, "paper_rule")]
         cells += ["—" if rec.get("score") is None else f"{rec['score']:.3f}", str(rec["trials"])]
         lines.append("| " + " | ".join(cells) + " |")
+    adapted: dict[str, set[str]] = {}
+    for r in rows:
+        if r.get("adapted"):
+            adapted.setdefault(str(r["model"]), set()).add(str(r["task"]))
+    for model, tasks in adapted.items():
+        lines += [
+            "",
+            f"`{model}` was adapted (`minions train adapt`, from the task specs alone: its own "
+            f"prompts, training seeds) to {len(tasks)} of these tasks: "
+            + ", ".join(f"`{t}`" for t in sorted(tasks))
+            + ". Its figures on them measure adaptation, not instructions never trained on.",
+        ]
     if floors.get("constant"):
         tree = floors["constant"]["tree"]
         lines += [
