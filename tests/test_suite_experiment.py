@@ -63,7 +63,7 @@ def test_shots_never_solve_the_evaluated_task() -> None:
     [
         ({"prompts": "x.json"}, "brings its own prompts"),
         ({"split": "dev"}, "unknown split 'dev'"),
-        ({"split": "train"}, "no hand-written prompts"),
+        ({"split": "train", "registers": ("terse",)}, "unknown registers"),
         ({"registers": ("posh",)}, "unknown registers"),
         ({"env": "LineWorld-v0"}, "is for Foraging-v1"),
     ],
@@ -71,6 +71,21 @@ def test_shots_never_solve_the_evaluated_task() -> None:
 def test_suite_config_errors(tmp_path: Path, kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         ExperimentConfig(out=tmp_path, suite=SUITE, **kwargs)
+
+
+def test_the_train_split_is_phrased_by_the_templates(tmp_path: Path) -> None:
+    from trainers.datasets.leakage import held_out
+    from trainers.experiment.runner import train_split_prompts
+
+    suite = get_suite(SUITE)
+    prompts = train_split_prompts(suite)
+    assert set(prompts.tasks) == {t.name for t in suite.split("train")}
+    texts = [x for t in prompts.tasks.values() for x in t.prompts.values()]
+    assert len(texts) == 3 * len(prompts.tasks) == len(set(texts))  # one per style, distinct
+    assert not set(texts) & {h.text for h in held_out()}
+    assert train_split_prompts(suite).tasks == prompts.tasks  # seeded
+    cfg = ExperimentConfig(out=tmp_path, suite=SUITE, split="train", registers=("layman",))
+    assert cfg.registers == ("layman",)
 
 
 def test_experiment_seeds_are_evaluation_seeds(tmp_path: Path) -> None:

@@ -308,16 +308,16 @@ class ExperimentConfig:
             suite = get_suite(self.suite)
             if self.env != suite.env:
                 raise ConfigError(f"suite {suite.name} is for {suite.env}, not {self.env}")
-            if self.split == "train":
-                raise ConfigError(
-                    f"suite {suite.name}'s train split has no hand-written prompts (training "
-                    "tasks are phrased by the dataset templates); evaluate --split test"
-                )
-            known = set(suite.registers)
+            from trainers.datasets.templates import STYLES as TEMPLATE_STYLES
+
+            # the train split has no hand-written prompts: the templates phrase it, one prompt
+            # per template style (trainers.experiment.runner.train_split_prompts)
+            known = set(suite.registers) if self.split == "test" else set(TEMPLATE_STYLES)
             bad = [r for r in self.registers or () if r not in known]
             if bad:
                 raise ConfigError(
-                    f"unknown registers {bad}; suite {suite.name} has {', '.join(suite.registers)}"
+                    f"unknown registers {bad}; suite {suite.name}'s {self.split} split has "
+                    f"{', '.join(sorted(known))}"
                 )
 
     @property

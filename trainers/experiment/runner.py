@@ -173,11 +173,42 @@ def _suite_prompts(config: ExperimentConfig) -> PromptFile:
     from sim.suites import get_suite
 
     suite = get_suite(config.suite or "")
+    if config.split == "train":
+        return train_split_prompts(suite)
     tasks = {
         t.name: TaskPrompts(t.name, t.task.metrics, {p.register: p.text for p in t.prompts})
         for t in suite.split(config.split)
     }
     return PromptFile(f"suite {suite.name} ({config.split})", tasks)
+
+
+TRAIN_SPLIT_PROMPT_SEED = 424_242
+"""The template seed of the train split's prompts: a namespace of its own (``eval/...``), not the
+seeds the dataset recipes and RFT phrase their rows with, so the prompts are rarely a training
+row's text (a trained model's dataset may still hold one; the train split measures that trained
+tasks were kept, not generalisation: the test split does)."""
+
+
+def train_split_prompts(suite: Any) -> PromptFile:
+    """A suite's train split as a prompt file: one template prompt per style per task (the
+    train tasks have no hand-written prompts), seeded per (task, style)."""
+    from trainers.datasets import tasks as T
+    from trainers.datasets.recipe import task_seed
+    from trainers.datasets.templates import STYLES as TEMPLATE_STYLES
+    from trainers.datasets.templates import task_prompts
+
+    tasks = {}
+    for t in suite.split("train"):
+        prompts = {}
+        for style in TEMPLATE_STYLES:
+            seed = task_seed(TRAIN_SPLIT_PROMPT_SEED, f"eval/{t.name}/{style}")
+            found = task_prompts(
+                T.goals_of(t.task), style, 1, seed=seed, leave=T.left_alone(t.task)
+            )
+            if found:
+                prompts[style] = found[0]
+        tasks[t.name] = TaskPrompts(t.name, t.task.metrics, prompts)
+    return PromptFile(f"suite {suite.name} (train, template prompts)", tasks)
 
 
 def _check_settings(config: ExperimentConfig, previous: Mapping[str, Any]) -> None:
