@@ -51,14 +51,15 @@ test: lint typecheck pytest
 demo: $(STAMP)
 	$(VENV)/bin/minions run "$(TASK)" --out runs/demo
 
-# the shipped model from nothing: the composed dataset (seconds), then SFT with the shipped
-# adapter's own config (about 75 minutes on 2 cores); resumable. Ship with:
+# the shipped model from nothing: the composed dataset over foraging-v1's training goal
+# vocabulary (seconds), then SFT with the shipped adapter's own config (about 50 minutes on 2
+# cores); resumable. Ship with:
 #   cp runs/foraging-smollm2/{adapter.gguf,adapter_config.json,minions.json,config.toml,history.json,loss.png} minions/data/adapters/foraging-smollm2/
 train-default: $(STAMP)
-	$(VENV)/bin/minions dataset recipe compose -o runs/ds-compose --trees 1 --prompts 8 \
-		--steps 1000 --quiet --resume
+	$(VENV)/bin/minions dataset recipe compose -o runs/ds-v2 --trees 1 --prompts 6 \
+		--steps 1000 --cover --dev "good:base,!scrap;good:waste,scrap:base" --quiet --resume
 	$(VENV)/bin/minions train sft --config minions/data/adapters/foraging-smollm2/config.toml \
-		--data runs/ds-compose/train.jsonl --dev-data runs/ds-compose/dev.jsonl \
+		--data runs/ds-v2/train.jsonl --dev-data runs/ds-v2/dev.jsonl \
 		-o runs/foraging-smollm2 --resume
 
 bench: $(STAMP)

@@ -98,8 +98,8 @@ def test_the_shipped_adapters_config_is_its_groups() -> None:
     cfg = make_config(SFTConfig, load_toml(path))
     assert cfg.lora == LoraSettings(r=8, alpha=16, dropout=0.0, target_modules=TARGET_MODULES)
     assert cfg.optim == OptimSettings(learning_rate=1e-3, warmup_ratio=0.05, weight_decay=0.0)
-    assert cfg.dev == EvalSettings(trees=24, steps=1000, seeds=(0, 1))
-    assert (cfg.epochs, cfg.shots, cfg.save_steps) == (3.0, (0, 0, 1, 2), 20)
+    assert cfg.dev == EvalSettings(trees=12, steps=1000, seeds=(0, 1))
+    assert (cfg.epochs, cfg.shots, cfg.save_steps) == (1.0, (0,), 20)
 
 
 def _changed(cls: type[TrainerConfig]) -> TrainerConfig:
