@@ -45,6 +45,20 @@ def test_a_users_env_without_tasks_is_listed(capsys: pytest.CaptureFixture[str])
         registry.unregister("LineWorld-v0")
 
 
+class Bare(LineWorld):
+    pass  # no docstring, no description: listed all the same
+
+
+def test_an_env_without_a_description_is_listed(capsys: pytest.CaptureFixture[str]) -> None:
+    register("Bare-v0", Bare, replace=True)
+    try:
+        assert main(["env", "list", "--json"]) == 0
+        listed = {e["id"]: e for e in json.loads(capsys.readouterr().out)}
+        assert listed["Bare-v0"]["description"] == ""
+    finally:
+        registry.unregister("Bare-v0")
+
+
 def test_unknown_env_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["env", "show", "Nope-v0"]) == 2
     assert "unknown environment 'Nope-v0'" in capsys.readouterr().err

@@ -306,8 +306,14 @@ def test_default_recipe_end_to_end_and_resume(tmp_path: Path) -> None:
     summary = build_default(tmp_path / "ds", recipe, progress=False)
     train = read_rows(tmp_path / "ds" / "train.jsonl")
     dev = read_rows(tmp_path / "ds" / "dev.jsonl")
-    assert {r["task"] for r in train} == set(summary["train_tasks"])
-    assert {r["task"] for r in dev} == set(summary["dev_tasks"])
+    # every task with a tree has rows; a tree that does a test task's job is dropped (a tiny
+    # search's "scrap:base" tree that leaves the scrap in the storage does scrap:storage)
+    with_trees = {t for t, info in summary["tasks"].items() if info["trees"]}
+    assert {r["task"] for r in train} == with_trees & set(summary["train_tasks"])
+    assert {r["task"] for r in dev} == with_trees & set(summary["dev_tasks"])
+    assert with_trees, "the tiny search found no tree at all"
+    for leaks in summary["leaks"].values():
+        assert all(leak["solves"] for leak in leaks)
     assert not {r["task"] for r in train} & {r["task"] for r in dev}
     assert check_files([tmp_path / "ds" / "train.jsonl", tmp_path / "ds" / "dev.jsonl"]).ok
     assert summary["tasks"]["clean"]["reference"] is not None  # a hand-written tree's score

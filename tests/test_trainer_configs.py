@@ -159,7 +159,7 @@ def test_flags_override_the_file_and_name_the_same_keys(tmp_path: Path) -> None:
     )
     cfg = config_from_args(SFTConfig, args, data=args.data, output_dir=args.output_dir)
     assert cfg.lora.r == 16 and cfg.optim.learning_rate == 2e-4
-    assert cfg.lora.alpha == 16 and cfg.dev.trees == 24  # the file's
+    assert cfg.lora.alpha == 16 and cfg.dev.trees == 12 and cfg.epochs == 1.0  # the file's
 
 
 # ----- errors ------------------------------------------------------------------------------------

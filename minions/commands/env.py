@@ -45,7 +45,7 @@ def describe_env(env_id: str) -> dict[str, Any]:
         parts, areas = (), ()
     return {
         "id": spec.id,
-        "description": spec.description or (cls.__doc__ or "").strip().splitlines()[0],
+        "description": spec.description or next(iter((cls.__doc__ or "").strip().splitlines()), ""),
         "agent": f"{agent.__module__}:{agent.__qualname__}",
         "primitives": [{"name": p.name, "type": p.node_type} for p in prims],
         "parts": list(parts),
