@@ -201,12 +201,17 @@ def suites_of(env: str) -> list[Suite]:
     return [s for s in (get_suite(n) for n in list_suites()) if s.env == env]
 
 
+def test_effects(env: str) -> frozenset[str]:
+    """The effects every suite of ``env`` holds out (what no training task may have)."""
+    return frozenset().union(*(s.test_effects for s in suites_of(env)))
+
+
 def train_tasks(env: str) -> list[Task]:
     """The tasks training may use in ``env``: the registered tasks that no suite of ``env``
     holds out (all of them where the environment has no suite)."""
     from .tasks import list_tasks
 
-    held = frozenset().union(*(s.test_effects for s in suites_of(env)))
+    held = test_effects(env)
     return [t for t in list_tasks(env) if t.effect not in held]
 
 
@@ -226,7 +231,7 @@ def cover_tasks(env: str, *, size: int = 2) -> list[Task]:
     from .tasks import Goal, composition, env_goals, get_task
 
     parts, areas = env_goals(env)
-    held = frozenset().union(*(s.test_effects for s in suites_of(env)))
+    held = test_effects(env)
     options = {p: [Goal(p), *(Goal(p, a) for a in areas), Goal(p, None, True)] for p in parts}
     out: dict[str, Task] = {}
     for k in range(1, size + 1):

@@ -30,7 +30,7 @@ def describe_env(env_id: str) -> dict[str, Any]:
     from minions.core.errors import ConfigError
     from minions.core.primitives import primitives_of
     from sim.env import registry
-    from sim.suites import suites_of
+    from sim.suites import suites_of, test_effects
     from sim.tasks import env_goals, list_tasks
 
     spec = registry[env_id]
@@ -38,7 +38,7 @@ def describe_env(env_id: str) -> dict[str, Any]:
     agent = cls.agent_class
     prims = primitives_of(agent)
     suites = suites_of(env_id)
-    held = frozenset().union(*(s.test_effects for s in suites))
+    held = test_effects(env_id)
     try:
         parts, areas = env_goals(env_id)
     except ConfigError:  # an environment without a goal vocabulary registers no tasks

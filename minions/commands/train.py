@@ -48,12 +48,7 @@ def register(sub: Any) -> None:
         "mean, merge with earlier iterations' rows, fine-tune, evaluate. Writes "
         "iterations.json, iterations.md and iterations.png into DIR.",
     )
-    rft.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
-    rft.add_argument("-k", dest="k", default=None, metavar="K", help="samples per prompt")
-    rft.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
-    rft.add_argument("--resume", action="store_true", help="continue after the last iteration")
-    add_config_args(rft, RFTConfig, skip=("output_dir", "k"))
-    rft.set_defaults(func=run_rft)
+    _loop_args(rft, RFTConfig, skip=())
 
     adapt = tsub.add_parser(
         "adapt",
@@ -64,12 +59,7 @@ def register(sub: Any) -> None:
         "succeed on --min-success of the training seeds, trains the current model on them beside "
         "a replay of --replay's rows, evaluates. Writes iterations.json/.md/.png and model/.",
     )
-    adapt.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
-    adapt.add_argument("-k", dest="k", default=None, metavar="K", help="samples per prompt")
-    adapt.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
-    adapt.add_argument("--resume", action="store_true", help="continue after a kill")
-    add_config_args(adapt, AdaptConfig, skip=("output_dir", "k", "prompts", "data"))
-    adapt.set_defaults(func=run_adapt)
+    _loop_args(adapt, AdaptConfig, skip=("prompts", "data"))
 
     grpo = tsub.add_parser(
         "grpo",
@@ -107,6 +97,19 @@ def register(sub: Any) -> None:
     parser.set_defaults(func=lambda args: _usage(parser))
 
 
+def _loop_args(parser: argparse.ArgumentParser, cls: Any, *, skip: tuple[str, ...]) -> None:
+    """The options of a sampling loop (``rft``, ``adapt``): its config's fields, ``-o``, ``-k``,
+    ``--config``, ``--resume``; ``func`` runs :func:`trainers.rft.run_rft` on ``cls``."""
+    from trainers.config import add_config_args
+
+    parser.add_argument("-o", "--output-dir", dest="output_dir", metavar="DIR", help="output")
+    parser.add_argument("-k", dest="k", default=None, metavar="K", help="samples per prompt")
+    parser.add_argument("--config", metavar="FILE", help="TOML config (keys: the options below)")
+    parser.add_argument("--resume", action="store_true", help="continue after a kill")
+    add_config_args(parser, cls, skip=("output_dir", "k", *skip))
+    parser.set_defaults(func=lambda args: run_loop(cls, args))
+
+
 def _usage(parser: argparse.ArgumentParser) -> int:
     parser.print_help()
     return 2
@@ -137,23 +140,14 @@ def run_sft(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_rft(args: argparse.Namespace) -> int:
-    from trainers.config import RFTConfig, config_from_args
+def run_loop(cls: Any, args: argparse.Namespace) -> int:
+    """``train rft`` (``cls`` = :class:`~trainers.config.RFTConfig`) or ``train adapt``
+    (:class:`~trainers.config.AdaptConfig`): the rejection-sampling loop, its table printed."""
+    from trainers.config import config_from_args
     from trainers.rft import run_rft as loop
 
-    cfg = config_from_args(RFTConfig, args, output_dir=args.output_dir, k=args.k)
-    table = loop(cfg, resume=args.resume)
-    print(json.dumps(table, indent=2))
-    return 0
-
-
-def run_adapt(args: argparse.Namespace) -> int:
-    from trainers.config import AdaptConfig, config_from_args
-    from trainers.rft import run_rft as loop
-
-    cfg = config_from_args(AdaptConfig, args, output_dir=args.output_dir, k=args.k)
-    table = loop(cfg, resume=args.resume)
-    print(json.dumps(table, indent=2))
+    cfg = config_from_args(cls, args, output_dir=args.output_dir, k=args.k)
+    print(json.dumps(loop(cfg, resume=args.resume), indent=2))
     return 0
 
 
