@@ -49,6 +49,63 @@ def test_a_constrained_completion_says_where_its_time_went() -> None:
     # every appended token was either sampled or forced (the end token is sampled, not kept)
     assert c.tokens_sampled + c.tokens_forced in (c.tokens_generated, c.tokens_generated + 1)
     assert 0 < c.mask_seconds < c.seconds - c.prefill_seconds
+    assert 0 < c.forward_seconds < c.seconds - c.prefill_seconds
+    assert c.mask_compute_seconds > 0
+
+
+def test_a_mask_computed_beside_the_forward_pass_picks_the_same_tokens() -> None:
+    """The decoder computes the next mask on a worker thread while the model evaluates: the same
+    tokens come out as when every mask is computed in line, under greedy and sampled policies."""
+    from minions.generation.decoding.sampler import SequenceDecoder
+
+    backend = llama_backend()
+    gen = TreeGenerator(backend, shots=1)
+    prompt = backend.tokenize(gen.prompt(TASK))
+    policies = (POLICY, DecodingParams(temperature=0.8, top_p=0.9, max_tokens=60, seed=7))
+    for params in policies:
+        outs = []
+        for prefetch in (True, False):
+            decoder = SequenceDecoder(
+                params,
+                n_vocab=backend.n_vocab,
+                is_end=backend.is_end,
+                matcher=backend.guidance().matcher(gen.constraint),
+                prefetch=prefetch,
+            )
+            with backend._lock:
+                backend._feed_prompt(prompt)
+                while new := decoder.step(backend._logits()):
+                    backend.llm.eval(new)
+            outs.append((decoder.out, decoder.sampled_flags, decoder.finish))
+        assert outs[0] == outs[1]
+        assert outs[0][0]  # it wrote something
+
+
+def test_our_llguidance_tokenizer_is_llguidances_own() -> None:
+    """The backend builds llguidance's tokenizer itself (twice as fast as
+    ``llguidance.llamacpp.lltokenizer_from_vocab``); both give the same masks."""
+    import warnings
+
+    from llguidance.llamacpp import lltokenizer_from_vocab
+
+    from minions.generation.decoding.guidance import GuidanceCache
+
+    backend = llama_backend()
+    gen = TreeGenerator(backend, shots=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        theirs = GuidanceCache(lltokenizer_from_vocab(backend._vocab))
+    ours = backend.guidance()
+    assert ours.tokenizer.vocab_size == theirs.tokenizer.vocab_size
+    assert ours.tokenizer.eos_token == theirs.tokenizer.eos_token
+    tree = gen.generate("Collect the scrap and bring it to the waste area")
+    tokens = backend.llm.tokenize(tree.text.encode(), add_bos=False, special=False)
+    a, b = ours.matcher(gen.constraint), theirs.matcher(gen.constraint)
+    for token in tokens[:40]:
+        assert a.compute_bitmask() == b.compute_bitmask()
+        assert a.consume_token(token) == b.consume_token(token)
+    special = [backend.llm.token_eos(), backend.llm.token_bos()]
+    assert ours.tokenizer.decode_bytes(special) == theirs.tokenizer.decode_bytes(special)
 
 
 @pytest.mark.slow

@@ -173,3 +173,9 @@ def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert llama["first_tree_warm_read_prefix"] is True
     assert 0 < llama["first_tree_warm_seconds"] < llama["first_tree_cold_seconds"]
     assert "openai" in figures["skipped"]
+    # where a constrained step's time goes: the forward pass (with the forced tokens) and the loop
+    assert constrained["forward_ms_per_sampled_token"] > 0
+    assert constrained["loop_ms_per_sampled_token"] >= 0
+    assert constrained["tokens_per_forward_pass"] > 1  # forced tokens ride in the passes
+    assert llama["ratio_at_equal_forward_passes"] > 0
+    assert set(llama["forward_ms_by_batch"]) == {"1", "2", "3", "4"}

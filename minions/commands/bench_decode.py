@@ -129,6 +129,8 @@ class _Runner:
                 "seconds",
                 "prefill",
                 "mask",
+                "mask_compute",
+                "forward",
             ),
             0,
         )
@@ -168,6 +170,8 @@ class _Runner:
         t["seconds"] += c.seconds
         t["prefill"] += c.prefill_seconds
         t["mask"] += c.mask_seconds
+        t["mask_compute"] += c.mask_compute_seconds
+        t["forward"] += c.forward_seconds
 
     def figures(self) -> dict[str, Any]:
         t = self.totals
@@ -183,6 +187,17 @@ class _Runner:
             "forced_tokens": int(t["forced"]),
             "ms_per_sampled_token": round(decode / sampled * 1e3, 3),
             "mask_ms_per_sampled_token": round(t["mask"] / sampled * 1e3, 4) if has_mask else None,
+            "mask_compute_ms_per_sampled_token": (
+                round(t["mask_compute"] / sampled * 1e3, 4) if t["mask_compute"] else None
+            ),
+            # the model's forward passes after the prompt, and what the loop adds around them
+            "forward_ms_per_sampled_token": (
+                round(t["forward"] / sampled * 1e3, 3) if t["forward"] else None
+            ),
+            "loop_ms_per_sampled_token": (
+                round((decode - t["forward"]) / sampled * 1e3, 3) if t["forward"] else None
+            ),
+            "tokens_per_forward_pass": round(t["tokens"] / sampled, 2),
             "prefill_seconds_per_tree": round(t["prefill"] / max(1.0, t["trees"]), 3),
             "seconds_per_tree": round(t["seconds"] / max(1.0, t["trees"]), 3),
             "valid_trees_per_s": round(t["valid"] / t["seconds"], 4) if t["seconds"] else 0.0,
@@ -291,12 +306,23 @@ def _measure_modes(
             c["ms_per_sampled_token"] / max(1e-9, u["ms_per_sampled_token"]), 3
         ),
         "forced_share": round(c["forced_tokens"] / max(1, c["tokens"]), 4),
+        "tokens_per_forward_pass": c["tokens_per_forward_pass"],
         # a forced token is one sampling step not taken; each would have cost about one
         # constrained step (their evaluation inside the sampled steps' passes is counted there)
         "forced_seconds_saved_per_tree": round(
             c["forced_tokens"] * c["ms_per_sampled_token"] / 1e3 / max(1, c["trees"]), 3
         ),
     }
+    if c["forward_ms_per_sampled_token"] and u["loop_ms_per_sampled_token"] is not None:
+        # the grammar's own cost: a constrained step against the same forward passes with the
+        # free loop's overhead around them (the forced tokens' evaluation is the model's work)
+        same = c["forward_ms_per_sampled_token"] + u["loop_ms_per_sampled_token"]
+        out["ratio_at_equal_forward_passes"] = round(c["ms_per_sampled_token"] / same, 3)
+        out["constraint_loop_ms_per_sampled_token"] = round(
+            c["loop_ms_per_sampled_token"] - u["loop_ms_per_sampled_token"], 3
+        )
+    if name == "llama":
+        out["forward_ms_by_batch"] = forward_ms_by_batch(modes["constrained"])
     for base in ("gbnf", "outlines"):
         if base in per and per[base]["valid_trees_per_s"]:
             out[f"valid_trees_vs_{base}"] = round(
@@ -304,6 +330,35 @@ def _measure_modes(
             )
         elif base in per:
             out[f"valid_trees_vs_{base}"] = None
+    return out
+
+
+def forward_ms_by_batch(
+    backend: Any, sizes: tuple[int, ...] = (1, 2, 3, 4), reps: int = 9
+) -> dict[str, float]:
+    """Milliseconds of one llama.cpp forward pass over ``b`` new tokens after a 128-token
+    context (the median of ``reps``): what evaluating a sampled token with its forced tokens
+    costs on this machine, which sets the floor of a constrained step."""
+    import statistics
+
+    llm = backend.llm
+    text = " ".join(DEFAULT_TASKS) * 8
+    tokens = list(llm.tokenize(text.encode("utf-8"), add_bos=True, special=False))
+    ctx, extra = 128, max(sizes)
+    tokens = tokens[: ctx + extra]
+    with backend._lock:
+        backend._truncate(0)
+        llm.eval(tokens[:ctx])
+        out = {}
+        for b in sizes:
+            times = []
+            for _ in range(reps):
+                backend._truncate(ctx)
+                started = time.perf_counter()
+                llm.eval(tokens[ctx : ctx + b])
+                times.append(time.perf_counter() - started)
+            out[str(b)] = round(statistics.median(times) * 1e3, 2)
+        backend._truncate(0)
     return out
 
 
@@ -351,6 +406,19 @@ def report(figures: dict[str, Any]) -> str:
             f"{f['unconstrained_ms_per_sampled_token']:.1f} ms; mask "
             f"{f['mask_ms_per_sampled_token']:.2f} ms)"
         )
+        if "ratio_at_equal_forward_passes" in f:
+            c = f["modes"]["constrained"]
+            lines.append(
+                f"  of a constrained step: forward pass {c['forward_ms_per_sampled_token']:.1f} ms"
+                f" ({f['tokens_per_forward_pass']:.1f} tokens per pass), the loop "
+                f"{c['loop_ms_per_sampled_token']:.2f} ms (the free loop's: "
+                f"{f['modes']['unconstrained']['loop_ms_per_sampled_token']:.2f} ms); at equal "
+                f"forward passes constrained / unconstrained = "
+                f"{f['ratio_at_equal_forward_passes']:.3f}x"
+            )
+        if "forward_ms_by_batch" in f:
+            cells = ", ".join(f"{b}: {ms:.1f}" for b, ms in f["forward_ms_by_batch"].items())
+            lines.append(f"  one forward pass, ms by new tokens in it: {cells}")
         lines.append(
             f"  forced tokens: {f['forced_share']:.0%} of the constrained output, appended "
             f"without sampling: about {f['forced_seconds_saved_per_tree']:.2f} s of sampling "

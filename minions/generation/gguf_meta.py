@@ -11,7 +11,7 @@ carries what ``minions.json`` says about inference, as GGUF metadata:
 =================================  ========  ==============================================
 
 :func:`read_minions_metadata` walks the header's key/value section with :mod:`struct` over a
-memory map (the tokenizer's 98k strings in ~0.1 s, where ``gguf.GGUFReader`` takes seconds), so
+memory map (the tokenizer's 98k strings in ~0.02 s, where ``gguf.GGUFReader`` takes seconds), so
 :func:`~minions.generation.models.resolve_model` can read it for every ``.gguf`` path and the
 llama extra need not install ``gguf``.
 :mod:`.gguf_check` walks the same header (:class:`Header`) to check a file before llama.cpp
@@ -35,7 +35,8 @@ Value = str | int | float | bool
 SCALARS = {0: "<B", 1: "<b", 2: "<H", 3: "<h", 4: "<I", 5: "<i", 6: "<f", 7: "<?", 10: "<Q"}
 SCALARS |= {11: "<q", 12: "<d"}
 STRING, ARRAY = 8, 9
-_MIN_SIZE = {STRING: 8, ARRAY: 12}  # an empty string: its length; an empty array: type, count
+_MIN_SIZE = {STRING: 8, ARRAY: 12}
+_U64 = struct.Struct("<Q")  # an empty string: its length; an empty array: type, count
 
 
 class HeaderEnd(ValueError):
@@ -68,6 +69,18 @@ class Header:
         self.skip(n)
         return self.data[start : self.pos]
 
+    def _skip_strings(self, count: int) -> None:
+        """Step over ``count`` strings (a tokenizer's vocabulary: ~50k of them in ~10 ms)."""
+        data, end, pos = self.data, len(self.data), self.pos
+        length = _U64.unpack_from
+        for _ in range(count):
+            if pos + 8 > end:
+                raise HeaderEnd("past the end of the file")
+            pos += 8 + length(data, pos)[0]
+        if pos > end:
+            raise HeaderEnd("past the end of the file")
+        self.pos = pos
+
     def value(self, vtype: int, keep: bool) -> Value | None:
         if vtype == STRING:
             text = self.string()
@@ -79,8 +92,11 @@ class Header:
             elif sub in _MIN_SIZE:
                 if _MIN_SIZE[sub] * count > len(self.data) - self.pos:
                     raise HeaderEnd("past the end of the file")  # also a garbage count: fail fast
-                for _ in range(count):
-                    self.value(sub, keep=False)
+                if sub == STRING:
+                    self._skip_strings(count)
+                else:
+                    for _ in range(count):
+                        self.value(sub, keep=False)
             else:
                 raise ValueError(f"unknown GGUF value type {sub}")
             return None

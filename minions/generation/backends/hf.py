@@ -615,6 +615,7 @@ class TransformersBackend:
             )
             for i in range(b)
         ]
+        forward = 0.0
         while True:
             new = [row.step(last[i]) for i, row in enumerate(rows)]
             k = max(len(s) for s in new)
@@ -630,6 +631,7 @@ class TransformersBackend:
                 step_pos[i] = torch.arange(lengths[i], lengths[i] + k)
                 lengths[i] += len(s)
             attn = torch.cat([attn, step_mask.to(self.device)], dim=1)
+            tick = time.perf_counter()
             logits, past = self._forward(
                 past,
                 input_ids=step_ids.to(self.device),
@@ -638,6 +640,7 @@ class TransformersBackend:
             )
             index = torch.tensor([max(0, len(s) - 1) for s in new], device=logits.device)
             last = logits[torch.arange(b, device=logits.device), index].float().cpu().numpy()
+            forward += time.perf_counter() - tick
         seconds = time.perf_counter() - started
         results = []
         for i, row in enumerate(rows):
@@ -655,6 +658,8 @@ class TransformersBackend:
                     tokens_sampled=row.sampled,
                     prefill_seconds=prefill,
                     mask_seconds=row.mask_seconds,
+                    forward_seconds=forward,
+                    mask_compute_seconds=row.mask_compute_seconds,
                     token_ids=tuple(out),
                     sampled=tuple(row.sampled_flags),
                 )

@@ -21,13 +21,13 @@ import ctypes
 import os
 import threading
 import time
-import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
+from ..decoding.background import Job
 from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
 from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, file_identity
@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from .llamacpp_batch import BatchedLlama
 
 Engine = Literal["llguidance", "gbnf"]
+
 ENGINES: tuple[Engine, ...] = ("llguidance", "gbnf")
 
 
@@ -140,6 +141,10 @@ class LlamaCppBackend:
         self._vocab = self.llm._model.vocab
         self._lock = threading.Lock()
         self._guidance: GuidanceCache | None = None
+        self._guidance_lock = threading.Lock()
+        self._guidance_job: Job[Any] | None = (
+            Job(self._llg_tokenizer, name="minions-vocab") if engine == "llguidance" else None
+        )
         self._formatter = self._chat_formatter()
         self.prefix_store = (prefix_store or PrefixStore()) if persist_prefix else None
         self.prefix_loads = 0
@@ -189,16 +194,45 @@ class LlamaCppBackend:
     # ----- decoding ------------------------------------------------------------------------
 
     def guidance(self) -> GuidanceCache:
-        if self._guidance is None:
-            from llguidance.llamacpp import lltokenizer_from_vocab
-
-            with warnings.catch_warnings():
-                # llguidance 1.x calls llama_token_get_attr, deprecated in llama-cpp-python 0.3
-                warnings.filterwarnings(
-                    "ignore", "llama_token_get_attr is deprecated", DeprecationWarning
+        """llguidance's view of this model's vocabulary (built once, in the background from
+        the end of ``__init__``, so that it overlaps the first prompt's evaluation)."""
+        with self._guidance_lock:
+            if self._guidance is None:
+                job, self._guidance_job = self._guidance_job, None
+                self._guidance = GuidanceCache(
+                    job.result() if job is not None else self._llg_tokenizer()
                 )
-                self._guidance = GuidanceCache(lltokenizer_from_vocab(self._vocab))
         return self._guidance
+
+    def _llg_tokenizer(self) -> Any:
+        """An ``llguidance.LLTokenizer`` over this vocabulary: every token's bytes, control
+        tokens marked with a leading 0xFF byte (llguidance's convention for special tokens), and
+        llama.cpp's own tokenizer for the forced text (``llguidance.llamacpp`` does the same with
+        a deprecated per-token call that costs twice as much)."""
+        from llguidance import LLTokenizer
+
+        lc, vocab = self._lc, self._vocab
+        size = 1 << 14
+        buf = ctypes.create_string_buffer(size + 1)
+        control, user = lc.LLAMA_TOKEN_ATTR_CONTROL, lc.LLAMA_TOKEN_ATTR_USER_DEFINED
+        tokens: list[bytes] = []
+        for token in range(int(lc.llama_vocab_n_tokens(vocab))):
+            n = lc.llama_token_to_piece(vocab, token, buf, size, 0, True)
+            if n < 0:
+                raise BackendError(f"llama.cpp could not write token {token} of {self.model}")
+            piece: bytes = buf[:n]  # type: ignore[assignment]  # a char array slices to bytes
+            attr = lc.llama_vocab_get_attr(vocab, token)
+            if attr & control or (attr & user and piece.startswith(b"<") and piece.endswith(b">")):
+                piece = b"\xff" + piece
+            tokens.append(piece)
+        tokenize = ctypes.cast(lc.llama_cpp._lib.llama_tokenize, ctypes.c_void_p).value
+        return LLTokenizer.from_llamacpp(  # type: ignore[attr-defined]
+            tokens=tokens,
+            vocab_ptr=vocab,
+            tokenize_fptr=tokenize,
+            eos_token=lc.llama_vocab_eos(vocab),
+            slices=None,
+        )
 
     def _logits(self) -> np.ndarray[Any, np.dtype[np.float32]]:
         ptr = self._lc.llama_get_logits_ith(self.llm._ctx.ctx, -1)
@@ -429,8 +463,12 @@ class LlamaCppBackend:
         )
         self._feed_prompt(tokens, stable)
         prefill = time.perf_counter() - started
+        forward = 0.0
+        clock = time.perf_counter
         while new := decoder.step(self._logits()):
+            tick = clock()
             self.llm.eval(new)
+            forward += clock() - tick
         out = decoder.out
         text = bytes(self.llm.detokenize(out)).decode("utf-8", "replace") if out else ""
         return Completion(
@@ -444,6 +482,8 @@ class LlamaCppBackend:
             tokens_sampled=decoder.sampled,
             prefill_seconds=prefill,
             mask_seconds=decoder.mask_seconds,
+            forward_seconds=forward,
+            mask_compute_seconds=decoder.mask_compute_seconds,
         )
 
     def _generate_gbnf(

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from ...core.errors import BackendError
+from .background import Job
 from .params import DecodingParams
 
 if TYPE_CHECKING:
@@ -85,8 +86,16 @@ class SequenceDecoder:
     means the sequence has finished; :attr:`finish` says why ("stop" or "length"). The backend
     owns the forward passes (one sequence, a batch of rows, or llama.cpp's sequences).
 
-    It counts its sampling steps (:attr:`sampled`) and the seconds spent on the grammar's masks
-    (:attr:`mask_seconds`), for the per-sampled-token figures of ``minions bench decode``.
+    Under a grammar the next step's mask is computed while the backend evaluates the tokens a
+    step returned (``prefetch=True``, the default): the step hands its tokens back, a worker
+    thread asks llguidance for the next mask (:class:`~.background.Job`), and the next :meth:`step`
+    only waits for what is left of it. The first mask is started when the decoder is built, so
+    it overlaps the prompt's evaluation.
+
+    It counts its sampling steps (:attr:`sampled`), the seconds a step spent on the grammar
+    (:attr:`mask_seconds`: waiting for the mask, converting it, the forced-token lookup; the
+    decoding path's cost) and the seconds the masks took to compute wherever they ran
+    (:attr:`mask_compute_seconds`), for the per-sampled-token figures of ``minions bench decode``.
     """
 
     def __init__(
@@ -99,6 +108,7 @@ class SequenceDecoder:
         wrap: WrapUp | None = None,
         max_tokens: int | None = None,
         seed: int | None = None,
+        prefetch: bool = True,
     ) -> None:
         self.params = params
         self.n_vocab = n_vocab
@@ -116,7 +126,28 @@ class SequenceDecoder:
         self.forced = 0
         self.sampled = 0
         self.mask_seconds = 0.0
+        self.mask_compute_seconds = 0.0
         self.finish: Literal["stop", "length"] | None = None
+        self.prefetch = prefetch and matcher is not None
+        self._next_mask: Job[tuple[BoolArray, float]] | None = None
+        self._start_mask()
+
+    def _compute_mask(self) -> tuple[BoolArray, float]:
+        started = time.perf_counter()
+        allowed = allowed_from_bitmask(self.matcher.compute_bitmask(), self.n_vocab)
+        return allowed, time.perf_counter() - started
+
+    def _start_mask(self) -> None:
+        """Compute the next step's mask in the background (the matcher is not touched again
+        until :meth:`_mask` has it)."""
+        if self.prefetch:
+            self._next_mask = Job(self._compute_mask, name="minions-mask")
+
+    def _mask(self) -> BoolArray:
+        future, self._next_mask = self._next_mask, None
+        allowed, seconds = future.result() if future is not None else self._compute_mask()
+        self.mask_compute_seconds += seconds
+        return allowed
 
     @property
     def done(self) -> bool:
@@ -149,7 +180,7 @@ class SequenceDecoder:
             new = [token]
         else:
             started = time.perf_counter()
-            allowed = allowed_from_bitmask(matcher.compute_bitmask(), self.n_vocab)
+            allowed = self._mask()
             if self.wrap is not None and self.wrap.active(len(self.out)):
                 allowed = self.wrap.filter(allowed)
             self.mask_seconds += time.perf_counter() - started
@@ -180,4 +211,5 @@ class SequenceDecoder:
             return self._end("length")
         if self.wrap is not None:
             self.wrap.feed(new)
+        self._start_mask()
         return new
