@@ -51,6 +51,7 @@ def test_a_constrained_completion_says_where_its_time_went() -> None:
     assert 0 < c.mask_seconds < c.seconds - c.prefill_seconds
     assert 0 < c.forward_seconds < c.seconds - c.prefill_seconds
     assert c.mask_compute_seconds > 0
+    assert 0 < c.forced_lookup_seconds < c.seconds - c.prefill_seconds
 
 
 def test_a_mask_computed_beside_the_forward_pass_picks_the_same_tokens() -> None:

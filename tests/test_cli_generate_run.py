@@ -178,4 +178,6 @@ def test_bench_decode_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert constrained["loop_ms_per_sampled_token"] >= 0
     assert constrained["tokens_per_forward_pass"] > 1  # forced tokens ride in the passes
     assert llama["ratio_at_equal_forward_passes"] > 0
+    assert llama["forced_lookup_ms_per_sampled_token"] > 0
+    assert llama["mask_compute_ms_per_sampled_token"] > 0
     assert set(llama["forward_ms_by_batch"]) == {"1", "2", "3", "4"}

@@ -16,10 +16,16 @@ budget, stop at the grammar's end or the end token. Modes:
   backend's own model object (hf backend, when outlines is installed).
 
 Headline: milliseconds per SAMPLED token (forward pass + mask + pick; the prompt's evaluation
-excluded) and the grammar's part of it (mask, plus the forced-token lookup), constrained vs
-unconstrained. Forced tokens get their own line (their share of the output, and the sampling
-steps they saved) instead of being folded into tokens/s. Valid trees/s (the whole call) and how
-many trees hit the token limit are kept per mode.
+excluded), constrained vs unconstrained, and the grammar's part of it on the decoding path: the
+mask (computed on a worker thread while the model evaluates, so the step only waits for what is
+left of it; the time the masks took to compute is reported beside it) and the forced-token
+lookup. A constrained step's forward pass also evaluates the tokens the grammar forced, so the
+step is split into the forward pass and the loop around it, and one forward pass is timed by the
+number of new tokens in it (llama backend): on a CPU a pass costs about one token's time more for
+every forced token in it, which is the model's work, not the grammar's. Forced tokens get their
+own line (their share of the output, and the sampling steps they saved) instead of being folded
+into tokens/s. Valid trees/s (the whole call) and how many trees hit the token limit are kept
+per mode.
 
 First tree: load + first tree with an empty prompt-prefix cache (``first_tree_cold_seconds``: the
 system prompt and the shots are evaluated, then written to disk) and, in a new backend, with that
@@ -130,6 +136,7 @@ class _Runner:
                 "prefill",
                 "mask",
                 "mask_compute",
+                "forced_lookup",
                 "forward",
             ),
             0,
@@ -171,6 +178,7 @@ class _Runner:
         t["prefill"] += c.prefill_seconds
         t["mask"] += c.mask_seconds
         t["mask_compute"] += c.mask_compute_seconds
+        t["forced_lookup"] += c.forced_lookup_seconds
         t["forward"] += c.forward_seconds
 
     def figures(self) -> dict[str, Any]:
@@ -187,6 +195,9 @@ class _Runner:
             "forced_tokens": int(t["forced"]),
             "ms_per_sampled_token": round(decode / sampled * 1e3, 3),
             "mask_ms_per_sampled_token": round(t["mask"] / sampled * 1e3, 4) if has_mask else None,
+            "forced_lookup_ms_per_sampled_token": (
+                round(t["forced_lookup"] / sampled * 1e3, 4) if has_mask else None
+            ),
             "mask_compute_ms_per_sampled_token": (
                 round(t["mask_compute"] / sampled * 1e3, 4) if t["mask_compute"] else None
             ),
@@ -302,6 +313,8 @@ def _measure_modes(
         "constrained_ms_per_sampled_token": c["ms_per_sampled_token"],
         "unconstrained_ms_per_sampled_token": u["ms_per_sampled_token"],
         "mask_ms_per_sampled_token": c["mask_ms_per_sampled_token"],
+        "forced_lookup_ms_per_sampled_token": c["forced_lookup_ms_per_sampled_token"],
+        "mask_compute_ms_per_sampled_token": c["mask_compute_ms_per_sampled_token"],
         "ms_per_sampled_token_ratio": round(
             c["ms_per_sampled_token"] / max(1e-9, u["ms_per_sampled_token"]), 3
         ),
@@ -403,8 +416,10 @@ def report(figures: dict[str, Any]) -> str:
             f"  per sampled token, constrained / unconstrained: "
             f"{f['ms_per_sampled_token_ratio']:.2f}x "
             f"({f['constrained_ms_per_sampled_token']:.1f} vs "
-            f"{f['unconstrained_ms_per_sampled_token']:.1f} ms; mask "
-            f"{f['mask_ms_per_sampled_token']:.2f} ms)"
+            f"{f['unconstrained_ms_per_sampled_token']:.1f} ms); the grammar on the decoding "
+            f"path: mask {f['mask_ms_per_sampled_token']:.3f} ms (computed beside the forward "
+            f"pass: {_cell(f['mask_compute_ms_per_sampled_token'], '.3f')} ms), forced-token "
+            f"lookup {_cell(f['forced_lookup_ms_per_sampled_token'], '.3f')} ms"
         )
         if "ratio_at_equal_forward_passes" in f:
             c = f["modes"]["constrained"]

@@ -39,10 +39,11 @@ class Completion:
     Where the backend runs its own loop it also says where the time went: ``tokens_sampled`` is
     the number of sampling steps (one forward pass, one mask, one pick each; the end token
     included), ``prefill_seconds`` the prompt's evaluation, ``forward_seconds`` the forward passes
-    after it (the model's own work, where the backend times them) and ``mask_seconds`` what the
-    grammar cost the decoding path (waiting for a mask computed beside the forward pass,
-    converting it, the forced-token lookup), all within ``seconds``; ``mask_compute_seconds`` is
-    the masks' computing time wherever it ran (a worker thread overlaps it with the forward pass).
+    after it (the model's own work, where the backend times them), ``mask_seconds`` what the
+    grammar's masks cost the decoding path (waiting for a mask computed beside the forward pass,
+    narrowing it near the budget) and ``forced_lookup_seconds`` asking which tokens the grammar
+    forces, all within ``seconds``; ``mask_compute_seconds`` is the masks' computing time
+    wherever it ran (a worker thread overlaps it with the forward pass).
 
     ``token_ids`` are the text's tokens and ``sampled`` says for each whether it was sampled
     (True) or forced by the grammar (False), where the backend runs its own loop (the
@@ -62,6 +63,7 @@ class Completion:
     mask_seconds: float = 0.0
     forward_seconds: float = 0.0
     mask_compute_seconds: float = 0.0
+    forced_lookup_seconds: float = 0.0
     token_ids: tuple[int, ...] = ()
     sampled: tuple[bool, ...] = ()
 

@@ -660,6 +660,7 @@ class TransformersBackend:
                     mask_seconds=row.mask_seconds,
                     forward_seconds=forward,
                     mask_compute_seconds=row.mask_compute_seconds,
+                    forced_lookup_seconds=row.forced_seconds,
                     token_ids=tuple(out),
                     sampled=tuple(row.sampled_flags),
                 )

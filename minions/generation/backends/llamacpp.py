@@ -484,6 +484,7 @@ class LlamaCppBackend:
             mask_seconds=decoder.mask_seconds,
             forward_seconds=forward,
             mask_compute_seconds=decoder.mask_compute_seconds,
+            forced_lookup_seconds=decoder.forced_seconds,
         )
 
     def _generate_gbnf(

@@ -92,9 +92,10 @@ class SequenceDecoder:
     only waits for what is left of it. The first mask is started when the decoder is built, so
     it overlaps the prompt's evaluation.
 
-    It counts its sampling steps (:attr:`sampled`), the seconds a step spent on the grammar
-    (:attr:`mask_seconds`: waiting for the mask, converting it, the forced-token lookup; the
-    decoding path's cost) and the seconds the masks took to compute wherever they ran
+    It counts its sampling steps (:attr:`sampled`), the seconds a step spent on the grammar's
+    masks (:attr:`mask_seconds`: waiting for the mask and narrowing it near the budget; the
+    decoding path's cost), asking llguidance which tokens the grammar forces
+    (:attr:`forced_seconds`), and the seconds the masks took to compute wherever they ran
     (:attr:`mask_compute_seconds`), for the per-sampled-token figures of ``minions bench decode``.
     """
 
@@ -126,6 +127,7 @@ class SequenceDecoder:
         self.forced = 0
         self.sampled = 0
         self.mask_seconds = 0.0
+        self.forced_seconds = 0.0
         self.mask_compute_seconds = 0.0
         self.finish: Literal["stop", "length"] | None = None
         self.prefetch = prefetch and matcher is not None
@@ -195,7 +197,7 @@ class SequenceDecoder:
             new = [token]
             started = time.perf_counter()
             forced = matcher.compute_ff_tokens()[: self.max_tokens - len(self.out) - 1]
-            self.mask_seconds += time.perf_counter() - started
+            self.forced_seconds += time.perf_counter() - started
             if forced:
                 if not matcher.consume_tokens(forced):
                     raise BackendError(f"the grammar matcher failed: {matcher.get_error()}")
