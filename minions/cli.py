@@ -32,6 +32,7 @@ COMMANDS = {
     "bench": "run a benchmark and print its figures",
     "dataset": "build, check and describe training datasets",
     "env": "list the simulation environments, or show one's primitives, tasks and suites",
+    "pipeline": "the whole loop: dataset → SFT → adapt → the suite's experiment, resumable",
 }
 """Subcommand modules under :mod:`minions.commands` and their help lines, in the order
 ``--help`` lists them."""

@@ -1,0 +1,471 @@
+"""``minions pipeline --env E -o DIR``: the whole loop in one command, resumable at every stage.
+
+Stages, each one ``minions`` command run in a child process (so that its time and peak memory are
+its own, and a crash in one stage loses nothing of the others):
+
+1. ``dataset`` — ``minions dataset recipe`` over the environment's training tasks (the suite's
+   train split and the compositions no suite holds out): ``compose`` where the environment has a
+   composer of readable trees (Foraging), else ``default``, the simulator-guided search from
+   sampled trees (no hand-written trees);
+2. ``sft`` — ``minions train sft`` from the untrained embedded model on ``dataset/train.jsonl``;
+3. ``eval-sft`` — ``minions experiment run`` on the suite's test split, 0-shot, the untrained base
+   beside the SFT model (the floors, best constant tree and random trees, and the ceiling go to
+   ``floors.json`` there);
+4. ``adapt`` — ``minions train adapt`` from the SFT model on the test tasks' specs (task names
+   only: its prompts are written from templates, its seeds lie below the evaluation range; the
+   test prompts stay hidden), one iteration at a time while the time budget allows another;
+5. ``eval-adapt`` — the same experiment on the adapted model (its table names the adapted tasks).
+
+``DIR/pipeline.json`` records each stage's command, status, seconds and peak memory (the child's
+maximum resident set); ``DIR/pipeline.md`` is the same as a table with each stage's figure (rows,
+final loss, exact success on the test split). ``DIR/model`` is the last stage's model, which
+``minions run --model DIR/model`` and ``minions serve --model DIR/model`` accept. ``--resume``
+continues a killed run: finished stages are skipped and the stage that was running continues
+where it stopped (every stage resumes on its own: the dataset's simulation cache, the trainer's
+checkpoints, the experiment's finished cells).
+
+``--budget-hours H`` is checked before each adapt iteration: another one runs only when the time
+spent so far plus the last iteration's and the evaluation's fit in ``H`` hours. ``--tiny`` shrinks
+every stage to a smoke test (a few rows, two training steps, one adapt iteration, one test task),
+which the tests run end to end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ..core.errors import ConfigError
+
+STAGES = ("dataset", "sft", "eval-sft", "adapt", "eval-adapt")
+BASE = "smollm2-135m"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What each stage gets (the defaults: the shipped Foraging model's recipe and training)."""
+
+    recipe: str = ""
+    """``compose`` or ``default``; empty: compose where the environment has a composer."""
+    trees: int = 1
+    prompts: int = 6
+    sim_steps: int = 1000
+    cover: bool = True
+    epochs: float = 1.0
+    max_steps: int = -1
+    learning_rate: float = 1e-3
+    batch_size: int = 4
+    lora_r: int = 8
+    threads: int = 2
+    adapt_iterations: int = 3
+    adapt_k: int = 8
+    adapt_max_steps: int = -1
+    adapt_learning_rate: float = 5e-4
+    eval_seeds: int = 3
+    eval_steps: int = 1000
+    eval_tasks: tuple[str, ...] = ()
+    """A subset of the test tasks to evaluate and adapt on (empty: all of them)."""
+    eval_registers: tuple[str, ...] = ()
+    extra: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Extra arguments per stage, passed through."""
+
+
+TINY = Settings(
+    trees=1,
+    prompts=1,
+    sim_steps=500,
+    cover=False,
+    max_steps=2,
+    batch_size=2,
+    lora_r=4,
+    threads=1,
+    adapt_iterations=1,
+    adapt_k=2,
+    adapt_max_steps=1,
+    eval_seeds=1,
+    eval_steps=300,
+    eval_registers=("terse",),
+)
+
+
+def register(sub: Any) -> None:
+    parser = sub.add_parser(
+        "pipeline",
+        help="the whole loop: dataset → SFT → adapt → the suite's experiment, resumable",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
+    parser.add_argument("-o", "--out", required=True, metavar="DIR", help="run directory")
+    parser.add_argument("--suite", default=None, help="benchmark suite (default: the env's)")
+    parser.add_argument(
+        "--budget-hours", type=float, default=3.0, metavar="H", help="time budget (3 h)"
+    )
+    parser.add_argument("--resume", action="store_true", help="continue a killed run in DIR")
+    parser.add_argument("--tiny", action="store_true", help="a smoke test of every stage")
+    parser.add_argument("--stop-after", choices=STAGES, default=None, help="end after this stage")
+    parser.add_argument(
+        "--adapt-iterations", type=int, default=None, metavar="N", help="at most N (3)"
+    )
+    parser.add_argument(
+        "--tasks", default=None, metavar="T;T", help="test tasks to adapt on and evaluate (all)"
+    )
+    parser.set_defaults(func=run)
+
+
+# -- the stages' commands -------------------------------------------------------------------
+
+
+def _suite(env: str, name: str | None) -> Any:
+    from sim.suites import get_suite, suites_of
+
+    if name:
+        suite = get_suite(name)
+        if suite.env != env:
+            raise ConfigError(f"suite {name!r} is {suite.env}'s, not {env}'s")
+        return suite
+    suites = suites_of(env)
+    if not suites:
+        raise ConfigError(f"{env} has no benchmark suite; the pipeline evaluates on one")
+    return suites[0]
+
+
+def _has_composer(env: str) -> bool:
+    """Whether the dataset composer (readable trees from (part, area) goals) knows ``env``."""
+    from ..core.errors import ConfigError as Missing
+
+    try:
+        from sim.tasks import env_goals
+
+        env_goals(env)
+    except Missing:
+        return False
+    return env.startswith("Foraging-")
+
+
+def _test_tasks(suite: Any, s: Settings) -> list[str]:
+    names = [t.task.name for t in suite.tasks if t.split == "test"]
+    if s.eval_tasks:
+        unknown = sorted(set(s.eval_tasks) - set(names))
+        if unknown:
+            raise ConfigError(
+                f"not test tasks of {suite.name}: {', '.join(unknown)}; its test tasks: "
+                + "; ".join(names)
+            )
+        names = [n for n in names if n in s.eval_tasks]
+    return names
+
+
+def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str]]:
+    """Each stage's ``minions`` arguments (the adapt stage's ``--iterations`` is set per run)."""
+    recipe = s.recipe or ("compose" if _has_composer(env) else "default")
+    dataset = [
+        "dataset", "recipe", recipe, "-o", str(out / "dataset"), "--trees", str(s.trees),
+        "--prompts", str(s.prompts), "--steps", str(s.sim_steps), "--quiet",
+    ]  # fmt: skip
+    if env != "Foraging-v1":
+        dataset += ["--env", env]
+    if s.cover:
+        dataset.append("--cover")
+    if recipe == "default":
+        dataset.append("--from-scratch")
+    dev = out / "dataset" / "dev.jsonl"
+    has_dev = dev.is_file() and dev.stat().st_size > 0
+    sft = [
+        "train", "sft", "--data", str(out / "dataset" / "train.jsonl"),
+        *(["--dev-data", str(dev)] if has_dev else []), "-o", str(out / "sft"),
+        "--model", BASE, "--prompt-format", "compact", "--shots", "0",
+        "--epochs", str(s.epochs), "--max-steps", str(s.max_steps),
+        "--learning-rate", str(s.learning_rate), "--batch-size", str(s.batch_size),
+        "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
+        "--threads", str(s.threads), "--no-eval",
+    ]  # fmt: skip
+    tasks = _test_tasks(suite, s)
+
+    def experiment(folder: str, models: str) -> list[str]:
+        cmd = [
+            "experiment", "run", "-o", str(out / folder), "--suite", suite.name,
+            "--split", "test", "--models", models, "--conditions", "constrained",
+            "--shots", "0", "--seeds", str(s.eval_seeds), "--steps", str(s.eval_steps),
+            "--env", env, "--no-progress",
+        ]  # fmt: skip
+        if s.eval_tasks:
+            cmd += ["--tasks", ";".join(tasks) + ";"]  # ';' splits: compositions hold commas
+        if s.eval_registers:
+            cmd += ["--registers", ",".join(s.eval_registers)]
+        return cmd
+
+    adapt = [
+        "train", "adapt", "-o", str(out / "adapt"), "--model", str(out / "sft"),
+        "--tasks", ";".join(tasks) + ";", "-k", str(s.adapt_k), "--steps", str(s.sim_steps),
+        "--max-steps", str(s.adapt_max_steps), "--learning-rate", str(s.adapt_learning_rate),
+        "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
+        "--threads", str(s.threads), "--dev-trees", "0",
+    ]  # fmt: skip
+    cmds = {
+        "dataset": dataset,
+        "sft": sft,
+        "eval-sft": experiment("eval-sft", f"{BASE},{out / 'sft'}"),
+        "adapt": adapt,
+        "eval-adapt": experiment("eval-adapt", str(out / "adapt" / "model")),
+    }
+    for stage, more in s.extra.items():
+        cmds[stage] = [*cmds[stage], *more]
+    return cmds
+
+
+# -- running a stage --------------------------------------------------------------------------
+
+
+def run_child(argv: list[str]) -> tuple[int, float, float]:
+    """``minions ARGV`` in a child process: its exit status, seconds and peak memory (MB)."""
+    started = time.perf_counter()
+    child = subprocess.Popen([sys.executable, "-m", "minions.cli", *argv])
+    try:
+        _, status, usage = os.wait4(child.pid, 0)
+    except BaseException:
+        child.kill()
+        child.wait()
+        raise
+    child.returncode = os.waitstatus_to_exitcode(status)
+    return child.returncode, time.perf_counter() - started, usage.ru_maxrss / 1024
+
+
+class Pipeline:
+    """The state in ``DIR/pipeline.json`` and the stages run against it."""
+
+    def __init__(self, out: Path, env: str, suite: Any, settings: Settings, budget_h: float):
+        self.out = out
+        self.env = env
+        self.suite = suite
+        self.settings = settings
+        self.budget_s = budget_h * 3600
+        self.path = out / "pipeline.json"
+        self.cmds = commands(env, out, suite, settings)
+        self.state: dict[str, Any] = {
+            "env": env,
+            "suite": suite.name,
+            "settings": _jsonable(settings),
+            "stages": {},
+        }
+
+    def load(self) -> None:
+        if self.path.is_file():
+            saved = json.loads(self.path.read_text())
+            if saved.get("env") != self.env or saved.get("suite") != self.suite.name:
+                raise ConfigError(
+                    f"{self.out} holds a pipeline for {saved.get('env')} / {saved.get('suite')}, "
+                    f"not {self.env} / {self.suite.name}"
+                )
+            if saved.get("settings") != self.state["settings"]:
+                raise ConfigError(
+                    f"{self.out} was started with other settings; resume it with the same "
+                    "options (--tiny, --tasks, --adapt-iterations)"
+                )
+            self.state = saved
+
+    def save(self) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.state, indent=2))
+        tmp.replace(self.path)
+        (self.out / "pipeline.md").write_text(self.table())
+
+    def spent(self) -> float:
+        return sum(float(st.get("seconds", 0.0)) for st in self.state["stages"].values())
+
+    def done(self, stage: str) -> bool:
+        return bool(self.state["stages"].get(stage, {}).get("status") == "done")
+
+    def run_stage(self, stage: str, argv: list[str], *, resume: bool) -> None:
+        entry = self.state["stages"].setdefault(stage, {"seconds": 0.0, "peak_mb": 0.0, "runs": 0})
+        if resume and stage in ("dataset", "sft", "adapt"):
+            argv = [*argv, "--resume"]
+        entry.update(status="running", command=["minions", *argv])
+        self.save()
+        _banner(f"{stage}: minions {' '.join(argv)}")
+        code, seconds, peak = run_child(argv)
+        entry["seconds"] = round(entry["seconds"] + seconds, 1)
+        entry["peak_mb"] = round(max(entry["peak_mb"], peak), 1)
+        entry["runs"] += 1
+        if code != 0:
+            entry["status"] = "failed"
+            entry["exit"] = code
+            self.save()
+            raise StageFailed(f"stage {stage} failed (exit {code}); fix it and rerun with --resume")
+        entry["status"] = "done"
+        entry.update(self.figures(stage))
+        self.save()
+
+    def run_adapt(self, *, resume: bool, max_iterations: int) -> None:
+        """Adapt iterations one run at a time while the budget allows another."""
+        entry = self.state["stages"].get("adapt", {})
+        last = float(entry.get("last_iteration_seconds", 0.0))
+        evaluation = float(self.state["stages"].get("eval-sft", {}).get("seconds", 0.0))
+        done_iters = int(entry.get("iterations", 0))
+        for it in range(done_iters + 1, max_iterations + 1):
+            if it > 1 and self.spent() + last + evaluation > self.budget_s:
+                _banner(
+                    f"adapt: the budget leaves no room for iteration {it}; stopping at {it - 1}"
+                )
+                break
+            before = self.state["stages"].get("adapt", {}).get("seconds", 0.0)
+            argv = [*self.cmds["adapt"], "--iterations", str(it)]
+            self.run_stage("adapt", argv, resume=resume or it > 1)
+            entry = self.state["stages"]["adapt"]
+            last = entry["seconds"] - before
+            entry.update(iterations=it, last_iteration_seconds=round(last, 1))
+            self.save()
+        self.state["stages"].setdefault("adapt", {})["status"] = "done"
+        self.save()
+
+    # -- figures --------------------------------------------------------------------------
+
+    def figures(self, stage: str) -> dict[str, Any]:
+        out = self.out
+        try:
+            if stage == "dataset":
+                rows = (out / "dataset" / "train.jsonl").read_text().count("\n")
+                return {"figure": f"{rows} training rows"}
+            if stage == "sft":
+                history = json.loads((out / "sft" / "history.json").read_text())
+                log = history.get("log", []) if isinstance(history, dict) else history
+                losses = [h.get("loss", h.get("train_loss")) for h in log]
+                losses = [x for x in losses if x is not None]
+                return {"figure": f"training loss {losses[-1]:.3f}" if losses else ""}
+            if stage in ("eval-sft", "eval-adapt"):
+                return {"figure": _exact(out / stage)}
+            if stage == "adapt":
+                table = json.loads((out / "adapt" / "iterations.json").read_text())
+                kept = [r.get("kept", 0) for r in table.get("rows", [])]
+                return {"figure": f"{len(kept)} iterations, trees kept {kept}"}
+        except (OSError, ValueError, KeyError, IndexError, TypeError):
+            return {"figure": ""}
+        return {}
+
+    def table(self) -> str:
+        lines = [
+            f"# pipeline: {self.env}, suite {self.suite.name}",
+            "",
+            "| stage | status | seconds | peak memory (MB) | figure |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for stage in STAGES:
+            st = self.state["stages"].get(stage)
+            if st is None:
+                continue
+            lines.append(
+                f"| {stage} | {st.get('status', '')} | {st.get('seconds', 0):.0f} | "
+                f"{st.get('peak_mb', 0):.0f} | {st.get('figure', '')} |"
+            )
+        lines += ["", f"total: {self.spent():.0f} s of a {self.budget_s / 3600:g} h budget", ""]
+        return "\n".join(lines)
+
+
+class StageFailed(RuntimeError):
+    """A stage's command exited with an error."""
+
+
+def _exact(folder: Path) -> str:
+    """Exact success per model on the test split, from the experiment's trials."""
+    path = folder / "trials.jsonl"
+    per: dict[str, list[float]] = {}
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        trial = json.loads(line)
+        exact = trial.get("exact") or [False]
+        model = Path(str(trial["model"]))
+        name = (
+            str(model.relative_to(folder.parent))
+            if model.is_relative_to(folder.parent)
+            else str(model)
+        )
+        per.setdefault(name, []).append(sum(exact) / len(exact))
+    return "; ".join(f"{m}: {100 * sum(v) / len(v):.1f}% exact" for m, v in per.items())
+
+
+def _jsonable(s: Settings) -> dict[str, Any]:
+    """The settings as ``pipeline.json`` holds them (tuples as lists), to compare on resume."""
+    value: dict[str, Any] = json.loads(json.dumps(asdict(s)))
+    return value
+
+
+def _banner(text: str) -> None:
+    print(f"\n== {text}", flush=True)
+
+
+def _final_model(out: Path, state: dict[str, Any]) -> Path | None:
+    """``DIR/model``: a copy of the adapted model, else the SFT model."""
+    for src in (out / "adapt" / "model", out / "sft"):
+        if (src / "minions.json").is_file():
+            dst = out / "model"
+            if dst.exists():
+                shutil.rmtree(dst)
+            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "checkpoint-*"))
+            state["model"] = str(src)
+            return dst
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.env import registry
+
+    if args.env not in registry:
+        raise ConfigError(f"unknown environment {args.env!r}; see `minions env list`")
+    if args.budget_hours <= 0:
+        raise ConfigError(f"--budget-hours must be > 0, got {args.budget_hours}")
+    settings = TINY if args.tiny else Settings()
+    if args.adapt_iterations is not None:
+        if args.adapt_iterations < 0:
+            raise ConfigError("--adapt-iterations must be >= 0")
+        settings = replace(settings, adapt_iterations=args.adapt_iterations)
+    if args.tasks:
+        settings = replace(settings, eval_tasks=tuple(t.strip() for t in args.tasks.split(";")))
+    elif args.tiny:
+        suite = _suite(args.env, args.suite)
+        first = next(t.task.name for t in suite.tasks if t.split == "test")
+        settings = replace(settings, eval_tasks=(first,))
+    suite = _suite(args.env, args.suite)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.resume:
+        raise ConfigError(f"{out} is not empty; pass --resume to continue the pipeline there")
+    out.mkdir(parents=True, exist_ok=True)
+    pipe = Pipeline(out, args.env, suite, settings, args.budget_hours)
+    if args.resume:
+        pipe.load()
+    try:
+        for stage in STAGES:
+            if pipe.done(stage):
+                _banner(f"{stage}: done earlier, skipped")
+            elif stage == "adapt":
+                if settings.adapt_iterations > 0:
+                    was = pipe.state["stages"].get("adapt", {}).get("status")
+                    pipe.run_adapt(resume=was is not None, max_iterations=settings.adapt_iterations)
+            elif stage == "eval-adapt" and not (out / "adapt" / "model" / "minions.json").is_file():
+                _banner("eval-adapt: no adapted model, skipped")
+            else:
+                was = pipe.state["stages"].get(stage, {}).get("status")
+                pipe.cmds = commands(args.env, out, suite, settings)  # what earlier stages wrote
+                pipe.run_stage(stage, pipe.cmds[stage], resume=was is not None)
+            if args.stop_after == stage:
+                break
+    except StageFailed as exc:
+        print(f"minions pipeline: {exc}", file=sys.stderr)
+        return 1
+    model = _final_model(out, pipe.state)
+    pipe.save()
+    print("\n" + pipe.table())
+    if model is not None:
+        print(f'model: {model} (minions run "TASK" --model {model} --env {args.env})')
+    return 0
+
+
+__all__ = ["STAGES", "TINY", "Settings", "commands", "run"]

@@ -1,0 +1,125 @@
+"""``minions pipeline``: the whole loop in one command, killed in a stage and resumed.
+
+The end-to-end test runs every stage at ``--tiny`` settings with the real embedded model (a few
+rows, two training steps, one adapt iteration, one test task), kills the pipeline while its SFT
+stage runs, resumes it, and checks that the finished stages were not run again and that the final
+model directory is one ``minions generate`` accepts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from minions.cli import main
+from minions.commands.pipeline import STAGES, TINY, commands
+
+
+def _state(out: Path) -> dict:  # type: ignore[type-arg]
+    path = out / "pipeline.json"
+    try:
+        return json.loads(path.read_text())  # type: ignore[no-any-return]
+    except (OSError, ValueError):
+        return {}
+
+
+def test_the_stages_commands_keep_evaluation_data_out(tmp_path: Path) -> None:
+    from sim.suites import get_suite
+
+    suite = get_suite("foraging-v1")
+    cmds = commands("Foraging-v1", tmp_path, suite, TINY)
+    assert list(cmds) == list(STAGES)
+    # the SFT stage starts from the untrained embedded model, 0-shot
+    sft = cmds["sft"]
+    assert sft[sft.index("--model") + 1] == "smollm2-135m" and "--no-eval" in sft
+    # adapt gets the test tasks' names only; its prompts come from templates
+    adapt = cmds["adapt"]
+    assert "--tasks" in adapt and "--prompts" not in " ".join(adapt)
+    # both evaluations: the test split, 0-shot, constrained; the first beside the untrained base
+    for stage in ("eval-sft", "eval-adapt"):
+        cmd = cmds[stage]
+        assert cmd[cmd.index("--split") + 1] == "test" and cmd[cmd.index("--shots") + 1] == "0"
+    assert cmds["eval-sft"][cmds["eval-sft"].index("--models") + 1].startswith("smollm2-135m,")
+
+
+def test_bad_invocations_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["pipeline", "--env", "Nowhere-v0", "-o", str(tmp_path / "a")]) == 2
+    assert "unknown environment" in capsys.readouterr().err
+    assert main(["pipeline", "-o", str(tmp_path / "b"), "--budget-hours", "0"]) == 2
+    assert "--budget-hours" in capsys.readouterr().err
+    assert main(["pipeline", "-o", str(tmp_path / "c"), "--tasks", "find"]) == 2
+    assert "not test tasks" in capsys.readouterr().err
+    full = tmp_path / "d"
+    full.mkdir()
+    (full / "something").write_text("x")
+    assert main(["pipeline", "-o", str(full)]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert (full / "something").read_text() == "x"  # nothing lost
+
+
+def test_a_resume_with_other_settings_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "pipeline.json").write_text(
+        json.dumps({"env": "Foraging-v1", "suite": "foraging-v1", "settings": {}, "stages": {}})
+    )
+    assert main(["pipeline", "-o", str(out), "--resume", "--tiny"]) == 2
+    assert "other settings" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_pipeline_runs_end_to_end_and_resumes_after_a_kill(tmp_path: Path) -> None:
+    out = tmp_path / "pipe"
+    argv = [sys.executable, "-m", "minions.cli", "pipeline", "--tiny", "-o", str(out)]
+    proc = subprocess.Popen(
+        argv, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 600
+    try:
+        while time.time() < deadline:
+            stages = _state(out).get("stages", {})
+            if stages.get("sft", {}).get("status") == "running":
+                time.sleep(8)  # the SFT child is loading or training
+                break
+            assert proc.poll() is None, "the pipeline ended before its SFT stage"
+            time.sleep(0.5)
+        else:
+            pytest.fail("the SFT stage never started")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    killed = _state(out)["stages"]
+    assert killed["dataset"]["status"] == "done" and killed["sft"]["status"] == "running"
+
+    done = subprocess.run([*argv, "--resume"], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    state = _state(out)
+    for stage in STAGES:
+        assert state["stages"][stage]["status"] == "done", stage
+        assert state["stages"][stage]["seconds"] > 0
+        assert state["stages"][stage]["peak_mb"] > 0
+    assert state["stages"]["dataset"]["runs"] == 1  # done before the kill: not run again
+    assert state["stages"]["sft"]["runs"] == 1  # the killed run never finished; this one did
+    assert "--resume" in state["stages"]["sft"]["command"]
+    table = (out / "pipeline.md").read_text()
+    assert all(f"| {stage} | done |" in table for stage in STAGES)
+    assert "% exact" in table
+    model = out / "model"
+    assert json.loads((model / "minions.json").read_text())
+    gen = subprocess.run(
+        [sys.executable, "-m", "minions.cli", "generate", "Find parts", "--model", str(model)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert gen.returncode == 0, gen.stderr[-2000:]
+    assert "<BehaviorTree>" in gen.stdout
