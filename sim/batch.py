@@ -28,6 +28,16 @@ from minions.core.errors import ConfigError, MissingDependency
 from .env import EnvSpec, registry
 
 ExecutorName = Literal["process", "serial", "ray"]
+EXECUTORS: tuple[ExecutorName, ...] = ("process", "serial", "ray")
+
+
+def check_executor(name: str) -> ExecutorName:
+    """``name`` as an executor (for configs that pass one through); any other name is a
+    :class:`~minions.ConfigError` that lists the three."""
+    for known in EXECUTORS:
+        if name == known:
+            return known
+    raise ConfigError(f"executor must be process, serial or ray, got {name!r}")
 
 
 @dataclass(frozen=True)
@@ -215,7 +225,7 @@ def evaluate(
             progress_bar()
             _evaluate_ray(chunks, collect, fail)
         else:
-            raise ConfigError(f"executor must be process, serial or ray, got {executor!r}")
+            check_executor(executor)
     finally:
         for bar in bars:
             bar.close()
@@ -225,22 +235,33 @@ def evaluate(
 def _evaluate_ray(
     chunks: list[tuple[str, dict[str, Any], list[_Job]]], collect: Any, fail: Any
 ) -> None:
+    """Each chunk one Ray task, on the cluster ``ray.init`` finds (``RAY_ADDRESS``, else a
+    local one). A task whose worker died (a hard crash: no Python exception to contain) is
+    not retried as it is: its simulations run again one per task, so only the killer fails."""
     try:
         import ray
     except ImportError:
         raise MissingDependency("ray", "ray") from None
     if not ray.is_initialized():
         ray.init(ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(run_chunk)
-    refs = {
-        remote.remote(env_id, params, jobs, registry.get(env_id)): jobs
-        for env_id, params, jobs in chunks
-    }
-    pending = list(refs)
-    while pending:
-        ready, pending = ray.wait(pending, num_returns=1)
+    remote = ray.remote(max_retries=0)(run_chunk)
+    specs = {env_id: registry.get(env_id) for env_id, _, _ in chunks}
+    refs: dict[Any, tuple[str, dict[str, Any], list[_Job]]] = {}
+
+    def submit(env_id: str, params: dict[str, Any], jobs: list[_Job]) -> None:
+        refs[remote.remote(env_id, params, jobs, specs[env_id])] = (env_id, params, jobs)
+
+    for chunk in chunks:
+        submit(*chunk)
+    while refs:
+        ready, _ = ray.wait(list(refs), num_returns=1)
         for ref in ready:
+            env_id, params, jobs = refs.pop(ref)
             try:
                 collect(ray.get(ref))
             except Exception as exc:
-                fail(refs[ref], exc)
+                if len(jobs) == 1:
+                    fail(jobs, exc)
+                else:  # alone, so that a crash takes only its own simulation
+                    for job in jobs:
+                        submit(env_id, params, [job])

@@ -13,6 +13,10 @@ The base weights of an embedded model are its GGUF file dequantised into transfo
 adapter is trained on exactly the weights llama.cpp runs. CPU trains in float32 (trl's configs
 default to bf16, which this CPU lacks); a GPU trains in bf16, optionally over a 4-bit base
 (QLoRA through bitsandbytes).
+
+Under ``accelerate launch`` (or ``torchrun``) each process trains on its share of every batch
+(``batch_size`` rows per process, data-parallel); the first process converts the base first,
+and only it writes files and prints (:func:`main_process`).
 """
 
 from __future__ import annotations
@@ -55,6 +59,14 @@ def _import_train() -> tuple[Any, Any, Any, Any]:
     except ImportError as exc:
         raise MissingDependency(getattr(exc, "name", None) or "peft, trl", "train") from exc
     return torch, peft, trl, datasets
+
+
+def main_process() -> bool:
+    """Whether this process writes the run's files and prints: always, except in a
+    distributed run (``accelerate launch``, ``torchrun``), where only rank 0 does."""
+    import torch.distributed as dist
+
+    return not (dist.is_available() and dist.is_initialized()) or dist.get_rank() == 0
 
 
 def resolve_device(device: str) -> str:
@@ -108,7 +120,10 @@ def _load_qlora(ref: Any) -> tuple[Any, Any]:  # pragma: no cover - GPU only
         bnb_4bit_use_double_quant=True,
     )
     lm = transformers.AutoModelForCausalLM.from_pretrained(
-        path, quantization_config=quant, dtype=torch.bfloat16, device_map={"": 0}
+        path,
+        quantization_config=quant,
+        dtype=torch.bfloat16,
+        device_map={"": torch.cuda.current_device()},  # this process's GPU under a launcher
     )
     import peft
 
@@ -240,22 +255,11 @@ def train_sft(
     if cfg.init_adapter:
         start, cfg = trained_adapter(cfg.init_adapter, cfg)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(dump_toml(cfg))
 
     device = resolve_device(cfg.device)
     if device == "cpu":
         torch.set_num_threads(cfg.threads)
-    transformers.set_seed(cfg.seed)
-    tok, base = load_base(cfg, device)
-    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format)
-    encoded = encoder.encode_all(train_rows, cfg.shots, cfg.seed)
-    too_long = sum(len(e["input_ids"]) > cfg.max_length for e in encoded)
-    if too_long:
-        raise ConfigError(f"{too_long} rows are longer than max_length={cfg.max_length} tokens")
-    tokens = sum(len(e["input_ids"]) for e in encoded)
-    dataset = datasets.Dataset.from_list(encoded)
-
-    model = adapter_model(base, cfg.lora, start)
+    # made first: under a launcher it joins the process group and picks this process's GPU
     args = trl.SFTConfig(
         **trainer_args(cfg, out, device, progress),
         num_train_epochs=cfg.epochs,
@@ -268,9 +272,24 @@ def train_sft(
         train_sampling_strategy="group_by_length",
         save_only_model=False,
     )
+    main = main_process()
+    if main:
+        (out / "config.toml").write_text(dump_toml(cfg))
+    transformers.set_seed(cfg.seed)
+    with args.main_process_first(local=True, desc="load the base"):  # one GGUF conversion
+        tok, base = load_base(cfg, device)
+    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format)
+    encoded = encoder.encode_all(train_rows, cfg.shots, cfg.seed)
+    too_long = sum(len(e["input_ids"]) > cfg.max_length for e in encoded)
+    if too_long:
+        raise ConfigError(f"{too_long} rows are longer than max_length={cfg.max_length} tokens")
+    tokens = sum(len(e["input_ids"]) for e in encoded)
+    dataset = datasets.Dataset.from_list(encoded)
+
+    model = adapter_model(base, cfg.lora, start)
     trainer = trl.SFTTrainer(model=model, args=args, train_dataset=dataset, processing_class=tok)
     checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
-    if resume and checkpoint is None and progress:
+    if resume and checkpoint is None and progress and main:
         print(f"no checkpoint under {out / 'checkpoints'}: starting from the beginning")
     started = time.perf_counter()
     trainer.train(resume_from_checkpoint=checkpoint)
@@ -282,6 +301,19 @@ def train_sft(
     trained_tokens = tokens * max(0.0, done_epochs - start_epoch)
     rate = trained_tokens / seconds if seconds > 0 else 0.0
     losses = [float(h["loss"]) for h in history if "loss" in h]
+    result = SFTResult(
+        output_dir=out,
+        rows=len(train_rows),
+        tokens=tokens,
+        train_seconds=seconds,
+        tokens_per_second=rate,
+        steps=steps,
+        first_loss=losses[0] if losses else None,
+        last_loss=losses[-1] if losses else None,
+        dev=None,
+    )
+    if not main:  # the model is the same in every process: rank 0 writes it
+        return result
     save_adapter(
         model,
         out,
@@ -302,6 +334,7 @@ def train_sft(
                 "tokens_per_second": round(rate, 2),
                 "device": device,
                 "threads": cfg.threads,
+                "processes": int(args.world_size),
             },
             indent=2,
         )
@@ -320,17 +353,7 @@ def train_sft(
             progress=progress,
         )
         (out / "dev.json").write_text(json.dumps(dev, indent=2))
-    return SFTResult(
-        output_dir=out,
-        rows=len(train_rows),
-        tokens=tokens,
-        train_seconds=seconds,
-        tokens_per_second=rate,
-        steps=steps,
-        first_loss=losses[0] if losses else None,
-        last_loss=losses[-1] if losses else None,
-        dev=dev,
-    )
+    return replace(result, dev=dev)
 
 
 def adapter_model(base: Any, lora: LoraSettings, start: Path | None = None) -> Any:
@@ -373,6 +396,7 @@ def trainer_args(cfg: TrainerConfig, out: Path, device: str, progress: bool) -> 
         "use_cpu": not gpu,
         "report_to": "none",
         "dataloader_num_workers": 0,
+        "ddp_find_unused_parameters": False,  # every LoRA weight is used (launcher runs only)
         "disable_tqdm": not progress,
     }
 

@@ -18,6 +18,17 @@ def add_agent_arg(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_executor_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--executor",
+        choices=("process", "serial", "ray"),
+        default="process",
+        help="where the simulations run: process (a local pool of --workers), serial, or ray "
+        "(the Ray cluster at RAY_ADDRESS, else a local one; pip install 'minions[ray]'); the "
+        "results are the same (default: process)",
+    )
+
+
 def add_grammar_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--grammar",

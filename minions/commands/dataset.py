@@ -27,7 +27,7 @@ import sys
 from typing import Any
 
 from ..core.errors import ConfigError
-from ._common import DEFAULT_AGENT
+from ._common import DEFAULT_AGENT, add_executor_arg
 
 
 def register(sub: Any) -> None:
@@ -114,6 +114,7 @@ def register(sub: Any) -> None:
         "of the task each tree accomplishes",
     )
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    add_executor_arg(p)
     _common_args(p)
     p.set_defaults(func=_method_a)
 
@@ -168,6 +169,7 @@ def _search_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generations", type=int, default=None, metavar="N", help="generations")
     p.add_argument("--children", type=int, default=None, metavar="N", help="mutants per task")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    add_executor_arg(p)
     p.add_argument(
         "--search-seeds", default=None, metavar="S,S", help="seeds every candidate runs on (0)"
     )
@@ -190,7 +192,7 @@ def _common_args(p: argparse.ArgumentParser) -> None:
 def _config(args: argparse.Namespace, base: Any) -> Any:
     from dataclasses import replace
 
-    changes = {"steps": args.steps}
+    changes = {"steps": args.steps, "executor": args.executor}
     for name in ("initial", "generations", "children", "workers"):
         value = getattr(args, name)
         if value is not None:
@@ -297,6 +299,7 @@ def _method_a(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=not args.quiet,
         workers=args.workers,
+        executor=args.executor,
     )
     rules = ", ".join(
         f"{rule}: {passes / max(1, stats.candidates):.1%}"

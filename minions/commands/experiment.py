@@ -21,6 +21,7 @@ from typing import Any
 
 from ..core.errors import ConfigError
 from ..generation.prompts import STYLES
+from ._common import add_executor_arg
 
 EXAMPLE = (
     "example:\n  minions experiment run -o runs/paper --models smollm2-135m,gemma3-270m "
@@ -153,6 +154,7 @@ def register(sub: Any) -> None:
     run.add_argument(
         "--workers", type=int, default=None, help="simulation processes (default: CPU count)"
     )
+    add_executor_arg(run)
     run.add_argument("--no-progress", dest="progress", action="store_false")
     run.add_argument("--no-tables", dest="tables", action="store_false", help="skip the tables")
     run.add_argument(
@@ -209,6 +211,7 @@ def _run(args: argparse.Namespace) -> int:
             prompt_format=args.prompt_format,
             sample_seed=args.sample_seed,
             workers=args.workers,
+            executor=args.executor,
             progress=args.progress,
             suite=args.suite,
             split=args.split,

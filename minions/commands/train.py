@@ -117,10 +117,12 @@ def _usage(parser: argparse.ArgumentParser) -> int:
 
 def run_sft(args: argparse.Namespace) -> int:
     from trainers.config import SFTConfig, config_from_args
-    from trainers.sft import train_sft
+    from trainers.sft import main_process, train_sft
 
     cfg = config_from_args(SFTConfig, args, data=args.data, output_dir=args.output_dir)
     result = train_sft(cfg, resume=args.resume, evaluate=args.evaluate)
+    if not main_process():  # one of several processes of `accelerate launch`: rank 0 says it
+        return 0
     print(
         json.dumps(
             {

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -87,8 +87,8 @@ def test_recipes_from_dicts_and_progress(capsys: pytest.CaptureFixture[str]) -> 
     assert evaluate([], progress=False) == []
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
-def test_ray_executor_needs_the_extra() -> None:
+def test_ray_executor_needs_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed (CI installs it)
     with pytest.raises(MissingDependency, match=r"pip install 'minions\[ray\]'"):
         evaluate([Recipe(FIND)], executor="ray", progress=False)
 

@@ -104,6 +104,7 @@ def method_a(
     resume: bool = False,
     progress: bool = True,
     workers: int | None = None,
+    executor: str = "process",
     max_structures: int | None = None,
 ) -> MethodAStats:
     """Write rows for ``n`` accepted trees to ``out`` (see the module docstring).
@@ -132,6 +133,7 @@ def method_a(
         agent=agent,
         grammar=grammar,
         workers=workers,
+        executor=executor,
         cache=output.with_name(output.name + ".cache.jsonl"),
     )
     stats = MethodAStats(rule_passes={r.text: 0 for r in filt.rules})

@@ -195,7 +195,13 @@ def build_default(
     config = replace(recipe.search, keep=recipe.trees)
     start = time.perf_counter()
     if recipe.source == "compose":
-        sims = Simulations(env=recipe.env, steps=config.steps, cache=folder / "cache.jsonl")
+        sims = Simulations(
+            env=recipe.env,
+            steps=config.steps,
+            workers=config.workers,
+            executor=config.executor,
+            cache=folder / "cache.jsonl",
+        )
         found_by_task = compose(
             [*train, *dev],
             env=recipe.env,

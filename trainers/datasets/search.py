@@ -67,8 +67,14 @@ class SearchConfig:
     max_nodes: int = 40
     prune_rounds: int = 2
     workers: int | None = None
+    executor: str = "process"
+    """where the simulations run: ``process`` (a local pool of ``workers``), ``serial`` or
+    ``ray`` (the cluster at ``RAY_ADDRESS``, else a local one); the results are the same"""
 
     def __post_init__(self) -> None:
+        from sim.batch import check_executor
+
+        check_executor(self.executor)
         for name in ("initial", "elite", "keep", "max_nodes"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"search {name} must be >= 1")
@@ -139,9 +145,11 @@ class Simulations:
         agent: Any = None,
         grammar: Any = None,
         workers: int | None = None,
+        executor: str = "process",
         cache: str | Path | None = None,
     ) -> None:
         import sim
+        from sim.batch import check_executor
 
         if env not in sim.registry:
             raise ConfigError(
@@ -152,6 +160,7 @@ class Simulations:
         self.agent = agent
         self.grammar = grammar
         self.workers = workers
+        self.executor = check_executor(executor)
         self.memo: dict[tuple[str, int], dict[str, Any] | None] = {}
         self.simulated = 0
         self._file: JsonlWriter | None = None
@@ -188,6 +197,7 @@ class Simulations:
                 seeds=tuple(seeds),
                 steps=self.steps,
                 workers=self.workers,
+                executor=self.executor,
                 agent=self.agent,
                 grammar=self.grammar,
             )
@@ -289,6 +299,7 @@ class Search:
             agent=agent,
             grammar=grammar,
             workers=self.config.workers,
+            executor=self.config.executor,
             cache=cache,
         )
         self.elites: dict[str, list[_Entry]] = {t.name: [] for t in self.all_tasks}

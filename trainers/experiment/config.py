@@ -255,6 +255,10 @@ class ExperimentConfig:
     """None: each model's own (compact for a trained adapter, chat otherwise)."""
     sample_seed: int = 0
     workers: int | None = None
+    executor: str = "process"
+    """where the simulations run: ``process`` (a local pool of ``workers``), ``serial`` or
+    ``ray`` (the cluster at ``RAY_ADDRESS``, else a local one); the results are the same, so
+    it is no setting a resumed run must share"""
     progress: bool = True
     suite: str | None = None
     """A benchmark suite (``foraging-v1``): its tasks of ``split`` with their hand-written
@@ -296,6 +300,9 @@ class ExperimentConfig:
                 f"prompt format must be chat, modular or compact, got {self.prompt_format!r}"
             )
         self.params(0)  # DecodingParams checks the rest
+        from sim.batch import check_executor
+
+        check_executor(self.executor)
         if self.registers is not None:
             object.__setattr__(self, "registers", tuple(_split(self.registers)))
         if self.suite is not None:

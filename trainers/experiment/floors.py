@@ -41,6 +41,7 @@ def compute_floors(
     train_seeds: Sequence[int] = TRAIN_SEEDS,
     random_trees: int = RANDOM_TREES,
     workers: int | None = None,
+    executor: str = "process",
 ) -> dict[str, Any]:
     """The floors and ceiling of ``suite``'s ``split`` (see the module docstring)."""
     from minions import default_grammar, load_agent, sample_trees
@@ -56,7 +57,9 @@ def compute_floors(
     agent = load_agent("sim.robot:RobotAgent")
 
     def score(trees: list[str], task_list: list[Any], on: Sequence[int]) -> list[Any]:
-        return score_trees(trees, task_list, env=env, seeds=on, steps=steps, workers=workers)
+        return score_trees(
+            trees, task_list, env=env, seeds=on, steps=steps, workers=workers, executor=executor
+        )
 
     # the oracle: each task's best variant on training seeds, then on the evaluation seeds
     oracle: dict[str, Any] = {}

@@ -377,6 +377,7 @@ def adapted_tasks(model: str) -> frozenset[str]:
 def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:
     """Fill ``metrics`` (one dict per seed) and ``scores`` of the valid rows, in parallel."""
     import sim
+    from sim.batch import check_executor
 
     recipes = [
         sim.Recipe(row["tree"], env=config.env, seed=seed, params={"steps": config.steps})
@@ -387,7 +388,14 @@ def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:
     if not recipes:
         return
     started = time.perf_counter()
-    results = iter(sim.evaluate(recipes, workers=config.workers, progress=False))
+    results = iter(
+        sim.evaluate(
+            recipes,
+            workers=config.workers,
+            executor=check_executor(config.executor),
+            progress=False,
+        )
+    )
     per = (time.perf_counter() - started) / len(recipes)
     for row in rows:
         if not row["valid"]:
@@ -433,6 +441,7 @@ def _shot_options(the_plan: Plan, say: Callable[[str], None]) -> dict[str, list[
         seeds=config.seed_list,
         steps=config.steps,
         workers=config.workers,
+        executor=config.executor,
     )
     short = [name for name, v in options.items() if len(v) < need]
     if short:
@@ -464,6 +473,7 @@ def _write_floors(the_plan: Plan, say: Callable[[str], None]) -> None:
         seeds=config.seed_list,
         steps=config.steps,
         workers=config.workers,
+        executor=config.executor,
     )
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(floors, indent=1) + "\n", encoding="utf-8")

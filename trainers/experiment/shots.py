@@ -73,6 +73,7 @@ def usable(
     seeds: Sequence[int],
     steps: int,
     workers: int | None = None,
+    executor: str = "process",
 ) -> dict[str, list[Shot]]:
     """Per evaluated task, the shots with disjoint goals whose trees fail it on every seed
     (one batch of simulations for all pairs)."""
@@ -86,6 +87,7 @@ def usable(
         seeds=seeds,
         steps=steps,
         workers=workers,
+        executor=executor,
     )
     out: dict[str, list[Shot]] = {t.name: [] for t in tasks}
     for (t, s), got in zip(pairs, scores, strict=True):
