@@ -78,6 +78,9 @@ class Suite:
     tasks: tuple[SuiteTask, ...]
     registers: tuple[str, ...] = ()
     eval_seed_start: int = EVAL_SEED_START
+    held_back: tuple[Task, ...] = ()
+    """Tasks in neither split (their exact rule implies a test task's): no training data may
+    hold them either."""
 
     def __post_init__(self) -> None:
         test: dict[str, str] = {}
@@ -202,8 +205,11 @@ def suites_of(env: str) -> list[Suite]:
 
 
 def test_effects(env: str) -> frozenset[str]:
-    """The effects every suite of ``env`` holds out (what no training task may have)."""
-    return frozenset().union(*(s.test_effects for s in suites_of(env)))
+    """The effects every suite of ``env`` holds out (what no training task may have): its test
+    tasks' and the tasks it holds back from both splits."""
+    return frozenset().union(
+        *(s.test_effects | {t.effect for t in s.held_back} for s in suites_of(env))
+    )
 
 
 def train_tasks(env: str) -> list[Task]:
@@ -268,7 +274,7 @@ def suite_from_dict(data: dict[str, Any], *, base: Path | None = None) -> Suite:
         name = str(data["name"])
         env = str(data["env"])
         prompts: dict[str, Any] = dict(data.get("prompts") or {})
-        registers: Sequence[str] = ()
+        registers: Sequence[str] = tuple(data.get("registers") or ())
         if data.get("prompts_file"):
             pdata = json.loads(((base or Path()) / data["prompts_file"]).read_text())
             prompts |= pdata["prompts"]
@@ -300,6 +306,7 @@ def suite_from_dict(data: dict[str, Any], *, base: Path | None = None) -> Suite:
             tuple(tasks),
             tuple(registers),
             int(data.get("eval_seed_start", EVAL_SEED_START)),
+            tuple(get_task(t, env=env) for t in data.get("held_back") or ()),
         )
     except (KeyError, TypeError, ValueError, OSError) as exc:
         if isinstance(exc, ConfigError):

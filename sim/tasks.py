@@ -61,9 +61,9 @@ from __future__ import annotations
 
 import copy
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from minions.core.errors import ConfigError
 from minions.core.grammar import Grammar, default_grammar, load_grammar
@@ -351,6 +351,41 @@ class _EnvTasks:
 _ENVS: dict[str, _EnvTasks] = {}
 
 
+@dataclass(frozen=True)
+class TaskSpace:
+    """An environment's own task model, for a world whose tasks are not (part, area) goals
+    (``Zones-v0``: aggregate, disperse, cover, flock, avoid). ``get`` turns a name or a task into
+    one of its tasks (raising :class:`ConfigError` for a bad one), ``tasks`` lists the tasks it
+    registers. Its tasks offer the interface of :class:`Task` that scoring and the suites read:
+    ``name``, ``goals``, ``effect``, ``description``, ``exact_success``, ``side_effects``,
+    ``score``, ``outcome``, ``to_dict`` (``paper_success`` where the paper's rule exists)."""
+
+    get: Callable[[Any], Any]
+    tasks: Callable[[], Sequence[Any]]
+
+
+_SPACES: dict[str, TaskSpace] = {}
+
+
+def register_task_space(
+    env: str, *, get: Callable[[Any], Any], tasks: Callable[[], Sequence[Any]]
+) -> None:
+    """Give ``env`` a task model of its own (see :class:`TaskSpace`): :func:`get_task` and
+    :func:`list_tasks` then answer with it, and the suites of ``env`` name its tasks."""
+    if env in _ENVS:
+        raise ConfigError(f"{env} already registers (part, area) goals; it has one task model")
+    _SPACES[env] = TaskSpace(get, tasks)
+
+
+def _space(env: str) -> TaskSpace | None:
+    """The task space of ``env``, if it has its own (importing the environment registers it)."""
+    if env not in _ENVS and env not in _SPACES:
+        from .env import registry
+
+        registry[env].env_class()
+    return _SPACES.get(env)
+
+
 def register_goals(env: str, *, parts: Sequence[str], areas: Sequence[str]) -> None:
     """Declare the part types and areas the tasks of ``env`` may name (its metrics carry the
     keys of the module docstring for each). Registering again extends the lists."""
@@ -373,9 +408,14 @@ def _env(env: str) -> _EnvTasks:
 
         registry[env].env_class()  # importing the environment registers its tasks
     if env not in _ENVS:
+        if env in _SPACES:
+            raise ConfigError(
+                f"{env}'s tasks are not (part, area) goals: it has a task model of its own "
+                "(sim.tasks.get_task and list_tasks answer with it)"
+            )
         raise ConfigError(
             f"environment {env!r} registers no tasks; it calls "
-            "sim.tasks.register_goals(...) and register_task(...)"
+            "sim.tasks.register_goals(...) and register_task(...), or register_task_space(...)"
         )
     return _ENVS[env]
 
@@ -467,7 +507,12 @@ def parse_goals(text: str, *, env: str = DEFAULT_ENV) -> tuple[Goal, ...]:
 
 def get_task(task: str | Task, *, env: str = DEFAULT_ENV) -> Task:
     """A task by registered name (``"maintain"``) or composition string (any composition
-    parses; a registered one comes back as registered, with its name and description)."""
+    parses; a registered one comes back as registered, with its name and description).
+    An environment with a task model of its own (:func:`register_task_space`) answers with one
+    of its tasks, which offers the same interface."""
+    space = _space(env)
+    if space is not None:
+        return cast(Task, space.get(task))
     if isinstance(task, Task):
         _check_goals(task.goals, env, _env(env))
         return task
@@ -489,6 +534,9 @@ def get_task(task: str | Task, *, env: str = DEFAULT_ENV) -> Task:
 
 def list_tasks(env: str = DEFAULT_ENV) -> list[Task]:
     """The tasks ``env`` registered, in registration order."""
+    space = _space(env)
+    if space is not None:
+        return [cast(Task, t) for t in space.tasks()]
     return list(_env(env).tasks.values())
 
 
@@ -714,7 +762,9 @@ def score_trees(
             metrics.append(m)
             scores.append(t.score(m))
             exact.append(t.exact_success(m))
-            paper.append(t.paper_success(m))
+            # a task without the paper's rule (another world's) reports its exact rule there
+            rule = getattr(t, "paper_success", None) or t.exact_success
+            paper.append(bool(rule(m)))
         n = len(seed_list)
         out.append(
             TreeScore(

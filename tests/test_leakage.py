@@ -92,7 +92,11 @@ def test_train_and_test_splits_are_disjoint_by_effect() -> None:
 
 
 def test_every_evaluation_prompt_is_held_out() -> None:
-    assert {h.text for h in leakage.held_out()} == {t for _, t in _paper() + _tests()}
+    from sim.suites import get_suite, list_suites
+
+    every_suite = {p.text for n in list_suites() for _, p in get_suite(n).test_prompts()}
+    assert {t for _, t in _tests()} <= every_suite and len(list_suites()) >= 2  # Zones-v0's too
+    assert {h.text for h in leakage.held_out()} == {t for _, t in _paper()} | every_suite
     assert len(_paper()) == 9 and len(_tests()) >= 2 * len(SUITE.split("test"))
 
 

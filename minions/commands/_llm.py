@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from ..generation.backends import BACKENDS
@@ -16,7 +17,8 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
         "--model",
         default="default",
         metavar="M",
-        help="default (the shipped trained model: SmolLM2-135M + foraging adapter), "
+        help="default (the shipped trained model: SmolLM2-135M + foraging adapter; for "
+        "another --env the untrained smollm2-135m), "
         "smollm2-135m (untrained), gemma3-270m, a .gguf file, a transformers or trained "
         "adapter directory, hf:owner/name (downloads), or the served model name for "
         "--backend openai (default: default)",
@@ -104,6 +106,12 @@ def add_generation_args(parser: argparse.ArgumentParser, *, shots: int = 0) -> N
 def backend_from_args(args: argparse.Namespace) -> Any:
     from ..generation.backends import backend_name, load_backend
 
+    env = getattr(args, "env", None) or DEFAULT_ENV
+    if args.model == "default" and env != DEFAULT_ENV:
+        # the shipped adapter was trained on the foraging robot; another world starts untrained
+        print(f"note: {env} has no trained model yet; using smollm2-135m", file=sys.stderr)
+        args.model = "smollm2-135m"
+
     name = backend_name(args.backend)
     kw: dict[str, Any] = {}
     if name == "llama":
@@ -131,15 +139,51 @@ def generator_from_args(args: argparse.Namespace, backend: Any) -> Any:
             "repetition_penalty", GENERATION_PARAMS.repetition_penalty
         ),
     )
+    env = getattr(args, "env", None) or DEFAULT_ENV
+    agent, shots = env_agent_and_shots(env, args.agent, args.shots, args.examples)
     return TreeGenerator(
         backend,
-        agent=args.agent,
+        agent=agent,
         grammar=args.grammar,
         style=args.style,
-        shots=args.shots,
+        shots=shots,
         constrain=args.constrain,
         examples=args.examples,
-        env=getattr(args, "env", None) or DEFAULT_ENV,  # `minions run --env`
+        env=env,  # `minions run --env`
         prompt_format=args.prompt_format,
         params=params,
     )
+
+
+def env_agent_and_shots(
+    env: str, agent: str, shots: int, examples: str | None
+) -> tuple[str | type, int]:
+    """The agent and shot count for ``--env``: the environment's own agent where ``--agent`` was
+    left at the foraging robot (``minions run "TASK" --env Zones-v0`` needs no ``--agent``), and
+    no shots where the shipped examples (foraging trees) have none for that agent and no
+    ``--examples`` file was given (the new world has no hand-written trees)."""
+    from sim.env import registry
+
+    from ..core.primitives import primitives_of
+    from ..generation.prompts import ExampleSet
+    from ._common import DEFAULT_AGENT
+
+    if env not in registry:
+        from ..core.errors import ConfigError
+
+        raise ConfigError(f"unknown environment {env!r}; see `minions env list`")
+    own = registry[env].env_class().agent_class
+    if agent != DEFAULT_AGENT or own is load_default_agent():
+        return agent, shots
+    if shots and examples is None:
+        names = {p.name for p in primitives_of(own)}
+        usable = [e for e in ExampleSet.load(None).examples if e.primitives() <= names]
+        shots = min(shots, len(usable))
+    return own, shots
+
+
+def load_default_agent() -> type:
+    from ..core.primitives import load_agent
+    from ._common import DEFAULT_AGENT
+
+    return load_agent(DEFAULT_AGENT)

@@ -41,8 +41,12 @@ def describe_env(env_id: str) -> dict[str, Any]:
     held = test_effects(env_id)
     try:
         parts, areas = env_goals(env_id)
-    except ConfigError:  # an environment without a goal vocabulary registers no tasks
+    except ConfigError:  # a task model of its own (Zones-v0), or no tasks at all
         parts, areas = (), ()
+    try:
+        tasks = list_tasks(env_id)
+    except ConfigError:
+        tasks = []
     return {
         "id": spec.id,
         "description": spec.description or next(iter((cls.__doc__ or "").strip().splitlines()), ""),
@@ -51,8 +55,7 @@ def describe_env(env_id: str) -> dict[str, Any]:
         "parts": list(parts),
         "areas": list(areas),
         "tasks": [
-            {"name": t.name, "split": "test" if t.effect in held else "train"}
-            for t in (list_tasks(env_id) if parts else [])
+            {"name": t.name, "split": "test" if t.effect in held else "train"} for t in tasks
         ],
         "suites": [s.name for s in suites],
         "prompt_description": cls.prompt_description,

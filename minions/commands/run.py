@@ -148,7 +148,7 @@ def _simulate(tree: Any, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     if args.steps is not None:
         params["steps"] = args.steps
     if args.gif:
-        from sim.envs.foraging.render import animate
+        from sim.render import animate
 
         metrics = animate(
             tree, out / "run.gif", env=args.env, seed=args.seed, frames=args.frames, **params
@@ -159,14 +159,21 @@ def _simulate(tree: Any, args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 
 def _show_metrics(metrics: dict[str, Any], args: argparse.Namespace) -> None:
+    parts = f"{metrics['n_parts']} parts, " if "n_parts" in metrics else ""
     _say(
         f"simulated {metrics.get('env', args.env)}: {metrics.get('n_agents', '?')} robots, "
-        f"{metrics.get('n_parts', '?')} parts, {metrics.get('steps', '?')} steps, "
-        f"seed {args.seed}"
+        f"{parts}{metrics.get('steps', '?')} steps, seed {args.seed}"
     )
-    for key in SHOWN:
-        if key in metrics:
-            _say(f"  {key:28s} {metrics[key]}")
+    shown = (
+        [k for k in SHOWN if k in metrics]
+        or [  # another world: its scalar metrics
+            k
+            for k, v in metrics.items()
+            if isinstance(v, int | float) and not isinstance(v, bool) and k not in ("seed", "steps")
+        ][:14]
+    )
+    for key in shown:
+        _say(f"  {key:28s} {metrics[key]}")
     from ._common import paper_task_lines
 
     for line in paper_task_lines(metrics):

@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     if args.runs > 1:
         return _many(args, tree, params)
     if args.render:
-        from sim.envs.foraging.render import animate
+        from sim.render import animate
 
         metrics = animate(
             tree, args.render, env=args.env, seed=args.seed, executor=args.executor, **params

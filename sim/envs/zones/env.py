@@ -19,6 +19,7 @@ from minions.core.errors import ConfigError, ExecutionError
 from ...env import Env, TreeLike, as_tree
 from ...masks import range_mask
 from ...vectorized import NotVectorizable, Program, check_tree, compile_tree
+from . import tasks as _tasks  # noqa: F401  (registers the world's tasks and suite)
 from .robot import ZoneRobot
 from .world import ZonesWorld
 

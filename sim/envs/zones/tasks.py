@@ -369,3 +369,19 @@ _REGISTRY: dict[str, ZoneTask] = {t.name: t for t in _all_tasks()}
 def list_tasks() -> list[ZoneTask]:
     """Every task of ``Zones-v0``: each positive goal alone and with ``avoid:hazard`` (26)."""
     return list(_REGISTRY.values())
+
+
+def _register() -> None:
+    """Offer these tasks and the suite through :mod:`sim.tasks` and :mod:`sim.suites`."""
+    from pathlib import Path
+
+    from ...suites import register_suite
+    from ...tasks import _SPACES, register_task_space
+
+    if ENV not in _SPACES:
+        register_task_space(ENV, get=get_task, tasks=list_tasks)
+    register_suite("zones-v0", Path(__file__).parent / "suites" / "zones-v0.json")
+
+
+ENV = "Zones-v0"
+_register()
