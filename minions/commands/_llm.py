@@ -36,6 +36,14 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
         help="llama backend's grammar engine (default: llguidance)",
     )
     parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="llama backend's decoding threads (default: half the cores, which stays fast when "
+        "other jobs share the machine; on an idle machine all cores decode about 30%% faster)",
+    )
+    parser.add_argument(
         "--base-url",
         default=None,
         metavar="URL",
@@ -116,6 +124,12 @@ def backend_from_args(args: argparse.Namespace) -> Any:
     kw: dict[str, Any] = {}
     if name == "llama":
         kw["engine"] = args.engine
+        if getattr(args, "threads", None) is not None:
+            if args.threads < 1:
+                from ..core.errors import ConfigError
+
+                raise ConfigError(f"--threads must be >= 1, got {args.threads}")
+            kw["n_threads"] = args.threads
     elif name == "hf" and args.device:
         kw["device"] = args.device
     elif name == "openai" and args.base_url:
