@@ -52,6 +52,13 @@ class Env(ABC):
     """The environment in a few sentences, as the LLM's system prompt gives it (what the agents
     are, the areas and objects their primitives name); empty when the env has none."""
 
+    @classmethod
+    def reference_trees(cls, task: Any) -> dict[str, str]:
+        """Honest trees for ``task`` (one of this environment's tasks) by variant name: what the
+        benchmark's ceiling (the oracle) and the constant-tree floor's candidates are made of.
+        They prove a task solvable and are never training data. None by default."""
+        return {}
+
     def __init__(
         self, *, steps: int = 1000, seed: int | None = 0, agent: type | str | None = None
     ) -> None:

@@ -118,8 +118,14 @@ class Suite:
         return get_task(task, env=self.env).effect in self.test_effects
 
     def refuse_test_tasks(self, tasks: Iterable[str | Task], *, what: str = "training") -> None:
-        """Raise when any of ``tasks`` is a test task of the suite (by effect)."""
-        bad = [get_task(t, env=self.env).name for t in tasks if self.is_test(t)]
+        """Raise when any of ``tasks`` is a test task of the suite or one it holds back from
+        both splits (by effect)."""
+        held = {t.effect for t in self.held_back}
+        bad = [
+            get_task(t, env=self.env).name
+            for t in tasks
+            if self.is_test(t) or get_task(t, env=self.env).effect in held
+        ]
         if bad:
             raise ConfigError(
                 f"{what} data may not hold the {self.name} test task(s) {', '.join(sorted(bad))}"

@@ -200,7 +200,7 @@ def _run(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             steps=args.steps,
             env=args.env,
-            agent=args.agent,
+            agent=_agent_of(args.env, args.agent),
             grammar=args.grammar,
             backend=args.backend,
             temperature=args.temperature,
@@ -255,3 +255,15 @@ def _show_plan(config: Any) -> int:
             todo = [c for c in the_plan.pending if c.model is spec and c.condition == condition]
             _say(f"  {spec.name} @ {condition}: {len(todo)} of {len(mine)} to run")
     return 0
+
+
+def _agent_of(env: str, agent: str) -> str:
+    """``--agent``, or the environment's own agent where it was left at the foraging robot."""
+    from sim.env import registry
+
+    from ._common import DEFAULT_AGENT
+
+    if agent != DEFAULT_AGENT or env not in registry:
+        return agent
+    own = registry[env].env_class().agent_class
+    return f"{own.__module__}:{own.__qualname__}"

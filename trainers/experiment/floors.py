@@ -32,6 +32,13 @@ def _rates(scores: Sequence[Any]) -> dict[str, float]:
     }
 
 
+def _pick_best(scores: Any) -> str:
+    """The best variant: the highest mean exact score, then the highest exact success rate,
+    then the first in ``scores``' order."""
+    order = list(scores)
+    return str(max(order, key=lambda k: (scores[k].score, scores[k].success_rate, -order.index(k))))
+
+
 def compute_floors(
     suite: Any,
     split: str,
@@ -44,8 +51,8 @@ def compute_floors(
     executor: str = "process",
 ) -> dict[str, Any]:
     """The floors and ceiling of ``suite``'s ``split`` (see the module docstring)."""
-    from minions import default_grammar, load_agent, sample_trees
-    from sim.envs.foraging.trees import paper_tree, pick_best, task_trees
+    from minions import default_grammar, primitives_of, sample_trees
+    from sim.env import registry
     from sim.tasks import list_tasks, score_trees
 
     from ..datasets import tasks as T
@@ -54,7 +61,9 @@ def compute_floors(
     env = suite.env
     tasks = [t.task for t in suite.split(split)]
     kinds = {t.name: t.kind for t in suite.split(split)}
-    agent = load_agent("sim.robot:RobotAgent")
+    env_class = registry[env].env_class()
+    agent = primitives_of(env_class.agent_class)
+    task_trees = env_class.reference_trees
 
     def score(trees: list[str], task_list: list[Any], on: Sequence[int]) -> list[Any]:
         return score_trees(
@@ -69,18 +78,15 @@ def compute_floors(
     by_task: dict[str, dict[str, Any]] = {t.name: {} for t in tasks}
     for (t, v), s in zip(flat, got, strict=True):
         by_task[t.name][v] = s
-    chosen = [variants[t.name][pick_best(by_task[t.name])] for t in tasks]
+    chosen = [variants[t.name][_pick_best(by_task[t.name])] for t in tasks]
     for t, x, s in zip(tasks, chosen, score(chosen, tasks, seeds), strict=True):
         oracle[t.name] = {"tree": x, **_rates([s])}
 
     # the constant tree: every variant of every registered task, the paper's trees, samples
     pool: dict[str, None] = {}
-    for task in list_tasks(env):
+    for task in list_tasks(env):  # the reference trees include the paper's, where they exist
         for x in task_trees(task).values():
             pool[x] = None
-        paper = paper_tree(task)
-        if paper:
-            pool[paper] = None
     samples = [
         s.tree.to_xml(pretty=False)
         for s in sample_trees(random_trees, seed=0, grammar=default_grammar(), primitives=agent)

@@ -225,14 +225,14 @@ def _check_settings(config: ExperimentConfig, previous: Mapping[str, Any]) -> No
         )
 
 
-def _scorer(task: str) -> Callable[[Mapping[str, Any]], float | None]:
+def _scorer(task: str, env: str) -> Callable[[Mapping[str, Any]], float | None]:
     """The task's continuous score in [0, 1] from one seed's metrics (None when unknown)."""
     get_task: Any = getattr(importlib.import_module("sim.tasks"), "get_task", None)
     # the exact score (goals minus side effects), the reward the trainers optimise
     spec = None
     if get_task is not None:
         try:
-            spec = get_task(task)
+            spec = get_task(task, env=env)
         except Exception:
             spec = None
 
@@ -400,7 +400,7 @@ def _simulate(rows: list[dict[str, Any]], config: ExperimentConfig) -> None:
     for row in rows:
         if not row["valid"]:
             continue
-        score = _scorer(row["task"])
+        score = _scorer(row["task"], config.env)
         rules = _rules(row["task"], config.env)
         for seed in config.seed_list:
             result = next(results)

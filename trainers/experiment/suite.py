@@ -127,8 +127,9 @@ def table_md(
         f"seeds per trial ({seeds[0] if seeds else '?'}..), {settings.get('steps', '?')} steps; "
         f"decoding temperature {settings.get('temperature', '?')} (0 = greedy), max "
         f"{settings.get('max_tokens', '?')} tokens. A trial succeeds on a seed when every goal "
-        "is met (half of the type's parts) and nothing else was moved (the exact rule); the "
-        "paper's rule (each metric above zero) is beside it. Brackets: 95% bootstrap over "
+        "is met and there is no side effect (the exact rule of the environment's tasks); the "
+        "paper's rule (each metric above zero; where the environment has none, its exact rule) "
+        "is beside it. Brackets: 95% bootstrap over "
         "trials, stratified by task. Floors and ceiling: one tree per task or for all tasks, "
         "chosen on training seeds, scored on the same evaluation seeds.",
         "",

@@ -29,6 +29,14 @@ class ForagingEnv(Env):
 
     agent_class = RobotAgent
     metadata: ClassVar[dict[str, Any]] = {"render_fps": 30}
+
+    @classmethod
+    def reference_trees(cls, task: Any) -> dict[str, str]:
+        """:func:`~.trees.task_trees` (the paper's tree first, where its task has the effect)."""
+        from .trees import task_trees
+
+        return task_trees(task)
+
     prompt_description: ClassVar[str] = (
         "A swarm of robots works in a walled arena. The base, where the robots start, lies at the "
         "bottom centre; its left half is the storage area and its right half the construction "

@@ -31,6 +31,14 @@ class ZonesEnv(Env):
 
     agent_class = ZoneRobot
     metadata: ClassVar[dict[str, Any]] = {"render_fps": 20}
+
+    @classmethod
+    def reference_trees(cls, task: Any) -> dict[str, str]:
+        """The hand-written oracle of :mod:`~.oracles` (the ceiling only, never training data)."""
+        from .oracles import oracle
+
+        return {"oracle": oracle(getattr(task, "name", task))}
+
     prompt_description: ClassVar[str] = (
         "A swarm of robots moves in a square walled arena, north up. Four zones lie in the "
         "middle of the four edges: the north, south, east and west zones. The hazard, a round "

@@ -275,6 +275,11 @@ class ZoneTask:
     def goals_met(self, metrics: Mapping[str, Any]) -> bool:
         return self.positive.met(metrics)
 
+    def paper_success(self, metrics: Mapping[str, Any]) -> bool:
+        """The paper has no rule for this world: its exact rule stands in, so a table's paper
+        column equals its exact column here."""
+        return self.exact_success(metrics)
+
     def exact_success(self, metrics: Mapping[str, Any]) -> bool:
         """The positive goal met and no side effect."""
         return self.goals_met(metrics) and not any(self.side_effects(metrics).values())
