@@ -111,7 +111,12 @@ def register(sub: Any) -> None:
         help="simulation seeds per trial, from the evaluation range: 1,000,000 .. +N-1 "
         "(default: 3)",
     )
-    run.add_argument("--steps", type=int, default=1000, help="simulation steps (default: 1000)")
+    run.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="simulation steps (default: the suite's with --suite, else 1000)",
+    )
     run.add_argument(
         "--temperature",
         type=float,
@@ -198,7 +203,7 @@ def _run(args: argparse.Namespace) -> int:
             styles=args.styles,
             trials=args.trials,
             seeds=args.seeds,
-            steps=args.steps,
+            steps=_steps(args),
             env=args.env,
             agent=_agent_of(args.env, args.agent),
             grammar=args.grammar,
@@ -267,3 +272,14 @@ def _agent_of(env: str, agent: str) -> str:
         return agent
     own = registry[env].env_class().agent_class
     return f"{own.__module__}:{own.__qualname__}"
+
+
+def _steps(args: argparse.Namespace) -> int:
+    """``--steps``, else the suite's own (foraging-v1: 1000, zones-v0: 600), else 1000."""
+    if args.steps is not None:
+        return int(args.steps)
+    if getattr(args, "suite", None):
+        from sim.suites import get_suite
+
+        return int(get_suite(args.suite).steps)
+    return 1000

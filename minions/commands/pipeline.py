@@ -70,7 +70,8 @@ class Settings:
     adapt_max_steps: int = -1
     adapt_learning_rate: float = 5e-4
     eval_seeds: int = 3
-    eval_steps: int = 1000
+    eval_steps: int = 0
+    """Simulation steps of the evaluations (0: the suite's own)."""
     eval_tasks: tuple[str, ...] = ()
     """A subset of the test tasks to evaluate and adapt on (empty: all of them)."""
     eval_registers: tuple[str, ...] = ()
@@ -194,9 +195,10 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         cmd = [
             "experiment", "run", "-o", str(out / folder), "--suite", suite.name,
             "--split", "test", "--models", models, "--conditions", "constrained",
-            "--shots", "0", "--seeds", str(s.eval_seeds), "--steps", str(s.eval_steps),
-            "--env", env, "--no-progress",
+            "--shots", "0", "--seeds", str(s.eval_seeds), "--env", env, "--no-progress",
         ]  # fmt: skip
+        if s.eval_steps:
+            cmd += ["--steps", str(s.eval_steps)]
         if s.eval_tasks:
             cmd += ["--tasks", ";".join(tasks) + ";"]  # ';' splits: compositions hold commas
         if s.eval_registers:
