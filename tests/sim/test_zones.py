@@ -286,7 +286,8 @@ def test_rules_on_synthetic_metrics() -> None:
     assert 0 < get_task("aggregate:north").score(spread) < 0.5
     assert get_task("disperse").score({}) == 0.15  # standing still is part of the goal
     out = strict.outcome(gathered)
-    assert set(out) == {"exact_success", "score", "side_effects"}
+    assert set(out) == {"paper_success", "exact_success", "score", "side_effects"}
+    assert out["paper_success"] == out["exact_success"]  # no paper rule here: the exact one
     for task in list_tasks():
         for metrics in ({}, gathered, parked, {"nn_distance": float("nan")}):
             assert 0.0 <= task.score(metrics) <= 1.0

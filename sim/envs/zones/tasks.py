@@ -300,8 +300,10 @@ class ZoneTask:
         return round(value, 6)
 
     def outcome(self, metrics: Mapping[str, Any]) -> dict[str, Any]:
-        """The exact rule and the score of one simulation (JSON-able)."""
+        """Both rules (the paper's is the exact one here) and the score of one simulation
+        (JSON-able)."""
         return {
+            "paper_success": self.paper_success(metrics),
             "exact_success": self.exact_success(metrics),
             "score": self.score(metrics),
             "side_effects": self.side_effects(metrics),
