@@ -72,6 +72,7 @@ def main() -> int:
     ap.add_argument("--iterations", type=int, default=3)
     ap.add_argument("-k", type=int, default=4, help="samples per prompt")
     ap.add_argument("--epochs", default="1")
+    ap.add_argument("--learning-rate", default="1e-3", help="the adapter's (1e-3)")
     ap.add_argument("--threads", default="2")
     ap.add_argument("--seeds", type=int, default=3, help="evaluation seeds per trial")
     ap.add_argument("--family-only", action="store_true", help="evaluate the family's tasks only")
@@ -93,6 +94,7 @@ def main() -> int:
         argv = ["train", "adapt", "-o", str(loop), "--model", args.start, "--tasks", args.specs]
         argv += ["-k", str(args.k), "--iterations", str(it), "--epochs", args.epochs]
         argv += ["--threads", args.threads, "--dev-trees", "0"]
+        argv += ["--learning-rate", args.learning_rate]
         if args.replay:
             argv += ["--replay", args.replay, "--replay-rows", str(args.replay_rows)]
         if loop.exists():
