@@ -63,3 +63,18 @@ def paper_task_lines(metrics: dict[str, Any]) -> list[str]:
         value = float(score.get(task, 0.0))
         lines.append(f"  task {task:27s} paper {mark:3s}  exact {ex:3s}  score {value:.3f}")
     return lines
+
+
+def env_agent(env: str, agent: str) -> str:
+    """``--agent``, or the environment's own agent where it was left at the foraging robot
+    (``--env Zones-v0`` needs no ``--agent``)."""
+    from sim.env import registry
+
+    if agent != DEFAULT_AGENT or env not in registry:
+        return agent
+    from ..core.primitives import load_agent
+
+    own = registry[env].env_class().agent_class
+    if own is load_agent(DEFAULT_AGENT):  # the foraging robot: keep the name runs record
+        return agent
+    return f"{own.__module__}:{own.__qualname__}"

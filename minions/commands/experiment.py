@@ -21,7 +21,7 @@ from typing import Any
 
 from ..core.errors import ConfigError
 from ..generation.prompts import STYLES
-from ._common import add_executor_arg
+from ._common import add_executor_arg, env_agent
 
 EXAMPLE = (
     "example:\n  minions experiment run -o runs/paper --models smollm2-135m,gemma3-270m "
@@ -205,7 +205,7 @@ def _run(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             steps=_steps(args),
             env=args.env,
-            agent=_agent_of(args.env, args.agent),
+            agent=env_agent(args.env, args.agent),
             grammar=args.grammar,
             backend=args.backend,
             temperature=args.temperature,
@@ -260,18 +260,6 @@ def _show_plan(config: Any) -> int:
             todo = [c for c in the_plan.pending if c.model is spec and c.condition == condition]
             _say(f"  {spec.name} @ {condition}: {len(todo)} of {len(mine)} to run")
     return 0
-
-
-def _agent_of(env: str, agent: str) -> str:
-    """``--agent``, or the environment's own agent where it was left at the foraging robot."""
-    from sim.env import registry
-
-    from ._common import DEFAULT_AGENT
-
-    if agent != DEFAULT_AGENT or env not in registry:
-        return agent
-    own = registry[env].env_class().agent_class
-    return f"{own.__module__}:{own.__qualname__}"
 
 
 def _steps(args: argparse.Namespace) -> int:

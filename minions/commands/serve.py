@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from ..core.errors import MissingDependency
-from ._common import add_agent_arg, add_grammar_arg
+from ._common import add_agent_arg, add_grammar_arg, env_agent
 
 
 def register(sub: Any) -> None:
@@ -98,7 +98,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
     return ServerSettings(
         model=args.model,
         backend=args.backend,
-        agent=args.agent,
+        agent=env_agent(args.env, args.agent),
         grammar=args.grammar,
         env=args.env,
         api_key=args.api_key or os.environ.get("MINIONS_API_KEY") or None,

@@ -113,3 +113,14 @@ def test_the_experiment_runs_on_its_suite(tmp_path: Path) -> None:
     assert main(argv) == 0
     table = (tmp_path / "suite.md").read_text()
     assert "smollm2-135m (constrained, 0-shot)" in table and "best constant tree" in table
+
+
+def test_serve_and_experiment_take_the_worlds_robot() -> None:
+    from minions.cli import build_parser
+    from minions.commands._common import DEFAULT_AGENT, env_agent
+    from minions.commands.serve import settings_from_args
+
+    args = build_parser("serve").parse_args(["serve", "--env", ENV])
+    assert settings_from_args(args).agent == "sim.envs.zones.robot:ZoneRobot"
+    assert env_agent("Foraging-v1", DEFAULT_AGENT) == DEFAULT_AGENT
+    assert env_agent(ENV, "my_robot.py:Mine") == "my_robot.py:Mine"  # an explicit --agent wins
