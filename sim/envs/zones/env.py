@@ -12,13 +12,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-import numpy as np
+from minions.core.errors import ConfigError
 
-from minions.core.errors import ConfigError, ExecutionError
-
-from ...env import Env, TreeLike, as_tree
-from ...masks import range_mask
-from ...vectorized import NotVectorizable, Program, check_tree, compile_tree
+from ...env import Env, TreeLike
+from ...vectorized import Program
+from ...world_batch import run_batch as run_in_one_world
 from . import tasks as _tasks  # noqa: F401  (registers the world's tasks and suite)
 from .robot import ZoneRobot
 from .world import ZonesWorld
@@ -152,74 +150,16 @@ def run_batch(
     Each simulation keeps its own generator, so its metrics equal those of a lone
     ``ZonesEnv(seed=seed).run(tree)``. A tree that fails to parse or check gives its
     exception; a tree that cannot be vectorised runs alone on the reference interpreter; if the
-    batch raises while running, every job is rerun alone so that only the failing ones fail.
+    batch raises while running, every job is rerun alone so that only the failing ones fail
+    (:func:`sim.world_batch.run_batch`).
     """
-    proto = env_cls(**{**params, "seed": 0})
-    results: list[dict[str, Any] | BaseException | None] = [None] * len(jobs)
-    batch: list[tuple[int, Any, int]] = []
-    for k, (tree, seed) in enumerate(jobs):
-        try:
-            node = as_tree(tree)
-            check_tree(node, proto.primitives)
-            batch.append((k, node, seed))
-        except Exception as exc:
-            results[k] = exc
-    if batch:
-        try:
-            done = _run_world(batch, proto, env_cls, params)
-        except Exception:
-            done = {k: _run_alone(env_cls, params, node, seed) for k, node, seed in batch}
-        for k, result in done.items():
-            results[k] = result
-    return [r if r is not None else ExecutionError("job did not run") for r in results]
 
-
-def _run_alone(
-    env_cls: type[ZonesEnv], params: Mapping[str, Any], tree: Any, seed: int
-) -> dict[str, Any] | BaseException:
-    try:
-        return env_cls(**{**params, "seed": seed}).run(tree)
-    except Exception as exc:
-        return exc
-
-
-def _run_world(
-    batch: list[tuple[int, Any, int]],
-    proto: ZonesEnv,
-    env_cls: type[ZonesEnv],
-    params: Mapping[str, Any],
-) -> dict[int, dict[str, Any] | BaseException]:
-    world = ZonesWorld([np.random.default_rng(seed) for _, _, seed in batch], **proto.params())
-    world.set_executor("vector")
-    impls = vector_impls(proto.agent, world)
-    programs: dict[Any, tuple[Program, int]] = {}
-    alone: list[int] = []
-    n = world.agents
-    for s, (_k, node, _seed) in enumerate(batch):
-        mask = range_mask(s * n, (s + 1) * n)
-        if node in programs:
-            prog, m = programs[node]
-            programs[node] = (prog, m | mask)
-            continue
-        try:
-            programs[node] = (compile_tree(node, proto.primitives, impls), mask)
-        except NotVectorizable:
-            alone.append(s)
-    ticks = list(programs.values())
-    for _ in range(proto.steps):
-        world.begin_tick()
-        for prog, mask in ticks:
-            prog(mask)
-        world.end_tick()
-        world.advance()
-    spec_id = proto.spec.id if proto.spec else ENV_ID
-    out: dict[int, dict[str, Any] | BaseException] = {}
-    for s, (k, node, seed) in enumerate(batch):
-        if s in alone:
-            out[k] = _run_alone(env_cls, params, node, seed)
-            continue
-        metrics = world.metrics(s)
-        metrics["env"] = spec_id
-        metrics["seed"] = seed
-        out[k] = metrics
-    return out
+    return run_in_one_world(
+        jobs,
+        params,
+        env_cls=env_cls,
+        make_world=ZonesWorld,
+        impls=vector_impls,
+        env_id=ENV_ID,
+        finish=None,
+    )
