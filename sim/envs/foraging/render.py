@@ -19,7 +19,9 @@ from PIL import Image, ImageDraw
 
 from minions.core.errors import ConfigError
 
-from ...env import Env, TreeLike, make
+from ... import pictures
+from ...env import Env, TreeLike
+from ...pictures import write_gif
 from .geometry import AREAS, INTERIOR, LIGHT, WALLS
 from .parts import CARRIED, PLACED
 from .world import Frame
@@ -132,23 +134,8 @@ def save_gif(
     frames = _frames(source)
     if not frames:
         raise ConfigError("nothing to draw: run with record_every=k first")
-    images = [
-        draw_frame(f, scale=scale, caption=_caption(f)).convert(
-            "P", palette=Image.Palette.ADAPTIVE, colors=64
-        )
-        for f in frames
-    ]
-    out = Path(path)
-    images[0].save(
-        out,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=max(1, int(1000 / fps)),
-        loop=0,
-        optimize=False,
-    )
-    return out
+    images = [draw_frame(f, scale=scale, caption=_caption(f)) for f in frames]
+    return write_gif(images, path, fps=fps)
 
 
 def animate(
@@ -166,16 +153,14 @@ def animate(
     ``path`` ending in ``.gif`` gives an animation of about ``frames`` frames; ``.png`` the
     last step. ``params`` are the environment's (``steps``, ``agents``, ...).
     """
-    target = Path(path)
-    suffix = target.suffix.lower()
-    if suffix not in (".gif", ".png"):
-        raise ConfigError(f"render path must end in .gif or .png, got {target.name!r}")
-    instance = make(env, seed=seed, **params)
-    instance.reset(seed=seed)
-    every = max(1, instance.steps // max(1, frames)) if suffix == ".gif" else 0
-    metrics = instance.run(tree, record_every=every, executor=executor)  # type: ignore[arg-type]
-    if suffix == ".gif":
-        save_gif(instance, target)
-    else:
-        save_png(instance, target)
-    return metrics
+    return pictures.animate(
+        tree,
+        path,
+        env=env,
+        save_gif=save_gif,
+        save_png=save_png,
+        seed=seed,
+        frames=frames,
+        executor=executor,
+        **params,
+    )
