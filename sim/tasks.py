@@ -358,23 +358,42 @@ class TaskSpace:
     one of its tasks (raising :class:`ConfigError` for a bad one), ``tasks`` lists the tasks it
     registers. Its tasks offer the interface of :class:`Task` that scoring and the suites read:
     ``name``, ``goals``, ``effect``, ``description``, ``exact_success``, ``side_effects``,
-    ``score``, ``outcome``, ``to_dict`` (``paper_success`` where the paper's rule exists)."""
+    ``score``, ``outcome``, ``to_dict`` (``paper_success`` where the paper's rule exists).
+
+    Two optional hooks serve the datasets, which know no environment's words:
+    ``subtasks(task)`` names the simpler tasks a composed task is made of (a search evolves
+    them beside it, as donors); ``clauses(task, style, pick)`` writes one clause per goal of
+    ``task`` in a prompt style (``layman``, ``technical``, ``spoonfed``), choosing among
+    phrasings with ``pick(options)``: the environment's vocabulary, which the dataset templates
+    put into their frames."""
 
     get: Callable[[Any], Any]
     tasks: Callable[[], Sequence[Any]]
+    subtasks: Callable[[Any], Sequence[str]] | None = None
+    clauses: Callable[[Any, str, Callable[[Sequence[str]], str]], list[str]] | None = None
 
 
 _SPACES: dict[str, TaskSpace] = {}
 
 
 def register_task_space(
-    env: str, *, get: Callable[[Any], Any], tasks: Callable[[], Sequence[Any]]
+    env: str,
+    *,
+    get: Callable[[Any], Any],
+    tasks: Callable[[], Sequence[Any]],
+    subtasks: Callable[[Any], Sequence[str]] | None = None,
+    clauses: Callable[[Any, str, Callable[[Sequence[str]], str]], list[str]] | None = None,
 ) -> None:
     """Give ``env`` a task model of its own (see :class:`TaskSpace`): :func:`get_task` and
     :func:`list_tasks` then answer with it, and the suites of ``env`` name its tasks."""
     if env in _ENVS:
         raise ConfigError(f"{env} already registers (part, area) goals; it has one task model")
-    _SPACES[env] = TaskSpace(get, tasks)
+    _SPACES[env] = TaskSpace(get, tasks, subtasks, clauses)
+
+
+def task_space(env: str) -> TaskSpace | None:
+    """The task model of ``env`` when it has one of its own, else None ((part, area) goals)."""
+    return _space(env)
 
 
 def _space(env: str) -> TaskSpace | None:
@@ -661,7 +680,7 @@ def _seeds(seeds: Sequence[int] | int) -> tuple[int, ...]:
 
 
 def _tasks(task: str | Task | Sequence[str | Task], n: int, env: str) -> list[Task]:
-    if isinstance(task, str | Task):
+    if not isinstance(task, list | tuple):  # one task (a name, a Task or a task space's task)
         one = get_task(task, env=env)
         return [one] * n
     items = list(task)

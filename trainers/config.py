@@ -122,6 +122,9 @@ class TrainerConfig:
     """Row ``i`` is trained with ``shots[i % len(shots)]`` examples in its prompt (RFT, GRPO: a
     sample's shot count is drawn from them)."""
     seed: int = 0
+    env: str = "Foraging-v1"
+    """The environment (a registered id): its robot's grammar constrains sampling, its tasks
+    and words give the prompts written for ``tasks``, its simulator scores trees."""
     max_steps: int = -1
     """Optimizer steps (-1: as many as ``epochs`` make)."""
     save_steps: int = 25
@@ -341,9 +344,9 @@ def _check_sampling(cfg: RFTConfig | GRPOConfig) -> None:
         raise ConfigError("seeds must name at least one simulation seed")
     T.check_seeds(cfg.seeds, what="seeds")
     if cfg.tasks and not getattr(cfg, "specs_only", False):
-        T.refuse_test(list(cfg.tasks))
+        T.refuse_test(list(cfg.tasks), cfg.env)
     for name in cfg.tasks:
-        T.get_task(name)  # a spec that does not parse is an error now, not after sampling
+        T.get_task(name, cfg.env)  # a spec that does not parse is an error now, not after sampling
 
 
 # ----- flat keys: TOML and the command line ---------------------------------------------------

@@ -88,21 +88,23 @@ def row_from_dict(item: Mapping[str, Any]) -> Row:
     )
 
 
-def check_not_evaluation(rows: Iterable[Row], *, specs: Iterable[str] = ()) -> None:
+def check_not_evaluation(
+    rows: Iterable[Row], *, specs: Iterable[str] = (), env: str = "Foraging-v1"
+) -> None:
     """Refuse evaluation data as training data: the paper's nine prompts, a benchmark suite's
     test prompts, and rows of a suite's test tasks (except the tasks named in ``specs``: the
     task-adaptive loop's, whose rows it wrote itself from the task's goals)."""
     from .datasets import tasks as T
 
     rows = list(rows)
-    allowed = {T.get_task(s).name for s in specs}
+    allowed = {T.get_task(s, env).name for s in specs}
     held = evaluation_prompts()
     bad = [r.prompt for r in rows if _norm(r.prompt) in held]
     if bad:
         raise ConfigError(
             f"{len(bad)} rows are evaluation prompts (never train on them), e.g. {bad[0]!r}"
         )
-    T.refuse_test(sorted({r.task for r in rows if r.task and r.task not in allowed}))
+    T.refuse_test(sorted({r.task for r in rows if r.task and r.task not in allowed}), env)
 
 
 def split_dev(rows: Sequence[Row], fraction: float, seed: int) -> tuple[list[Row], list[Row]]:

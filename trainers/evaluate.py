@@ -28,12 +28,13 @@ from .experiment import stats
 MetricsScore = Callable[[str, dict[str, Any]], tuple[bool, float]]
 
 
-def task_scorer() -> MetricsScore:
-    """``score(task, metrics) -> (exact success, exact score)`` for a task name or composition."""
+def task_scorer(env: str = "Foraging-v1") -> MetricsScore:
+    """``score(task, metrics) -> (exact success, exact score)`` for a task name or composition
+    of ``env``."""
     from sim.tasks import get_task
 
     def score(task: str, metrics: dict[str, Any]) -> tuple[bool, float]:
-        t = get_task(task)
+        t = get_task(task, env=env)
         return bool(t.exact_success(metrics)), float(t.score(metrics))
 
     return score
@@ -62,11 +63,14 @@ def simulate_all(
     return [o if o else [None] * len(seeds) for o in out]
 
 
-def _generator(model: str, backend: str = "llama", **kw: Any) -> Any:
+def _generator(model: str, backend: str = "llama", env: str = "Foraging-v1", **kw: Any) -> Any:
+    """A generator for ``model`` under the grammar of ``env``'s robot."""
     from minions.generation.backends import load_backend
     from minions.generation.generate import TreeGenerator
 
-    return TreeGenerator(load_backend(backend, model, **kw))
+    from .datasets.tasks import agent_of
+
+    return TreeGenerator(load_backend(backend, model, **kw), agent=agent_of(env), env=env)
 
 
 def evaluate_rows(
@@ -78,10 +82,12 @@ def evaluate_rows(
     seeds: Sequence[int] = (0,),
     generator: Any = None,
     progress: bool = True,
+    env: str = "Foraging-v1",
 ) -> dict[str, Any]:
-    """Greedy trees for dev rows, simulated; validity, mean score, success rate."""
-    gen = generator or _generator(model)
-    scorer = task_scorer()
+    """Greedy trees for dev rows (tasks of ``env``), simulated; validity, mean score, success
+    rate."""
+    gen = generator or _generator(model, env=env)
+    scorer = task_scorer(env)
     made = []
     started = time.perf_counter()
     for i, row in enumerate(rows):
@@ -91,7 +97,7 @@ def evaluate_rows(
             print(f"dev {i + 1}/{len(rows)}: valid={g.valid} {g.seconds:.1f}s", flush=True)
     gen_seconds = time.perf_counter() - started
     trees = [g.xml if g.valid else None for g in made]
-    sims = simulate_all(trees, seeds, steps)
+    sims = simulate_all(trees, seeds, steps, env)
     per = []
     for row, g, runs in zip(rows, made, sims, strict=True):
         results = [None if (m := stats.ran(r)) is None else scorer(row.task, m) for r in runs]

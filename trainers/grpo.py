@@ -263,7 +263,11 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
     tok, base = load_base(policy_cfg, device)
     model = adapter_model(base, policy_cfg.lora, start_dir)
     backend = TransformersBackend.from_model(model, tok, name=f"{cfg.model} (GRPO policy)")
-    generator = TreeGenerator(backend, prompt_format=policy_cfg.prompt_format)
+    from .datasets.tasks import agent_of
+
+    generator = TreeGenerator(
+        backend, prompt_format=policy_cfg.prompt_format, agent=agent_of(cfg.env), env=cfg.env
+    )
     rollout = Rollout(generator, train_rows, cfg)
     steps_log = out / "steps.jsonl"
     checkpoint = _last_checkpoint(out / "checkpoints") if resume else None
@@ -333,6 +337,7 @@ def run_grpo(cfg: GRPOConfig, *, resume: bool = False, progress: bool = True) ->
             steps=cfg.dev.steps,
             seeds=cfg.dev.seeds,
             progress=progress,
+            env=cfg.env,
         )
         (out / "eval.json").write_text(json.dumps(ev, indent=2))
     summary = {

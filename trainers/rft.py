@@ -63,23 +63,21 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
     else:
         from .datasets import tasks as T
         from .datasets.recipe import task_seed
-        from .datasets.templates import STYLES, task_prompts
+        from .datasets.templates import STYLES, prompts_for
 
-        names = list(cfg.tasks) or [t.name for t in T.train_tasks()]
+        names = list(cfg.tasks) or [t.name for t in T.train_tasks(cfg.env)]
         rows = []
         for name in names:
-            task = T.get_task(name)
+            task = T.get_task(name, cfg.env)
             for style in STYLES:
                 seed = task_seed(cfg.seed, f"rft/{task.name}/{style}")
-                found = task_prompts(
-                    T.goals_of(task), style, PROMPTS_PER_STYLE, seed=seed, leave=T.left_alone(task)
-                )
+                found = prompts_for(task, style, PROMPTS_PER_STYLE, env=cfg.env, seed=seed)
                 for p in found:
                     rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:
         from .datasets import tasks as T
 
-        wanted = {T.get_task(t).name for t in cfg.tasks}
+        wanted = {T.get_task(t, cfg.env).name for t in cfg.tasks}
         rows = [r for r in rows if r.task in wanted]
     seen: set[str] = set()
     unique = []
@@ -89,7 +87,7 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
             unique.append(r)
     if not unique:
         raise ConfigError("no training prompts (with a task) for the rejection-sampling loop")
-    check_not_evaluation(unique, specs=_specs(cfg))
+    check_not_evaluation(unique, specs=_specs(cfg), env=cfg.env)
     return unique
 
 
@@ -104,7 +102,7 @@ def replay_rows(cfg: RFTConfig, iteration: int) -> list[dict[str, Any]]:
     if not cfg.replay or cfg.replay_rows == 0:
         return []
     rows = read_rows(cfg.replay)
-    check_not_evaluation(rows)  # a replay is training data: never a test task's rows
+    check_not_evaluation(rows, env=cfg.env)  # a replay is training data: never a test task's rows
     picked = random.Random(cfg.seed * 7919 + iteration).sample(
         rows, min(cfg.replay_rows, len(rows))
     )
@@ -160,7 +158,10 @@ def sample(
     from minions.generation.generate import TreeGenerator
 
     backend = load_backend("llama", model)
-    gen = TreeGenerator(backend)  # the prompt format and decoding defaults are the model's
+    from .datasets.tasks import agent_of
+
+    # the prompt format and decoding defaults are the model's; the grammar is the env's robot's
+    gen = TreeGenerator(backend, agent=agent_of(cfg.env), env=cfg.env)
     if cfg.sample_batch > 1 and isinstance(backend, LlamaCppBackend):
         gen.backend = backend.batching(max_batch=cfg.sample_batch)  # K samples decoded together
     rng = random.Random(cfg.seed * 1000 + iteration)
@@ -206,7 +207,12 @@ def score(samples: list[dict[str, Any]], cfg: RFTConfig | GRPOConfig) -> list[di
 
     trees = [to_xml(parse_xml(s["tree"]), pretty=False) if s["tree"] else None for s in samples]
     results = score_trees(
-        trees, [s["task"] for s in samples], seeds=cfg.seeds, steps=cfg.steps, workers=1
+        trees,
+        [s["task"] for s in samples],
+        seeds=cfg.seeds,
+        steps=cfg.steps,
+        workers=1,
+        env=cfg.env,
     )
     return [
         {**s, "tree": tree, "reward": r.score, "success": r.success_rate}
@@ -268,6 +274,7 @@ def sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") ->
         prompt_format=cfg.prompt_format,
         shots=cfg.shots,
         seed=cfg.seed,
+        env=cfg.env,
         epochs=cfg.epochs,
         max_steps=cfg.max_steps,
         batch_size=cfg.batch_size,
@@ -341,7 +348,13 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
 
     def dev_eval(model: str) -> dict[str, Any]:
         return evaluate_rows(
-            model, dev, shots=cfg.shots, steps=cfg.dev.steps, seeds=cfg.dev.seeds, progress=progress
+            model,
+            dev,
+            shots=cfg.shots,
+            steps=cfg.dev.steps,
+            seeds=cfg.dev.seeds,
+            progress=progress,
+            env=cfg.env,
         )
 
     if dev and "baselines" not in table:  # the curve starts from the untrained and start models

@@ -248,7 +248,7 @@ def train_sft(
             train_rows, dev_rows = split_dev(rows, cfg.dev_fraction, cfg.seed)
     else:
         train_rows = list(rows)
-    check_not_evaluation([*train_rows, *dev_rows], specs=specs)
+    check_not_evaluation([*train_rows, *dev_rows], specs=specs, env=cfg.env)
     if not train_rows:
         raise ConfigError("no training rows left after the dev split")
     start: Path | None = None
@@ -278,7 +278,9 @@ def train_sft(
     transformers.set_seed(cfg.seed)
     with args.main_process_first(local=True, desc="load the base"):  # one GGUF conversion
         tok, base = load_base(cfg, device)
-    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format)
+    from .datasets.tasks import agent_of
+
+    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format, agent=agent_of(cfg.env))
     encoded = encoder.encode_all(train_rows, cfg.shots, cfg.seed)
     too_long = sum(len(e["input_ids"]) > cfg.max_length for e in encoded)
     if too_long:
@@ -351,6 +353,7 @@ def train_sft(
             steps=cfg.dev.steps,
             seeds=cfg.dev.seeds,
             progress=progress,
+            env=cfg.env,
         )
         (out / "dev.json").write_text(json.dumps(dev, indent=2))
     return replace(result, dev=dev)

@@ -82,6 +82,19 @@ def register(sub: Any) -> None:
         "either way",
     )
     _search_args(p)
+    p.add_argument(
+        "--env",
+        default="Foraging-v1",
+        metavar="E",
+        help="environment id: its train tasks, robot and words (default Foraging-v1)",
+    )
+    p.add_argument(
+        "--min-success",
+        type=float,
+        default=0.0,
+        metavar="R",
+        help="keep only trees that succeed exactly on at least this share of the final seeds (0)",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     p.add_argument("--resume", action="store_true", help="continue a killed build")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -382,6 +395,8 @@ def _recipe(args: argparse.Namespace) -> int:
         dev=_task_list(args.dev) if args.dev is not None else None,
         exclude=_task_list(args.exclude),
         cover=args.cover,
+        min_success=args.min_success,
+        env=args.env,
         search=_config(args, base.search),
     )
     summary = build_default(args.output, recipe, progress=not args.quiet, resume=args.resume)

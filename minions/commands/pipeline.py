@@ -75,6 +75,12 @@ class Settings:
     eval_tasks: tuple[str, ...] = ()
     """A subset of the test tasks to evaluate and adapt on (empty: all of them)."""
     eval_registers: tuple[str, ...] = ()
+    min_success: float = 0.0
+    """dataset trees must succeed exactly on this share of the final seeds (0: the best found)"""
+    search: tuple[str, ...] = ()
+    """extra ``dataset recipe`` arguments for the simulator-guided search"""
+    dev: str | None = None
+    """``--dev`` of the dataset recipe (None: its default draw; empty: no dev tasks)"""
     extra: dict[str, tuple[str, ...]] = field(default_factory=dict)
     """Extra arguments per stage, passed through."""
 
@@ -95,6 +101,30 @@ TINY = Settings(
     eval_steps=300,
     eval_registers=("terse",),
 )
+
+
+def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> Settings:
+    """``settings`` for ``env``: an environment without the (part, area) composer gets its
+    trees from the simulator-guided search (no hand-written trees), simulated for its suite's
+    steps, several successful trees per task and every training task in train (no dev split:
+    each task is one of few)."""
+    if _has_composer(env) or settings.recipe:
+        return settings
+    search = ("--search-seeds", "0,1", "--generations", "60", "--children", "32")
+    if tiny:
+        search = ("--initial", "40", "--generations", "2", "--children", "4")
+    return replace(
+        settings,
+        recipe="default",
+        cover=False,
+        sim_steps=settings.sim_steps if tiny else int(suite.steps),
+        trees=settings.trees if tiny else 3,
+        prompts=settings.prompts if tiny else 3,
+        epochs=settings.epochs if tiny else 3.0,
+        min_success=0.0 if tiny else 0.5,
+        search=search,
+        dev="",
+    )
 
 
 def register(sub: Any) -> None:
@@ -178,6 +208,11 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         dataset.append("--cover")
     if recipe == "default":
         dataset.append("--from-scratch")
+    if s.min_success:
+        dataset += ["--min-success", str(s.min_success)]
+    if s.dev is not None:
+        dataset += ["--dev", s.dev]
+    dataset += list(s.search)
     dev = out / "dataset" / "dev.jsonl"
     has_dev = dev.is_file() and dev.stat().st_size > 0
     sft = [
@@ -189,6 +224,8 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
         "--threads", str(s.threads), "--no-eval",
     ]  # fmt: skip
+    if env != "Foraging-v1":
+        sft += ["--env", env]
     tasks = _test_tasks(suite, s)
 
     def experiment(folder: str, models: str) -> list[str]:
@@ -212,6 +249,8 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
         "--threads", str(s.threads), "--dev-trees", "0",
     ]  # fmt: skip
+    if env != "Foraging-v1":
+        adapt += ["--env", env]
     cmds = {
         "dataset": dataset,
         "sft": sft,
@@ -436,6 +475,7 @@ def run(args: argparse.Namespace) -> int:
         first = next(t.task.name for t in suite.tasks if t.split == "test")
         settings = replace(settings, eval_tasks=(first,))
     suite = _suite(args.env, args.suite)
+    settings = for_env(settings, args.env, suite, tiny=args.tiny)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.resume:
         raise ConfigError(f"{out} is not empty; pass --resume to continue the pipeline there")

@@ -36,9 +36,9 @@ from minions import ConfigError
 from . import tasks as T
 from .compose import candidates, compose
 from .io import JsonlWriter
-from .rows import DEFAULT_AGENT, make_row, tree_id
+from .rows import make_row, tree_id
 from .search import Found, Search, SearchConfig, Simulations, reference_scores
-from .templates import STYLES, task_prompts
+from .templates import STYLES, prompts_for
 
 
 def task_seed(seed: int, name: str) -> int:
@@ -54,23 +54,22 @@ def search_rows(
     seed: int = 0,
     env: str = "Foraging-v1",
     steps: int = 500,
-    agent: str = DEFAULT_AGENT,
+    agent: str | None = None,
     grammar: str = "default",
     method: str = "search",
 ) -> list[dict[str, Any]]:
     """Rows for the trees ``found`` for ``task``: ``prompts_per_style`` prompts per style each,
-    different prompts for different trees. A test task is a :class:`~minions.ConfigError`."""
+    different prompts for different trees (``agent``: the environment's robot by default). A
+    test task is a :class:`~minions.ConfigError`."""
     T.refuse_test([task], env, what="dataset")
     if not found:  # no tree for the task (none succeeded): no rows, and no prompts to write
         return []
     t = T.get_task(task, env)
-    goals, leave = T.goals_of(t), T.left_alone(t)
+    agent = agent or T.agent_of(env)
     rows = []
     k = max(1, prompts_per_style)
     for style in STYLES:
-        pool = task_prompts(
-            goals, style, k * len(found), seed=task_seed(seed, f"{task}/{style}"), leave=leave
-        )
+        pool = prompts_for(t, style, k * len(found), env=env, seed=task_seed(seed, f"{task}/{style}"))
         if not pool:
             raise ConfigError(f"no {style} prompt for task {task!r} passes the leakage check")
         for i, f in enumerate(found):
@@ -113,6 +112,9 @@ class Recipe:
     """add every composition of the environment's goal vocabulary that no suite holds out
     (:func:`~trainers.datasets.tasks.cover_tasks`), registered or not; the simulator keeps the
     doable ones (a task whose trees all fail gets no rows)"""
+    min_success: float = 0.0
+    """keep only trees whose exact success rate on the final seeds reaches this (0: keep the
+    best trees found, successful or not)"""
     env: str = "Foraging-v1"
     source: str = "search"
     """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
@@ -128,6 +130,11 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.source not in ("search", "compose"):
             raise ConfigError(f"recipe source must be search or compose, not {self.source!r}")
+        if self.source == "compose" and T.api().task_space(self.env) is not None:
+            raise ConfigError(
+                f"the compose recipe writes trees for (part, area) goals; {self.env} has tasks "
+                "of its own: use the default recipe (the simulator-guided search)"
+            )
         if self.dev is not None:
             T.refuse_test(list(self.dev), self.env, what="the recipe's dev")
 
@@ -145,6 +152,8 @@ def composed_candidates(
     _, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
     out: list[str] = []
+    if T.api().task_space(env) is not None:
+        return []  # the composer writes (part, area) goals' trees only
     for name in tasks:
         try:
             out += candidates(T.goals_of(T.get_task(name, env)), prims)
@@ -243,7 +252,7 @@ def build_default(
             solved = T.solved_tests(f.metrics, recipe.env)
             if solved:
                 summary["leaks"].setdefault(name, []).append({"tree": f.xml, "solves": solved})
-            else:
+            elif f.success_rate >= recipe.min_success:
                 kept.append(f)
         found_by_task[name] = kept
     for split, names_ in (("train", train), ("dev", dev)):

@@ -267,14 +267,12 @@ class Search:
         names = [t.name for t in self.tasks]
         extra: list[Any] = []
         for task in self.tasks:  # each goal of a composed task, as a task of its own
-            goals = T.goals_of(task)
-            if len(goals) > 1:
-                for part, area in goals:
-                    sub = T.get_task(part if area is None else f"{part}:{area}", env)
-                    if sub.name in names or sub.name in [h.name for h in extra]:
-                        continue
-                    if not T.is_test(sub, env):  # never evolved, not even as a donor
-                        extra.append(sub)
+            for sub_name in T.subtasks(task, env):
+                sub = T.get_task(sub_name, env)
+                if sub.name in names or sub.name in [h.name for h in extra]:
+                    continue
+                if not T.is_test(sub, env):  # never evolved, not even as a donor
+                    extra.append(sub)
         if helpers == "all":
             known = set(names) | {h.name for h in extra}
             extra += [t for t in T.train_tasks(env) if t.name not in known]
@@ -531,11 +529,13 @@ def _bar(total: int, enabled: bool) -> Any:
 def reference_scores(
     task: Any, seeds: Sequence[int], *, steps: int = 500, env: str = "Foraging-v1"
 ) -> float | None:
-    """The mean score of the hand-written tree for ``task`` (``sim.trees``), or None."""
-    import sim.envs.foraging.trees
+    """The mean score of the environment's first hand-written tree for ``task``
+    (:meth:`sim.env.Env.reference_trees`: a yardstick in the summary, never a row), or None."""
+    import sim
 
     t = T.get_task(task, env)
-    xml = getattr(sim.trees, "TREES", {}).get(t.name)
+    trees = sim.registry[env].env_class().reference_trees(t)
+    xml = next(iter(trees.values()), None) if trees else None
     if xml is None:
         return None
     compact = to_xml(parse_xml(xml), pretty=False)

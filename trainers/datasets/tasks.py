@@ -102,6 +102,32 @@ def goals_of(task: Any) -> tuple[tuple[str, str | None], ...]:
     )
 
 
+def subtasks(task: Any, env: str = "Foraging-v1") -> list[str]:
+    """The simpler tasks a composed task is made of (each goal alone, for (part, area) goals;
+    the environment's own answer where it has a task model, :class:`sim.tasks.TaskSpace`)."""
+    t = get_task(task, env)
+    space = api().task_space(env)
+    if space is not None:
+        return list(space.subtasks(t)) if space.subtasks is not None else []
+    goals = goals_of(t)
+    if len(goals) < 2:
+        return []
+    return [part if area is None else f"{part}:{area}" for part, area in goals]
+
+
+def agent_of(env: str = "Foraging-v1") -> str:
+    """The import path (``module:Class``) of the robot ``env`` runs by default: what rows and
+    trainers record as their agent."""
+    from sim.env import registry
+
+    if env not in registry:
+        raise ConfigError(f"unknown environment {env!r}")
+    cls = registry[env].env_class().agent_class
+    if env == "Foraging-v1" or cls.__module__.startswith("sim.robot"):
+        return "sim.robot:RobotAgent"  # the recorded name of the foraging robot
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
 def left_alone(task: Any) -> tuple[str, ...]:
     """The part types a task names only to leave them alone (``!scrap``)."""
     return tuple(str(g.part) for g in task.goals if getattr(g, "never", False))

@@ -18,8 +18,9 @@ prompts too.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -294,6 +295,68 @@ def task_prompts(
     Deterministic for a seed; fewer than ``n`` only when the templates run out of distinct
     texts within ``attempts * n`` draws.
     """
+    return _distinct(
+        lambda rng: write_prompt(goals, style, rng, leave), n, seed, avoid, attempts
+    )
+
+
+def write_clauses(clauses: Sequence[str], style: str, rng: np.random.Generator) -> str:
+    """One prompt from an environment's clauses (one per goal), in a random order, in
+    ``style``'s frames."""
+    if style not in STYLES:
+        raise ConfigError(f"unknown prompt style {style!r}; choose one of: {', '.join(STYLES)}")
+    if not clauses:
+        raise ConfigError("a task needs at least one goal")
+    pick = _Pick(rng)
+    order = [clauses[i] for i in rng.permutation(len(clauses))]
+    if style == "spoonfed":
+        steps = [pick(_SPOON_INTRO), *order, pick(_SPOON_OUTRO)]
+        return " ".join(_cap(s) for s in steps if s)
+    if style == "layman":
+        return _frame(pick, _LAYMAN_ONE, _LAYMAN_MANY, order)
+    return _frame(pick, _TECH_ONE, _TECH_MANY, order)
+
+
+def prompts_for(
+    task: Any,
+    style: str,
+    n: int,
+    *,
+    env: str = "Foraging-v1",
+    seed: int = 0,
+    avoid: Sequence[str] = (),
+    attempts: int = 50,
+) -> list[str]:
+    """Up to ``n`` distinct prompts for ``task`` (a name or a task of ``env``) in ``style``,
+    checked as :func:`task_prompts` checks them: (part, area) goals in this module's words, or,
+    for an environment with a task model of its own, its clauses
+    (:class:`sim.tasks.TaskSpace`) in this module's frames."""
+    from . import tasks as T
+
+    t = T.get_task(task, env)
+    space = T.api().task_space(env)
+    if space is None:
+        return task_prompts(
+            T.goals_of(t), style, n, seed=seed, avoid=avoid, attempts=attempts,
+            leave=T.left_alone(t),
+        )  # fmt: skip
+    if space.clauses is None:
+        raise ConfigError(f"{env} gives no words for its tasks; prompts cannot be written")
+    clauses = space.clauses
+
+    def write(rng: np.random.Generator) -> str:
+        return write_clauses(clauses(t, style, _Pick(rng)), style, rng)
+
+    return _distinct(write, n, seed, avoid, attempts)
+
+
+def _distinct(
+    write: Callable[[np.random.Generator], str],
+    n: int,
+    seed: int,
+    avoid: Sequence[str],
+    attempts: int,
+) -> list[str]:
     rng = np.random.default_rng(seed)
     out: list[str] = []
     seen: set[str] = set()
@@ -301,7 +364,7 @@ def task_prompts(
     for _ in range(max(1, attempts) * max(1, n)):
         if len(out) >= n:
             break
-        text = write_prompt(goals, style, rng, leave)
+        text = write(rng)
         key = leakage.normalise(text)
         if key in seen:
             continue

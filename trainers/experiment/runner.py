@@ -192,19 +192,16 @@ tasks were kept, not generalisation: the test split does)."""
 def train_split_prompts(suite: Any) -> PromptFile:
     """A suite's train split as a prompt file: one template prompt per style per task (the
     train tasks have no hand-written prompts), seeded per (task, style)."""
-    from trainers.datasets import tasks as T
     from trainers.datasets.recipe import task_seed
     from trainers.datasets.templates import STYLES as TEMPLATE_STYLES
-    from trainers.datasets.templates import task_prompts
+    from trainers.datasets.templates import prompts_for
 
     tasks = {}
     for t in suite.split("train"):
         prompts = {}
         for style in TEMPLATE_STYLES:
             seed = task_seed(TRAIN_SPLIT_PROMPT_SEED, f"eval/{t.name}/{style}")
-            found = task_prompts(
-                T.goals_of(t.task), style, 1, seed=seed, leave=T.left_alone(t.task)
-            )
+            found = prompts_for(t.task, style, 1, env=suite.env, seed=seed)
             if found:
                 prompts[style] = found[0]
         tasks[t.name] = TaskPrompts(t.name, t.task.metrics, prompts)
