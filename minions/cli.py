@@ -72,6 +72,17 @@ def _command_of(argv: Sequence[str]) -> str | None:
     return first if first in COMMANDS else None
 
 
+def _load_env(args: argparse.Namespace) -> None:
+    """``--env path/to/file.py:MyEnv``: import the user's environment and go on with its id
+    (``args.env_spec`` keeps what was given, for the child processes a command starts)."""
+    env = getattr(args, "env", None)
+    if isinstance(env, str) and ":" in env:
+        from sim.env import load_env
+
+        args.env_spec = env
+        args.env = load_env(env)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     words = list(argv) if argv is not None else sys.argv[1:]
     parser = build_parser(_command_of(words))
@@ -81,6 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        _load_env(args)
         return int(func(args))
     except MinionsError as exc:
         print(f"minions {args.command}: error: {exc}", file=sys.stderr)

@@ -149,6 +149,11 @@ def _bar_class() -> Any:
     return Bar
 
 
+def _portable(env_id: str) -> EnvSpec | None:
+    spec = registry.get(env_id)
+    return None if spec is None else spec.portable()
+
+
 def _context() -> Any:
     # fork is fast, but forking a process that runs threads (a server, torch) can deadlock
     single = threading.active_count() == 1
@@ -212,7 +217,7 @@ def evaluate(
                 max_workers=min(n_workers, len(chunks)), mp_context=mp_context or _context()
             ) as pool:
                 futures: dict[Future[list[_Out]], list[_Job]] = {
-                    pool.submit(run_chunk, env_id, params, jobs, registry.get(env_id)): jobs
+                    pool.submit(run_chunk, env_id, params, jobs, _portable(env_id)): jobs
                     for env_id, params, jobs in chunks
                 }
                 progress_bar()
@@ -245,7 +250,7 @@ def _evaluate_ray(
     if not ray.is_initialized():
         ray.init(ignore_reinit_error=True, log_to_driver=False)
     remote = ray.remote(max_retries=0)(run_chunk)
-    specs = {env_id: registry.get(env_id) for env_id, _, _ in chunks}
+    specs = {env_id: _portable(env_id) for env_id, _, _ in chunks}
     refs: dict[Any, tuple[str, dict[str, Any], list[_Job]]] = {}
 
     def submit(env_id: str, params: dict[str, Any], jobs: list[_Job]) -> None:

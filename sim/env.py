@@ -20,7 +20,7 @@ from __future__ import annotations
 import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -58,6 +58,14 @@ class Env(ABC):
         benchmark's ceiling (the oracle) and the constant-tree floor's candidates are made of.
         They prove a task solvable and are never training data. None by default."""
         return {}
+
+    @classmethod
+    def composed_trees(cls, task: Any, primitives: Any) -> list[str] | None:
+        """Readable trees for ``task`` written from its goals with ``primitives`` (a
+        :class:`~minions.PrimitiveSet`), canonical first: training data the ``compose`` dataset
+        recipe simulates and keeps when they work. None: the environment has no composer (its
+        trees come from the simulator-guided search)."""
+        return None
 
     def __init__(
         self, *, steps: int = 1000, seed: int | None = 0, agent: type | str | None = None
@@ -311,11 +319,27 @@ class EnvSpec:
     def env_class(self) -> type[Env]:
         if isinstance(self.entry_point, type):
             return self.entry_point
-        module, _, attr = self.entry_point.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
+        module, _, attr = self.entry_point.rpartition(":")
+        if module.endswith(".py"):  # a user's file (a spawned worker imports it again)
+            from minions.core.primitives import import_object
+
+            cls = import_object(self.entry_point, "env")
+        else:
+            cls = getattr(importlib.import_module(module), attr)
         if not (isinstance(cls, type) and issubclass(cls, Env)):
             raise ConfigError(f"{self.entry_point!r} is not an Env subclass")
         return cls
+
+    def portable(self) -> EnvSpec:
+        """This spec as another process can load it: a class from a user's file becomes its
+        ``path/to/file.py:Class`` (a class pickles by its module's name, which only this
+        process knows)."""
+        cls = self.entry_point
+        if isinstance(cls, type) and cls.__module__.startswith("_minions_file_"):
+            from minions.core.primitives import class_spec
+
+            return replace(self, entry_point=class_spec(cls))
+        return self
 
     def make(self, **params: Any) -> Env:
         cls = self.env_class()
@@ -386,6 +410,36 @@ def register(
 def make(env_id: str, **params: Any) -> Env:
     """Build a registered environment, overriding its default params."""
     return registry[env_id].make(**params)
+
+
+def load_env(spec: str) -> str:
+    """The registered id of ``spec``: a registered id as it is, or a user's environment named
+    ``path/to/file.py:MyEnv`` or ``package.module:MyEnv`` (an :class:`Env` subclass), imported
+    and registered (under its ``env_id`` class attribute, else ``MyEnv-v0``) unless the module
+    registered it itself. A module registers its tasks (``sim.tasks.register_goals`` /
+    ``register_task``) and suites (``sim.suites.register_suite``) when it is imported."""
+    if spec in registry:
+        return spec
+    if ":" not in spec:
+        raise ConfigError(
+            f"unknown environment {spec!r}; registered: {', '.join(registry) or 'none'} "
+            "(a user's environment: path/to/file.py:Class)"
+        )
+    from minions.core.errors import AgentError
+    from minions.core.primitives import import_object
+
+    try:
+        cls = import_object(spec, "env")
+    except AgentError as exc:
+        raise ConfigError(str(exc)) from None
+    if not (isinstance(cls, type) and issubclass(cls, Env)):
+        raise ConfigError(f"{spec!r} is not an Env subclass")
+    for env_id in registry:
+        if registry[env_id].entry_point is cls:
+            return env_id
+    env_id = str(getattr(cls, "env_id", "") or f"{cls.__name__}-v0")
+    register(env_id, cls)
+    return env_id
 
 
 def list_envs() -> list[str]:

@@ -23,7 +23,12 @@ from .envs.foraging.render import save_png as save_png
 def renderer(env: str = "Foraging-v1") -> ModuleType:
     """The pictures module of ``env``: the ``render`` module beside its environment class,
     with ``animate(tree, path, *, env, seed, frames, executor, **params)``."""
-    package = registry[env].env_class().__module__.rpartition(".")[0]
+    own = importlib.import_module(registry[env].env_class().__module__)
+    if callable(getattr(own, "animate", None)):  # a user's file may draw its world itself
+        return own
+    package = own.__name__.rpartition(".")[0]
+    if not package:
+        raise ConfigError(f"{env} has no pictures (its module {own.__name__} has no animate)")
     try:
         module = importlib.import_module(f"{package}.render")
     except ModuleNotFoundError:

@@ -391,6 +391,45 @@ def register_task_space(
     _SPACES[env] = TaskSpace(get, tasks, subtasks, clauses)
 
 
+def write_goals_prompt(
+    goals: Sequence[tuple[str, str | None]],
+    style: str,
+    rng: Any,
+    leave: Sequence[str] = (),
+) -> str:
+    """One prompt for (part, area) goals (:func:`sim.envs.foraging.phrases.write_prompt`: the
+    foraging words, and words made from the names of parts and areas it does not know)."""
+    from .envs.foraging.phrases import write_prompt
+
+    return write_prompt(goals, style, rng, leave)
+
+
+def prompt_writer(env: str = DEFAULT_ENV) -> Callable[[Any, str, Any], str]:
+    """``write(task, style, rng) -> str``: one prompt for a task of ``env`` in its words. An
+    environment with a task model of its own gives clauses (:class:`TaskSpace`) that
+    :func:`sim.phrases.from_clauses` frames; (part, area) goals get :func:`write_goals_prompt`."""
+    from .phrases import Pick, from_clauses
+
+    space = _space(env)
+    if space is None:
+
+        def goals_prompt(task: Any, style: str, rng: Any) -> str:
+            t = get_task(task, env=env)
+            goals = [(g.part, g.area) for g in t.goals if not getattr(g, "never", False)]
+            leave = [g.part for g in t.goals if getattr(g, "never", False)]
+            return write_goals_prompt(goals, style, rng, leave)
+
+        return goals_prompt
+    clauses = space.clauses
+    if clauses is None:
+        raise ConfigError(f"{env} gives no words for its tasks (TaskSpace clauses)")
+
+    def clauses_prompt(task: Any, style: str, rng: Any) -> str:
+        return from_clauses(clauses(space.get(task), style, Pick(rng)), style, rng)
+
+    return clauses_prompt
+
+
 def task_space(env: str) -> TaskSpace | None:
     """The task model of ``env`` when it has one of its own, else None ((part, area) goals)."""
     return _space(env)

@@ -10,10 +10,11 @@ import pytest
 from minions import ConfigError, Validator, default_grammar, parse_xml, to_xml
 from minions.cli import main
 from minions.core.primitives import Primitive, PrimitiveSet, primitives_of
+from sim.envs.foraging.compose import candidates
 from sim.envs.foraging.robot import RobotAgent
 from sim.envs.foraging.trees import task_tree
 from trainers.datasets import tasks
-from trainers.datasets.compose import candidates, compose
+from trainers.datasets.compose import compose
 from trainers.datasets.recipe import Recipe, build_default
 from trainers.datasets.search import SearchConfig, Simulations, reference_scores
 

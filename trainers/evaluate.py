@@ -209,18 +209,26 @@ def evaluate_paper(
 
 
 def format_table(results: Sequence[dict[str, Any]]) -> str:
-    """A Markdown table: one line per model."""
+    """A Markdown table: one line per model, a column per task and per shot count of the
+    prompts file (the paper's: its three tasks), then the delivery shares."""
+    if not results:
+        return ""
+    tasks = list(results[0]["by_task"])
+    shots = list(results[0]["by_shots"])
     head = (
-        "| model | trials | valid | success | find | clean | maintain | 0-shot | 1-shot | 2-shot "
-        "| good→storage (maintain) | scrap→waste (clean, maintain) | distinct trees |"
+        "| model | trials | valid | success | "
+        + " | ".join(tasks)
+        + " | "
+        + " | ".join(f"{k}-shot" for k in shots)
+        + " | good→storage (asked) | scrap→waste (asked) | distinct trees |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * (8 + len(tasks) + len(shots))]
     for r in results:
         bt, bs = r["by_task"], r["by_shots"]
+        cells = [f"{bt.get(t, 0):.0%}" for t in tasks] + [f"{bs.get(k, 0):.0%}" for k in shots]
         lines.append(
-            f"| {r['model']} | {r['trials']} | {r['validity']:.0%} | {r['success']:.1%} "
-            f"| {bt.get('find', 0):.0%} | {bt.get('clean', 0):.0%} | {bt.get('maintain', 0):.0%} "
-            f"| {bs.get('0', 0):.0%} | {bs.get('1', 0):.0%} | {bs.get('2', 0):.0%} "
-            f"| {r['good_in_storage']:.0%} | {r['scrap_in_waste']:.0%} | {r['distinct_trees']} |"
+            f"| {r['model']} | {r['trials']} | {r['validity']:.0%} | {r['success']:.1%} | "
+            + " | ".join(cells)
+            + f" | {r['good_in_storage']:.0%} | {r['scrap_in_waste']:.0%} | {r['distinct_trees']} |"
         )
     return "\n".join(lines)

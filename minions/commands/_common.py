@@ -72,9 +72,9 @@ def env_agent(env: str, agent: str) -> str:
 
     if agent != DEFAULT_AGENT or env not in registry:
         return agent
-    from ..core.primitives import load_agent
+    from ..core.primitives import class_spec, load_agent
 
     own = registry[env].env_class().agent_class
     if own is load_agent(DEFAULT_AGENT):  # the foraging robot: keep the name runs record
         return agent
-    return f"{own.__module__}:{own.__qualname__}"
+    return class_spec(own)

@@ -28,7 +28,7 @@ def register(sub: Any) -> None:
 def describe_env(env_id: str) -> dict[str, Any]:
     """What ``minions env`` prints for one environment, as a dict."""
     from minions.core.errors import ConfigError
-    from minions.core.primitives import primitives_of
+    from minions.core.primitives import class_spec, primitives_of
     from sim.env import registry
     from sim.suites import suites_of, test_effects
     from sim.tasks import env_goals, list_tasks
@@ -50,7 +50,7 @@ def describe_env(env_id: str) -> dict[str, Any]:
     return {
         "id": spec.id,
         "description": spec.description or next(iter((cls.__doc__ or "").strip().splitlines()), ""),
-        "agent": f"{agent.__module__}:{agent.__qualname__}",
+        "agent": class_spec(agent),
         "primitives": [{"name": p.name, "type": p.node_type} for p in prims],
         "parts": list(parts),
         "areas": list(areas),

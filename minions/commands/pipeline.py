@@ -110,7 +110,12 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
     each task is one of few)."""
     if _has_composer(env) or settings.recipe:
         return settings
-    search = ("--search-seeds", "0,1", "--generations", "60", "--children", "32")
+    # four search seeds: a tree that crosses the hazard on one start in four loses to one
+    # that skirts it, so the constraint tasks' trees carry the avoidance
+    search = (
+        "--search-seeds", "0,1,2,3", "--initial", "800", "--generations", "80",
+        "--children", "32",
+    )  # fmt: skip
     if tiny:
         search = ("--initial", "40", "--generations", "2", "--children", "4")
     return replace(
@@ -121,7 +126,7 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
         trees=settings.trees if tiny else 3,
         prompts=settings.prompts if tiny else 3,
         epochs=settings.epochs if tiny else 3.0,
-        min_success=0.0 if tiny else 0.5,
+        min_success=0.0 if tiny else 0.75,
         search=search,
         dev="",
     )
@@ -170,16 +175,10 @@ def _suite(env: str, name: str | None) -> Any:
 
 
 def _has_composer(env: str) -> bool:
-    """Whether the dataset composer (readable trees from (part, area) goals) knows ``env``."""
-    from ..core.errors import ConfigError as Missing
+    """Whether ``env`` writes readable trees for its tasks (the ``compose`` recipe's source)."""
+    from trainers.datasets.compose import has_composer
 
-    try:
-        from sim.tasks import env_goals
-
-        env_goals(env)
-    except Missing:
-        return False
-    return env.startswith("Foraging-")
+    return has_composer(env)
 
 
 def _test_tasks(suite: Any, s: Settings) -> list[str]:
@@ -195,15 +194,20 @@ def _test_tasks(suite: Any, s: Settings) -> list[str]:
     return names
 
 
-def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str]]:
-    """Each stage's ``minions`` arguments (the adapt stage's ``--iterations`` is set per run)."""
+def commands(
+    env: str, out: Path, suite: Any, s: Settings, env_arg: str | None = None
+) -> dict[str, list[str]]:
+    """Each stage's ``minions`` arguments (the adapt stage's ``--iterations`` is set per run);
+    ``env_arg`` is what the stages get as ``--env`` (a user's ``file.py:MyEnv``, which each
+    child process imports again), by default ``env``."""
+    spec = env_arg or env
     recipe = s.recipe or ("compose" if _has_composer(env) else "default")
     dataset = [
         "dataset", "recipe", recipe, "-o", str(out / "dataset"), "--trees", str(s.trees),
         "--prompts", str(s.prompts), "--steps", str(s.sim_steps), "--quiet",
     ]  # fmt: skip
     if env != "Foraging-v1":
-        dataset += ["--env", env]
+        dataset += ["--env", spec]
     if s.cover:
         dataset.append("--cover")
     if recipe == "default":
@@ -225,14 +229,14 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         "--threads", str(s.threads), "--no-eval",
     ]  # fmt: skip
     if env != "Foraging-v1":
-        sft += ["--env", env]
+        sft += ["--env", spec]
     tasks = _test_tasks(suite, s)
 
     def experiment(folder: str, models: str) -> list[str]:
         cmd = [
             "experiment", "run", "-o", str(out / folder), "--suite", suite.name,
             "--split", "test", "--models", models, "--conditions", "constrained",
-            "--shots", "0", "--seeds", str(s.eval_seeds), "--env", env, "--no-progress",
+            "--shots", "0", "--seeds", str(s.eval_seeds), "--env", spec, "--no-progress",
         ]  # fmt: skip
         if s.eval_steps:
             cmd += ["--steps", str(s.eval_steps)]
@@ -250,7 +254,7 @@ def commands(env: str, out: Path, suite: Any, s: Settings) -> dict[str, list[str
         "--threads", str(s.threads), "--dev-trees", "0",
     ]  # fmt: skip
     if env != "Foraging-v1":
-        adapt += ["--env", env]
+        adapt += ["--env", spec]
     cmds = {
         "dataset": dataset,
         "sft": sft,
@@ -283,14 +287,23 @@ def run_child(argv: list[str]) -> tuple[int, float, float]:
 class Pipeline:
     """The state in ``DIR/pipeline.json`` and the stages run against it."""
 
-    def __init__(self, out: Path, env: str, suite: Any, settings: Settings, budget_h: float):
+    def __init__(
+        self,
+        out: Path,
+        env: str,
+        suite: Any,
+        settings: Settings,
+        budget_h: float,
+        env_arg: str | None = None,
+    ):
         self.out = out
         self.env = env
+        self.env_arg = env_arg or env
         self.suite = suite
         self.settings = settings
         self.budget_s = budget_h * 3600
         self.path = out / "pipeline.json"
-        self.cmds = commands(env, out, suite, settings)
+        self.cmds = commands(env, out, suite, settings, self.env_arg)
         self.state: dict[str, Any] = {
             "env": env,
             "suite": suite.name,
@@ -480,7 +493,8 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and any(out.iterdir()) and not args.resume:
         raise ConfigError(f"{out} is not empty; pass --resume to continue the pipeline there")
     out.mkdir(parents=True, exist_ok=True)
-    pipe = Pipeline(out, args.env, suite, settings, args.budget_hours)
+    env_arg = getattr(args, "env_spec", None)
+    pipe = Pipeline(out, args.env, suite, settings, args.budget_hours, env_arg)
     if args.resume:
         pipe.load()
     try:
@@ -495,7 +509,7 @@ def run(args: argparse.Namespace) -> int:
                 _banner("eval-adapt: no adapted model, skipped")
             else:
                 was = pipe.state["stages"].get(stage, {}).get("status")
-                pipe.cmds = commands(args.env, out, suite, settings)  # what earlier stages wrote
+                pipe.cmds = commands(args.env, out, suite, settings, pipe.env_arg)  # as written now
                 pipe.run_stage(stage, pipe.cmds[stage], resume=was is not None)
             if args.stop_after == stage:
                 break

@@ -114,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         _show_tree(gen.tree, generator)
     metrics = _simulate(gen.tree, args, out)
     record["simulation"] = metrics
-    record["gif"] = str(out / "run.gif") if args.gif else None
+    drew = (out / "run.gif").is_file()
+    record["gif"] = str(out / "run.gif") if drew else None
     _write_metrics(out, record)
     if args.json:
         _say(json.dumps(record, indent=2))
@@ -122,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     _show_metrics(metrics, args)
     _say(
         f"wrote {out / 'tree.xml'}, {out / 'metrics.json'}"
-        + (f", {out / 'run.gif'}" if args.gif else "")
+        + (f", {out / 'run.gif'}" if drew else "")
     )
     return 0
 
@@ -147,10 +148,16 @@ def _simulate(tree: Any, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     params: dict[str, Any] = {}
     if args.steps is not None:
         params["steps"] = args.steps
+    draw = None
     if args.gif:
-        from sim.render import animate
+        from sim.render import renderer
 
-        metrics = animate(
+        try:
+            draw = renderer(args.env).animate
+        except ConfigError as exc:  # a world without pictures: the metrics, no GIF
+            _say(f"no animation: {exc}")
+    if draw is not None:
+        metrics = draw(
             tree, out / "run.gif", env=args.env, seed=args.seed, frames=args.frames, **params
         )
     else:

@@ -17,6 +17,7 @@ through an attribute named in the XML.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import inspect
@@ -289,35 +290,54 @@ def primitives_of(agent: object) -> PrimitiveSet:
     return _CACHE[cls]
 
 
-def load_agent(spec: str) -> type:
-    """Load an agent class from ``package.module:Class`` or ``path/to/file.py:Class``."""
+def import_object(spec: str, what: str = "agent") -> Any:
+    """The object ``package.module:Name`` or ``path/to/file.py:Name`` names (a file is imported
+    once per process, under a name of its own); an :class:`AgentError` saying what is wrong."""
     module_part, sep, attr = spec.rpartition(":")
     if not sep or not module_part or not attr:
-        raise AgentError(f"agent must be 'package.module:Class' or 'file.py:Class', got {spec!r}")
+        raise AgentError(f"{what} must be 'package.module:Class' or 'file.py:Class', got {spec!r}")
     if module_part.endswith(".py") or "/" in module_part or "\\" in module_part:
         path = Path(module_part)
         if not path.is_file():
-            raise AgentError(f"agent file {module_part!r} does not exist")
-        mod_name = f"_minions_agent_{abs(hash(path.resolve()))}"
-        loader_spec = importlib.util.spec_from_file_location(mod_name, path)
-        if loader_spec is None or loader_spec.loader is None:
-            raise AgentError(f"cannot import {module_part!r}")
-        module = importlib.util.module_from_spec(loader_spec)
-        sys.modules[mod_name] = module
-        try:
-            loader_spec.loader.exec_module(module)
-        except Exception as exc:
-            del sys.modules[mod_name]
-            raise AgentError(f"importing {module_part!r} failed: {exc}") from exc
+            raise AgentError(f"{what} file {module_part!r} does not exist")
+        digest = hashlib.sha1(str(path.resolve()).encode("utf-8")).hexdigest()[:16]
+        mod_name = f"_minions_file_{digest}"  # one module per file, the same in every process
+        module = sys.modules.get(mod_name)
+        if module is None:
+            loader_spec = importlib.util.spec_from_file_location(mod_name, path)
+            if loader_spec is None or loader_spec.loader is None:
+                raise AgentError(f"cannot import {module_part!r}")
+            module = importlib.util.module_from_spec(loader_spec)
+            sys.modules[mod_name] = module
+            try:
+                loader_spec.loader.exec_module(module)
+            except Exception as exc:
+                del sys.modules[mod_name]
+                raise AgentError(f"importing {module_part!r} failed: {exc}") from exc
     else:
         try:
             module = importlib.import_module(module_part)
         except ImportError as exc:
             raise AgentError(f"cannot import module {module_part!r}: {exc}") from exc
     try:
-        obj = getattr(module, attr)
+        return getattr(module, attr)
     except AttributeError:
         raise AgentError(f"module {module_part!r} has no attribute {attr!r}") from None
+
+
+def class_spec(cls: type) -> str:
+    """The ``module:Class`` that :func:`load_agent` loads ``cls`` from in any process (a class
+    from a user's file: ``path/to/file.py:Class``)."""
+    module = sys.modules.get(cls.__module__)
+    path = getattr(module, "__file__", None)
+    if cls.__module__.startswith("_minions_file_") and path:
+        return f"{path}:{cls.__qualname__}"
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def load_agent(spec: str) -> type:
+    """Load an agent class from ``package.module:Class`` or ``path/to/file.py:Class``."""
+    obj = import_object(spec, "agent")
     if not isinstance(obj, type):
         raise AgentError(f"{spec!r} is not a class")
     if len(primitives_of(obj)) == 0:

@@ -1,31 +1,17 @@
-"""Readable trees composed from a task's goals, kept only when the simulator says they work.
+"""Composed trees kept only when the simulator says they work: the ``compose`` recipe.
 
 The search (:mod:`trainers.datasets.search`) finds high-scoring trees, but many of them are
-exploits a person would not write and a small model cannot map from a task's words (an
-unconditional ``drop_part`` first, motions inside pick-up sequences). This module writes the
-trees a person would: one Selector whose children are, for each goal in the task's order,
-
-* a delivery goal ``(part, area)``: ``holding part & in area → drop`` and ``holding part → seek
-  area``;
-* every goal: ``part detected → pick up``;
-* last, a way to look for parts (:data:`TAILS`: a random walk, heading for the source, both by
-  where the robot is, or a sweep between the source and the waste),
-
-so trees of different tasks share their pieces and a task's words name them (the pieces are
-the same for "bring scrap to the waste" in every task that says it). A few variants (the order
-of the pick-ups, the tail) are simulated on several seeds; a variant is kept when the task
-succeeds on most seeds, and the kept ones are ranked by the task's score.
-
-Names come from the agent's primitives through patterns (``is_agent_holding_{part}_part``,
-``is_agent_in_{area}_area``, ``state_seek_{area}_area``, ``is_{part}_part_detected``,
-``pick_up_part``, ``drop_part``), so another agent that names its primitives the same way gets
-trees too; one that does not gets a :class:`~minions.ConfigError` naming the missing primitive.
+exploits a person would not write and a small model cannot map from a task's words. An
+environment that can write readable trees for its tasks (:meth:`sim.env.Env.composed_trees`:
+foraging's composer, :mod:`sim.envs.foraging.compose`) gives a few variants per task; this module
+simulates them on several seeds, keeps a variant when the task succeeds on most seeds, and ranks
+the kept ones by the task's score. An environment without a composer has none: its trees come
+from the search.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from minions import ConfigError, parse_xml
@@ -33,96 +19,27 @@ from minions import ConfigError, parse_xml
 from . import tasks as T
 from .search import Found, Simulations, resolve
 
-Tail = tuple[tuple[str, ...], ...]
-"""The last children of a composed tree: Sequences of leaf names (a one-name Sequence is written
-as the bare leaf)."""
 
-TAILS: tuple[Tail, ...] = (
-    (("state_random_walk",),),
-    (
-        ("is_agent_in_source_area", "state_random_walk"),
-        ("is_agent_in_base_area", "state_seek_source_area"),
-        ("is_agent_in_waste_area", "state_seek_source_area"),
-    ),
-    (("state_seek_source_area",),),
-    (
-        ("is_agent_in_source_area", "state_seek_waste_area"),
-        ("is_agent_in_base_area", "state_seek_source_area"),
-        ("is_agent_in_waste_area", "state_seek_source_area"),
-    ),
-)
-"""How to look for parts, tried in this order (ties go to the earlier one, so tasks share tails):
-wander; wander around the source and head back to it from the base or the waste (the hand-written
-maintain tree's explore, ``sim/envs/foraging/trees.py``); head for the source; sweep between the
-source and the waste, across the scrap's band (what a task with both part types and a base
-target needs to find its scrap). A tail the agent lacks a primitive of is skipped."""
+def has_composer(env: str) -> bool:
+    """Whether ``env`` writes readable trees for its tasks (:meth:`sim.env.Env.composed_trees`)."""
+    import sim
+    from sim.env import Env
+
+    cls = sim.registry[env].env_class()
+    return cls.composed_trees.__func__ is not Env.composed_trees.__func__  # type: ignore[attr-defined]
 
 
-@dataclass(frozen=True)
-class Names:
-    """Primitive name patterns (``{part}``, ``{area}`` filled in)."""
+def candidates(task: Any, primitives: Any, env: str = "Foraging-v1") -> list[str]:
+    """The environment's composed trees for ``task`` (canonical first), written with
+    ``primitives``; a :class:`~minions.ConfigError` when it has no composer or lacks a
+    primitive they need."""
+    import sim
 
-    holding: str = "is_agent_holding_{part}_part"
-    inside: str = "is_agent_in_{area}_area"
-    seek: str = "state_seek_{area}_area"
-    detected: str = "is_{part}_part_detected"
-    pick: str = "pick_up_part"
-    drop: str = "drop_part"
-
-
-def _leaf(kind: str, name: str) -> str:
-    return f"<{kind}>{name}</{kind}>"
-
-
-def _seq(*leaves: str) -> str:
-    return "<Sequence>" + "".join(leaves) + "</Sequence>"
-
-
-def candidates(
-    goals: Sequence[tuple[str, str | None]],
-    primitives: Any,
-    *,
-    names: Names = Names(),
-    tails: Sequence[Tail] = TAILS,
-) -> list[str]:
-    """Compact XML trees for ``goals`` (see the module docstring), the canonical one first:
-    goals in order, pick-ups in goal order, the first tail the agent has."""
-    if not goals:
-        raise ConfigError("a task with no goals has no composed tree")
-
-    def need(name: str) -> str:
-        prim = primitives.get(name)
-        if prim is None:
-            raise ConfigError(f"composed trees need the primitive {name!r}; the agent lacks it")
-        return _leaf(prim.node_type, name)
-
-    deliver, picks = [], []
-    for part, area in goals:
-        if area is not None:
-            hold = need(names.holding.format(part=part))
-            deliver.append(_seq(hold, need(names.inside.format(area=area)), need(names.drop)))
-            deliver.append(_seq(hold, need(names.seek.format(area=area))))
-        picks.append(_seq(need(names.detected.format(part=part)), need(names.pick)))
-    moves = []
-    for tail in tails:
-        if all(primitives.get(n) is not None for seq in tail for n in seq):
-            moves.append(
-                "".join(
-                    need(seq[0]) if len(seq) == 1 else _seq(*(need(n) for n in seq)) for seq in tail
-                )
-            )
-    if not moves:
-        names_ = sorted({n for tail in tails for seq in tail for n in seq})
-        raise ConfigError(f"composed trees need the primitives of one tail among {names_}")
-    orders = [picks] if len(picks) < 2 else [picks, picks[::-1]]
-    out: list[str] = []
-    for move in moves:
-        for order in orders:
-            body = "".join([*deliver, *order, move])
-            xml = f"<BehaviorTree><Selector>{body}</Selector></BehaviorTree>"
-            if xml not in out:
-                out.append(xml)
-    return out
+    t = T.get_task(task, env)
+    trees = sim.registry[env].env_class().composed_trees(t, primitives)
+    if trees is None:
+        raise ConfigError(f"{env} has no composer of readable trees; use the search recipe")
+    return list(trees)
 
 
 def compose(
@@ -146,7 +63,7 @@ def compose(
     T.check_seeds(seeds, what="compose seeds")
     _, _, prims = resolve(agent, None, env)
     sims = sims or Simulations(env=env, steps=steps, agent=agent)
-    per_task = {t.name: candidates(T.goals_of(t), prims) for t in resolved}
+    per_task = {t.name: candidates(t, prims, env) for t in resolved}
     everything = list(dict.fromkeys(x for xs in per_task.values() for x in xs))
     runs = dict(zip(everything, sims.run(everything, seeds), strict=True))
     out: dict[str, list[Found]] = {}

@@ -34,7 +34,7 @@ import numpy as np
 from minions import ConfigError
 
 from . import tasks as T
-from .compose import candidates, compose
+from .compose import candidates, compose, has_composer
 from .io import JsonlWriter
 from .rows import make_row, tree_id
 from .search import Found, Search, SearchConfig, Simulations, reference_scores
@@ -69,7 +69,9 @@ def search_rows(
     rows = []
     k = max(1, prompts_per_style)
     for style in STYLES:
-        pool = prompts_for(t, style, k * len(found), env=env, seed=task_seed(seed, f"{task}/{style}"))
+        pool = prompts_for(
+            t, style, k * len(found), env=env, seed=task_seed(seed, f"{task}/{style}")
+        )
         if not pool:
             raise ConfigError(f"no {style} prompt for task {task!r} passes the leakage check")
         for i, f in enumerate(found):
@@ -130,7 +132,7 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.source not in ("search", "compose"):
             raise ConfigError(f"recipe source must be search or compose, not {self.source!r}")
-        if self.source == "compose" and T.api().task_space(self.env) is not None:
+        if self.source == "compose" and not has_composer(self.env):
             raise ConfigError(
                 f"the compose recipe writes trees for (part, area) goals; {self.env} has tasks "
                 "of its own: use the default recipe (the simulator-guided search)"
@@ -152,12 +154,10 @@ def composed_candidates(
     _, gram, prims = resolve(agent, grammar, env)
     validator = Validator(gram, prims)
     out: list[str] = []
-    if T.api().task_space(env) is not None:
-        return []  # the composer writes (part, area) goals' trees only
     for name in tasks:
         try:
-            out += candidates(T.goals_of(T.get_task(name, env)), prims)
-        except ConfigError:
+            out += candidates(name, prims, env)
+        except ConfigError:  # no composer, or the agent lacks a primitive the trees need
             continue
     return [x for x in dict.fromkeys(out) if validator.validate(parse_xml(x)).valid]
 
@@ -174,7 +174,10 @@ def split_tasks(names: Sequence[str], recipe: Recipe) -> tuple[list[str], list[s
         if missing:
             raise ConfigError(f"dev task(s) {', '.join(missing)} not among the tasks")
     else:
-        pool = [n for n in names if n not in ("find", "clean", "maintain")]
+        from sim.suites import suites_of
+
+        paper = {i.task.name for s in suites_of(recipe.env) for i in s.tasks if i.kind == "paper"}
+        pool = [n for n in names if n not in paper]  # the paper's tasks are always trained
         rng = np.random.default_rng(recipe.seed)
         count = min(recipe.dev_count, max(0, len(pool) - 1))
         dev = sorted(str(x) for x in rng.choice(pool, size=count, replace=False)) if count else []

@@ -101,7 +101,7 @@ class RowChecker:
             try:
                 from . import tasks as T
 
-                T.get_task(str(row["task"]))
+                T.get_task(str(row["task"]), str(row["env"]))
             except Exception as exc:
                 out.append(f"task {row['task']!r}: {exc}")
         seeds, metrics = row["seeds"], row["metrics"]

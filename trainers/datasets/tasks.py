@@ -122,10 +122,12 @@ def agent_of(env: str = "Foraging-v1") -> str:
 
     if env not in registry:
         raise ConfigError(f"unknown environment {env!r}")
+    from minions.core.primitives import class_spec
+
     cls = registry[env].env_class().agent_class
     if env == "Foraging-v1" or cls.__module__.startswith("sim.robot"):
         return "sim.robot:RobotAgent"  # the recorded name of the foraging robot
-    return f"{cls.__module__}:{cls.__qualname__}"
+    return class_spec(cls)
 
 
 def left_alone(task: Any) -> tuple[str, ...]:

@@ -78,8 +78,9 @@ def compute_floors(
     by_task: dict[str, dict[str, Any]] = {t.name: {} for t in tasks}
     for (t, v), s in zip(flat, got, strict=True):
         by_task[t.name][v] = s
-    chosen = [variants[t.name][_pick_best(by_task[t.name])] for t in tasks]
-    for t, x, s in zip(tasks, chosen, score(chosen, tasks, seeds), strict=True):
+    known = [t for t in tasks if variants[t.name]]  # a world without hand-written trees: none
+    chosen = [variants[t.name][_pick_best(by_task[t.name])] for t in known]
+    for t, x, s in zip(known, chosen, score(chosen, known, seeds) if known else [], strict=True):
         oracle[t.name] = {"tree": x, **_rates([s])}
 
     # the constant tree: every variant of every registered task, the paper's trees, samples
@@ -128,5 +129,5 @@ def compute_floors(
             "trees": len(samples),
             "tasks": {name: _rates(v) for name, v in random_by_task.items()},
         },
-        "oracle": {"tasks": oracle},
+        "oracle": {"tasks": oracle} if oracle else None,
     }

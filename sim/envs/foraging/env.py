@@ -35,6 +35,14 @@ class ForagingEnv(Env):
 
         return task_trees(task)
 
+    @classmethod
+    def composed_trees(cls, task: Any, primitives: Any) -> list[str] | None:
+        """:func:`~.compose.candidates` of the task's (part, area) goals."""
+        from .compose import candidates
+
+        goals = [(g.part, g.area) for g in task.goals if not getattr(g, "never", False)]
+        return candidates(goals, primitives)
+
     prompt_description: ClassVar[str] = (
         "A swarm of robots works in a walled arena. The base, where the robots start, lies at the "
         "bottom centre; its left half is the storage area and its right half the construction "

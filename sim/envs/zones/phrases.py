@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from ...phrases import check_style
 from .tasks import ZoneGoal, ZoneTask, get_task
 
 Pick = Callable[[Sequence[str]], str]
@@ -204,14 +205,11 @@ def _kind(goal: ZoneGoal) -> str:
 
 def clause(goal: ZoneGoal, style: str, pick: Pick) -> str:
     """One clause asking for ``goal`` in ``style``."""
-    options = _CLAUSES.get((_kind(goal), style))
-    if options is None:
-        raise KeyError(f"no {style} clause for goal {goal}")
+    check_style(style)
+    options = _CLAUSES[(_kind(goal), style)]
     place = pick(PLACES[goal.target]) if goal.target else ""
     at = _AT.get(goal.target or "", f"in {place}")
-    if goal.target == "home" and place != "home":
-        at = f"at {place}"
-    elif goal.target == "beacon":
+    if (goal.target == "home" and place != "home") or goal.target == "beacon":
         at = f"at {place}"
     elif place == "home":
         place = "the home area"

@@ -1,0 +1,207 @@
+"""The foraging world's words: part nouns, area names, a clause per goal in each style.
+
+A task is a tuple of goals ``(part, area)`` (area None: pick the part up; otherwise deliver it
+there). :func:`write_prompt` assembles a prompt from word lists (part nouns, area names), a
+clause per goal (a verb phrase in layman style, a logical clause in technical style, a few steps
+in spoon-fed style) and a frame that joins the clauses (:mod:`sim.phrases`), all drawn with a
+seeded generator. Goals of a task are written in a random order; a part type the task leaves
+alone (``!scrap``) gets a clause of its own ("leave the scrap alone"). The frames do not reuse
+the paper's sentences ("Your task is to ...", "If you are holding a ... and you are in ...").
+
+Words for parts and areas the tables do not know come from their names (``"widget"`` →
+``"widget parts"``, ``"dock"`` → ``"the dock area"``), so any environment with (part, area)
+goals gets prompts too: it is the writer :func:`sim.tasks.prompt_writer` gives them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from minions.core.errors import ConfigError
+
+from ...phrases import (
+    LAYMAN_MANY,
+    LAYMAN_ONE,
+    SPOON_INTRO,
+    SPOON_OUTRO,
+    TECH_MANY,
+    TECH_ONE,
+    Pick,
+    cap,
+    check_style,
+    frame,
+)
+
+# -- words -------------------------------------------------------------------------------------
+
+_PLURAL = {
+    "good": ("good parts", "good pieces", "the good parts", "good items", "intact parts"),
+    "scrap": ("scrap parts", "the scrap parts", "scrap pieces", "pieces of scrap", "broken parts"),
+}
+_SINGULAR = {
+    "good": ("a good part", "a good piece", "a good item"),
+    "scrap": ("a scrap part", "a piece of scrap", "a scrap piece"),
+}
+_AREA = {
+    "base": ("the base", "the base area", "the home base"),
+    "storage": ("the storage", "the storage area", "the storage zone"),
+    "construction": ("the construction area", "the construction site", "the construction zone"),
+    "source": ("the source", "the source area", "the area around the light"),
+    "waste": ("the waste", "the waste area", "the waste zone", "the dump"),
+}
+
+
+def _plural(part: str) -> tuple[str, ...]:
+    return _PLURAL.get(part, (f"{part} parts", f"the {part} parts"))
+
+
+def _singular(part: str) -> tuple[str, ...]:
+    return _SINGULAR.get(part, (f"a {part} part",))
+
+
+def _area(area: str) -> tuple[str, ...]:
+    return _AREA.get(area, (f"the {area} area", f"the {area}"))
+
+
+# -- clauses per goal: (part, area) -> text, with {pl} {sg} {area} filled in --------------------
+
+_LAYMAN_PICK = (
+    "pick up {pl}",
+    "collect {pl}",
+    "grab any {pl} you come across",
+    "go looking for {pl} and lift them",
+    "gather up {pl}",
+    "get hold of {pl}",
+    "locate {pl} and grab them",
+    "search for {pl} and collect them",
+)
+_LAYMAN_DELIVER = (
+    "bring {pl} to {area}",
+    "carry {pl} to {area}",
+    "take {pl} over to {area}",
+    "move {pl} into {area}",
+    "collect {pl} and drop them off in {area}",
+    "gather {pl} and leave them in {area}",
+    "haul {pl} to {area}",
+    "deliver {pl} to {area}",
+    "put {pl} in {area}",
+    "get {pl} into {area}",
+    "pick up {pl} and unload them at {area}",
+)
+
+_TECH_PICK = (
+    "run pick-up on the part if {sg} is detected",
+    "on detecting {sg}, pick up the part",
+    "search for {pl} and pick up the part when {sg} is detected",
+    "pick up {sg} whenever one is detected",
+    "detect {pl} and pick them up",
+)
+_TECH_DELIVER = (
+    "pick up {sg} when one is detected, seek {area} while holding it, and drop the part in {area}",
+    "if {sg} is detected pick up the part; if holding {sg}, seek {area}; "
+    "if holding {sg} and in {area}, drop the part",
+    "when holding {sg}, seek {area} and drop the part once in {area}; "
+    "otherwise pick up {sg} if one is detected",
+    "collect {pl} and, whenever the agent holds one, seek {area} and drop it in {area}",
+    "pick up detected {pl}, then seek {area} and drop each part there",
+    "transport {pl} to {area}: pick up when detected, seek {area} when holding, "
+    "drop when inside {area}",
+)
+
+_SPOON_EXPLORE = (
+    "Move around the arena to look for parts.",
+    "Explore the environment.",
+    "Search the arena for parts.",
+    "Look around for parts.",
+    "Keep moving to find parts.",
+    "",
+)
+_SPOON_PICK = (
+    "Spot {sg}? Lift it.",
+    "When you see {sg}, lift it.",
+    "Whenever {sg} is close to you, grab it.",
+    "Pick up {sg} as soon as you detect one.",
+    "As soon as {sg} is in range, take it.",
+)
+_SPOON_CARRY = (
+    "Holding {sg} means heading for {area}.",
+    "While you carry {sg}, head for {area}.",
+    "Once you have {sg}, go to {area}.",
+    "Carrying {sg}? Travel to {area}.",
+    "With {sg} in your gripper, make your way to {area}.",
+)
+_SPOON_DROP = (
+    "Inside {area} with {sg}, release it.",
+    "When you reach {area} with {sg}, drop it there.",
+    "Drop the part once you are inside {area}.",
+    "Inside {area}, let go of the part.",
+    "Put the part down when you arrive in {area}.",
+)
+_LAYMAN_LEAVE = (
+    "leave {pl} alone",
+    "do not touch {pl}",
+    "ignore {pl}",
+    "keep your hands off {pl}",
+    "let {pl} be",
+)
+_TECH_LEAVE = (
+    "never pick up {sg}",
+    "pick-up is forbidden for {pl}",
+    "{pl} must never be picked up",
+    "do not pick up {pl}",
+)
+_SPOON_LEAVE = (
+    "Never pick up {sg}.",
+    "Leave {pl} where they lie.",
+    "Do not touch {pl}.",
+    "Ignore {pl} completely.",
+)
+
+
+def _words(pick: Pick, part: str, area: str | None) -> dict[str, str]:
+    return {
+        "pl": pick(_plural(part)),
+        "sg": pick(_singular(part)),
+        "area": pick(_area(area)) if area is not None else "",
+    }
+
+
+def write_prompt(
+    goals: Sequence[tuple[str, str | None]],
+    style: str,
+    rng: np.random.Generator,
+    leave: Sequence[str] = (),
+) -> str:
+    """One prompt for ``goals`` in ``style``, drawn with ``rng``; ``leave`` names part types
+    the task says to leave alone."""
+    check_style(style)
+    if not goals:
+        raise ConfigError("a task needs at least one goal")
+    pick = Pick(rng)
+    order = [goals[i] for i in rng.permutation(len(goals))]
+    if style == "spoonfed":
+        steps = [pick(SPOON_INTRO), pick(_SPOON_EXPLORE)]
+        for part, area in order:
+            w = _words(pick, part, area)
+            steps.append(pick(_SPOON_PICK).format(**w))
+            if area is not None:
+                steps.append(pick(_SPOON_CARRY).format(**w))
+                steps.append(pick(_SPOON_DROP).format(**w))
+        steps.extend(pick(_SPOON_LEAVE).format(**_words(pick, part, None)) for part in leave)
+        steps.append(pick(SPOON_OUTRO))
+        return " ".join(cap(s) for s in steps if s)
+    pick_clauses, deliver_clauses, leave_clauses = (
+        (_LAYMAN_PICK, _LAYMAN_DELIVER, _LAYMAN_LEAVE)
+        if style == "layman"
+        else (_TECH_PICK, _TECH_DELIVER, _TECH_LEAVE)
+    )
+    clauses = [
+        pick(pick_clauses if area is None else deliver_clauses).format(**_words(pick, part, area))
+        for part, area in order
+    ]
+    clauses += [pick(leave_clauses).format(**_words(pick, part, None)) for part in leave]
+    if style == "layman":
+        return frame(pick, LAYMAN_ONE, LAYMAN_MANY, clauses)
+    return frame(pick, TECH_ONE, TECH_MANY, clauses)
