@@ -123,3 +123,57 @@ def test_the_pipeline_runs_end_to_end_and_resumes_after_a_kill(tmp_path: Path) -
     )
     assert gen.returncode == 0, gen.stderr[-2000:]
     assert "<BehaviorTree>" in gen.stdout
+
+
+USER_ENV = str(Path(__file__).with_name("envs") / "depot_env.py") + ":DepotEnv"
+"""A user's environment in a file of its own (``tests/envs/depot_env.py``): no library edit."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("env", "task"),
+    [("Zones-v0", "Gather in the north zone."), (USER_ENV, "Take the ore to the dump.")],
+    ids=["zones", "user-file"],
+)
+def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> None:
+    """The whole loop on a world without a composer: the dataset comes from the search, the
+    trainers get the world's robot, the evaluations its suite; ``run`` takes the model."""
+    out = tmp_path / "pipe"
+    argv = [sys.executable, "-m", "minions.cli", "pipeline", "--tiny", "-o", str(out)]
+    done = subprocess.run([*argv, "--env", env], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    state = _state(out)
+    assert all(state["stages"][stage]["status"] == "done" for stage in STAGES)
+    rows = [json.loads(x) for x in (out / "dataset" / "train.jsonl").read_text().splitlines()]
+    assert rows and all(r["method"] == "search" for r in rows)  # no composer, no written trees
+    assert {r["env"] for r in rows} == {state["env"]}
+    suite = "zones-v0" if env == "Zones-v0" else "depot-v0"
+    assert state["suite"] == suite
+    assert f"--suite {suite}" in " ".join(state["stages"]["eval-sft"]["command"])
+    ran = subprocess.run(
+        [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
+         str(out / "model"), "--no-gif", "--json"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert ran.returncode in (0, 1), ran.stderr[-2000:]
+    record = json.loads(ran.stdout)
+    assert record["generation"]["valid"], record  # the world's grammar: its robot's tree
+    assert record["simulation"]["env"] == state["env"]
+
+
+def test_a_user_env_file_is_loaded_or_refused_clearly(tmp_path: Path) -> None:
+    from minions import ConfigError
+    from sim.env import load_env, registry
+
+    env_id = load_env(USER_ENV)
+    assert env_id == "Depot-v0" and load_env(USER_ENV) == env_id  # imported once
+    # a spawned worker gets the file's path, not this process's module name
+    assert str(registry[env_id].portable().entry_point).endswith("depot_env.py:DepotEnv")
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_env(str(tmp_path / "nowhere.py") + ":MyEnv")
+    not_env = tmp_path / "plain.py"
+    not_env.write_text("class MyEnv:\n    pass\n")
+    with pytest.raises(ConfigError, match="not an Env subclass"):
+        load_env(f"{not_env}:MyEnv")
+    with pytest.raises(ConfigError, match="unknown environment 'Nowhere-v0'"):
+        load_env("Nowhere-v0")
