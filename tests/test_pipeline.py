@@ -158,7 +158,8 @@ def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> N
     assert ran.returncode in (0, 1), ran.stderr[-2000:]
     record = json.loads(ran.stdout)
     assert record["generation"]["valid"], record  # the world's grammar: its robot's tree
-    assert record["simulation"]["env"] == state["env"]
+    metrics = record["simulation"]  # simulated in the world it was written for
+    assert metrics and ("n_ore_parts" in metrics) == (env == USER_ENV)
 
 
 def test_a_user_env_file_is_loaded_or_refused_clearly(tmp_path: Path) -> None:
