@@ -720,7 +720,7 @@ def _seeds(seeds: Sequence[int] | int) -> tuple[int, ...]:
 
 def _tasks(task: str | Task | Sequence[str | Task], n: int, env: str) -> list[Task]:
     if not isinstance(task, list | tuple):  # one task (a name, a Task or a task space's task)
-        one = get_task(task, env=env)
+        one = get_task(task, env=env)  # type: ignore[arg-type]
         return [one] * n
     items = list(task)
     if len(items) != n:

@@ -116,9 +116,15 @@ def backend_from_args(args: argparse.Namespace) -> Any:
 
     env = getattr(args, "env", None) or DEFAULT_ENV
     if args.model == "default" and env != DEFAULT_ENV:
-        # the shipped adapter was trained on the foraging robot; another world starts untrained
-        print(f"note: {env} has no trained model yet; using smollm2-135m", file=sys.stderr)
-        args.model = "smollm2-135m"
+        from ..generation.models import env_default
+
+        # the shipped foraging adapter knows the foraging robot; another world has its own
+        own = env_default(env)
+        if own is not None:
+            args.model = str(own)
+        else:
+            print(f"note: {env} has no trained model yet; using smollm2-135m", file=sys.stderr)
+            args.model = "smollm2-135m"
 
     name = backend_name(args.backend)
     kw: dict[str, Any] = {}

@@ -112,7 +112,7 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
         return settings
     # four search seeds: a tree that crosses the hazard on one start in four loses to one
     # that skirts it, so the constraint tasks' trees carry the avoidance
-    search = (
+    search: tuple[str, ...] = (
         "--search-seeds", "0,1,2,3", "--initial", "800", "--generations", "80",
         "--children", "32",
     )  # fmt: skip

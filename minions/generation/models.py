@@ -35,6 +35,15 @@ EMBEDDED = ("default", "smollm2-135m", "gemma3-270m")
 _SMOLLM2_FILE = "SmolLM2-135M-Instruct.Q4_1.gguf"
 SHIPPED_ADAPTER = Path(__file__).resolve().parent.parent / "data" / "adapters" / "foraging-smollm2"
 """The trained adapter that ``default`` applies over SmolLM2-135M (when the package ships it)."""
+ENV_ADAPTERS = {"Zones-v0": SHIPPED_ADAPTER.parent / "zones-smollm2"}
+"""The trained adapter ``default`` means in another world (``--env``): its pipeline's model."""
+
+
+def env_default(env: str) -> Path | None:
+    """The shipped model directory ``default`` stands for in ``env`` (None: none ships; the
+    foraging world's is :data:`SHIPPED_ADAPTER`)."""
+    path = ENV_ADAPTERS.get(env)
+    return path if path is not None and (path / "minions.json").is_file() else None
 
 
 @dataclass(frozen=True)
