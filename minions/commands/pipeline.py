@@ -319,12 +319,37 @@ class Pipeline:
                     f"{self.out} holds a pipeline for {saved.get('env')} / {saved.get('suite')}, "
                     f"not {self.env} / {self.suite.name}"
                 )
-            if saved.get("settings") != self.state["settings"]:
+            # more adapt iterations continue the loop; every other setting must match
+            mine = {k: v for k, v in self.state["settings"].items() if k != "adapt_iterations"}
+            theirs = {k: v for k, v in saved.get("settings", {}).items() if k != "adapt_iterations"}
+            if theirs != mine:
                 raise ConfigError(
                     f"{self.out} was started with other settings; resume it with the same "
-                    "options (--tiny, --tasks, --adapt-iterations)"
+                    "options (--tiny, --tasks)"
                 )
+            wanted = self.state["settings"].get("adapt_iterations")
             self.state = saved
+            self.state["settings"]["adapt_iterations"] = wanted
+            self._more_iterations(int(wanted or 0))
+
+    def _more_iterations(self, wanted: int) -> None:
+        """A resume that asks for more adapt iterations than were run reopens the adapt stage;
+        the evaluation of the earlier adapted model moves to ``eval-adapt-<iterations>`` (its
+        cells name the same model directory, which the new iterations overwrite)."""
+        adapt = self.state["stages"].get("adapt", {})
+        ran = int(adapt.get("iterations", 0))
+        if adapt.get("status") != "done" or wanted <= ran:
+            return
+        adapt["status"] = "running"
+        evaluation = self.state["stages"].pop("eval-adapt", None)
+        old = self.out / "eval-adapt"
+        if old.exists():
+            keep = self.out / f"eval-adapt-{ran}"
+            if keep.exists():
+                shutil.rmtree(keep)
+            old.rename(keep)
+        if evaluation is not None:
+            self.state["stages"][f"eval-adapt-{ran}"] = {**evaluation, "status": "moved"}
 
     def save(self) -> None:
         tmp = self.path.with_suffix(".tmp")
@@ -398,8 +423,13 @@ class Pipeline:
                 return {"figure": _exact(out / stage)}
             if stage == "adapt":
                 table = json.loads((out / "adapt" / "iterations.json").read_text())
-                kept = [r.get("kept", 0) for r in table.get("rows", [])]
-                return {"figure": f"{len(kept)} iterations, trees kept {kept}"}
+                rows = table.get("rows", [])
+                kept = [r.get("kept_new", r.get("kept", 0)) for r in rows]
+                won = [f"{100 * float(r.get('success', 0)):.0f}%" for r in rows]
+                return {
+                    "figure": f"{len(kept)} iterations, trees kept {kept}, "
+                    f"samples succeeding {', '.join(won)}"
+                }
         except (OSError, ValueError, KeyError, IndexError, TypeError):
             return {"figure": ""}
         return {}
@@ -411,7 +441,8 @@ class Pipeline:
             "| stage | status | seconds | peak memory (MB) | figure |",
             "| --- | --- | --- | --- | --- |",
         ]
-        for stage in STAGES:
+        shown = [*STAGES, *(s for s in self.state["stages"] if s not in STAGES)]  # moved evals
+        for stage in shown:
             st = self.state["stages"].get(stage)
             if st is None:
                 continue

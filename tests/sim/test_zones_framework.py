@@ -100,7 +100,11 @@ def test_run_with_env_uses_the_worlds_robot(
     record = json.loads(captured.out)
     assert record["simulation"]["env"] == ENV
     assert record["generation"]["valid"]
-    assert "no trained model yet" in captured.err  # the foraging adapter is not used here
+    # default is the world's own shipped model (the pipeline's), never the foraging adapter
+    from minions.generation.models import ENV_ADAPTERS, env_default
+
+    assert env_default(ENV) == ENV_ADAPTERS[ENV], "the shipped Zones-v0 adapter is missing"
+    assert record["model"] == str(ENV_ADAPTERS[ENV]) and "no trained model" not in captured.err
     assert "is_agent_holding" not in (tmp_path / "tree.xml").read_text()
 
 
