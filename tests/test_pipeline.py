@@ -178,3 +178,33 @@ def test_a_user_env_file_is_loaded_or_refused_clearly(tmp_path: Path) -> None:
         load_env(f"{not_env}:MyEnv")
     with pytest.raises(ConfigError, match="unknown environment 'Nowhere-v0'"):
         load_env("Nowhere-v0")
+
+
+def test_a_resume_with_more_adapt_iterations_reopens_the_loop(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from minions.commands.pipeline import Pipeline, for_env
+    from sim.suites import get_suite
+
+    suite = get_suite("foraging-v1")
+    first = for_env(replace(TINY, adapt_iterations=1), "Foraging-v1", suite, tiny=True)
+    pipe = Pipeline(tmp_path, "Foraging-v1", suite, first, 1.0)
+    pipe.state["stages"] = {
+        "adapt": {"status": "done", "iterations": 1, "seconds": 10.0, "peak_mb": 1.0},
+        "eval-adapt": {"status": "done", "seconds": 5.0, "peak_mb": 1.0, "figure": "x"},
+    }
+    (tmp_path / "eval-adapt").mkdir()
+    (tmp_path / "eval-adapt" / "trials.jsonl").write_text("{}\n")
+    pipe.save()
+
+    same = Pipeline(tmp_path, "Foraging-v1", suite, first, 1.0)
+    same.load()  # as many iterations as were run: nothing reopens
+    assert same.done("adapt") and same.done("eval-adapt")
+
+    more = Pipeline(tmp_path, "Foraging-v1", suite, replace(first, adapt_iterations=3), 1.0)
+    more.load()
+    assert not more.done("adapt") and "eval-adapt" not in more.state["stages"]
+    assert (tmp_path / "eval-adapt-1" / "trials.jsonl").is_file()  # the earlier figures stay
+    assert not (tmp_path / "eval-adapt").exists()  # the new model gets a fresh evaluation
+    assert more.spent() == 15.0  # the moved evaluation's time still counts
+    assert "eval-adapt-1" in more.table()

@@ -514,3 +514,15 @@ def test_serve_settings_from_flags() -> None:
         {"n_threads": 2},
     )
     assert args.host == "127.0.0.1"  # loopback by default
+
+
+def test_serve_with_env_takes_the_worlds_robot_and_shipped_model() -> None:
+    from minions.cli import build_parser
+    from minions.commands.serve import settings_from_args
+    from minions.generation.models import ENV_ADAPTERS
+
+    s = settings_from_args(build_parser().parse_args(["serve", "--env", "Zones-v0"]))
+    assert s.agent == "sim.envs.zones.robot:ZoneRobot"
+    assert s.model == str(ENV_ADAPTERS["Zones-v0"])  # not the foraging adapter
+    plain = settings_from_args(build_parser().parse_args(["serve"]))
+    assert plain.model == "default"  # the foraging world's shipped model

@@ -95,8 +95,14 @@ def settings_from_args(args: argparse.Namespace) -> Any:
     options: dict[str, Any] = {}
     if args.threads is not None:
         options["n_threads"] = args.threads
+    model = args.model
+    if model == "default":  # the world's own shipped model under --env (Zones-v0's adapter)
+        from ..generation.models import env_default
+
+        own = env_default(args.env)
+        model = str(own) if own is not None else model
     return ServerSettings(
-        model=args.model,
+        model=model,
         backend=args.backend,
         agent=env_agent(args.env, args.agent),
         grammar=args.grammar,
