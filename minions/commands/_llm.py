@@ -17,8 +17,8 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
         "--model",
         default="default",
         metavar="M",
-        help="default (the shipped trained model: SmolLM2-135M + foraging adapter; for "
-        "another --env the untrained smollm2-135m), "
+        help="default (the shipped trained model: SmolLM2-135M + the --env world's adapter, "
+        "foraging's or Zones-v0's; the untrained smollm2-135m for a world with none), "
         "smollm2-135m (untrained), gemma3-270m, a .gguf file, a transformers or trained "
         "adapter directory, hf:owner/name (downloads), or the served model name for "
         "--backend openai (default: default)",
