@@ -119,7 +119,9 @@ def _runs(n: int) -> Callable[..., list[list[Any]]]:
         "scrap_parts_in_waste": 1,
     }
 
-    def simulate_all(trees: Sequence[str | None], seeds: Sequence[int], steps: int) -> Any:
+    def simulate_all(
+        trees: Sequence[str | None], seeds: Sequence[int], steps: int, env: str = "Foraging-v1"
+    ) -> Any:
         assert len(seeds) == n
         return [[every, {"error": "boom"}, None][:n] for _ in trees]
 
@@ -157,7 +159,7 @@ def test_evaluate_and_tables_average_with_the_same_function(
 
 def test_evaluate_rows_counts_failed_seeds_as_zero(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(evaluate, "simulate_all", _runs(2))
-    monkeypatch.setattr(evaluate, "task_scorer", lambda: lambda task, m: (True, 0.6))
+    monkeypatch.setattr(evaluate, "task_scorer", lambda env: lambda task, m: (True, 0.6))
     calls = _spy(monkeypatch)
     rows = [Row(prompt="clean up", tree="<BehaviorTree/>", task="clean")]
     result = evaluate.evaluate_rows(

@@ -125,8 +125,8 @@ def test_the_pipeline_runs_end_to_end_and_resumes_after_a_kill(tmp_path: Path) -
     assert "<BehaviorTree>" in gen.stdout
 
 
-USER_ENV = str(Path(__file__).with_name("envs") / "depot_env.py") + ":DepotEnv"
-"""A user's environment in a file of its own (``tests/envs/depot_env.py``): no library edit."""
+USER_ENV = str(Path(__file__).with_name("envs") / "quarry_env.py") + ":QuarryEnv"
+"""A user's environment in a file of its own (``tests/envs/quarry_env.py``): no library edit."""
 
 
 @pytest.mark.slow
@@ -147,7 +147,7 @@ def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> N
     rows = [json.loads(x) for x in (out / "dataset" / "train.jsonl").read_text().splitlines()]
     assert rows and all(r["method"] == "search" for r in rows)  # no composer, no written trees
     assert {r["env"] for r in rows} == {state["env"]}
-    suite = "zones-v0" if env == "Zones-v0" else "depot-v0"
+    suite = "zones-v0" if env == "Zones-v0" else "quarry-v0"
     assert state["suite"] == suite
     assert f"--suite {suite}" in " ".join(state["stages"]["eval-sft"]["command"])
     ran = subprocess.run(
@@ -167,9 +167,9 @@ def test_a_user_env_file_is_loaded_or_refused_clearly(tmp_path: Path) -> None:
     from sim.env import load_env, registry
 
     env_id = load_env(USER_ENV)
-    assert env_id == "Depot-v0" and load_env(USER_ENV) == env_id  # imported once
+    assert env_id == "Quarry-v0" and load_env(USER_ENV) == env_id  # imported once
     # a spawned worker gets the file's path, not this process's module name
-    assert str(registry[env_id].portable().entry_point).endswith("depot_env.py:DepotEnv")
+    assert str(registry[env_id].portable().entry_point).endswith("quarry_env.py:QuarryEnv")
     with pytest.raises(ConfigError, match="does not exist"):
         load_env(str(tmp_path / "nowhere.py") + ":MyEnv")
     not_env = tmp_path / "plain.py"

@@ -16,6 +16,7 @@ import re
 from pathlib import Path
 
 import sim
+from minions.core.errors import ConfigError
 from minions.core.primitives import primitives_of
 from sim.suites import suites_of
 from sim.tasks import list_tasks
@@ -30,13 +31,19 @@ ALLOWED_PRIMITIVES = {"stop": "a completion's finish reason (the end token close
 
 
 def _vocabulary() -> tuple[set[str], set[str]]:
-    """(primitive names, task words and names) of every registered environment."""
+    """(primitive names, task words and names) of every environment the library registers."""
     primitives: set[str] = set()
     words: set[str] = set()
     for env in sim.list_envs():
         cls = sim.registry[env].env_class()
+        if not cls.__module__.startswith("sim."):  # a test's own world: its words are its own
+            continue
         primitives |= set(primitives_of(cls.agent_class).names())
-        tasks = list(list_tasks(env)) + [i.task for s in suites_of(env) for i in s.tasks]
+        try:
+            tasks = list(list_tasks(env))
+        except ConfigError:  # a test's own environment that registers no tasks
+            tasks = []
+        tasks += [i.task for s in suites_of(env) for i in s.tasks]
         for task in tasks:
             words.add(task.name)
             words |= {w for w in re.split(r"[,:!\s]+", task.name) if w}

@@ -134,8 +134,8 @@ class Recipe:
             raise ConfigError(f"recipe source must be search or compose, not {self.source!r}")
         if self.source == "compose" and not has_composer(self.env):
             raise ConfigError(
-                f"the compose recipe writes trees for (part, area) goals; {self.env} has tasks "
-                "of its own: use the default recipe (the simulator-guided search)"
+                f"{self.env} has no composer of readable trees (Env.composed_trees): use the "
+                "default recipe (the simulator-guided search)"
             )
         if self.dev is not None:
             T.refuse_test(list(self.dev), self.env, what="the recipe's dev")

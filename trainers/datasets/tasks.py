@@ -122,10 +122,10 @@ def agent_of(env: str = "Foraging-v1") -> str:
 
     if env not in registry:
         raise ConfigError(f"unknown environment {env!r}")
-    from minions.core.primitives import class_spec
+    from minions.core.primitives import class_spec, load_agent
 
     cls = registry[env].env_class().agent_class
-    if env == "Foraging-v1" or cls.__module__.startswith("sim.robot"):
+    if cls is load_agent("sim.robot:RobotAgent"):
         return "sim.robot:RobotAgent"  # the recorded name of the foraging robot
     return class_spec(cls)
 

@@ -14,7 +14,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from ...phrases import check_style
-from .tasks import ZoneGoal, ZoneTask, get_task
 
 Pick = Callable[[Sequence[str]], str]
 
@@ -199,12 +198,12 @@ _CLAUSES: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 
-def _kind(goal: ZoneGoal) -> str:
+def _kind(goal: Any) -> str:
     return "explore" if goal.kind == "cover" and goal.target == "arena" else goal.kind
 
 
-def clause(goal: ZoneGoal, style: str, pick: Pick) -> str:
-    """One clause asking for ``goal`` in ``style``."""
+def clause(goal: Any, style: str, pick: Pick) -> str:
+    """One clause asking for ``goal`` (a :class:`~.tasks.ZoneGoal`) in ``style``."""
     check_style(style)
     options = _CLAUSES[(_kind(goal), style)]
     place = pick(PLACES[goal.target]) if goal.target else ""
@@ -216,13 +215,13 @@ def clause(goal: ZoneGoal, style: str, pick: Pick) -> str:
     return pick(options).format(p=place, at=at)
 
 
-def clauses(task: ZoneTask | str, style: str, pick: Pick) -> list[str]:
-    """One clause per goal of ``task`` (the positive goal first) in ``style``."""
-    t = get_task(task) if isinstance(task, str) else task
-    return [clause(g, style, pick) for g in (t.positive, *t.constraints)]
+def clauses(task: Any, style: str, pick: Pick) -> list[str]:
+    """One clause per goal of ``task`` (a :class:`~.tasks.ZoneTask`; the positive goal first)
+    in ``style``."""
+    return [clause(g, style, pick) for g in (task.positive, *task.constraints)]
 
 
 def subtasks(task: Any) -> list[str]:
-    """The simpler tasks a composed task is made of: its positive goal alone."""
-    t = get_task(task) if isinstance(task, str) else task
-    return [str(t.positive)] if t.constraints else []
+    """The simpler tasks a composed task (a :class:`~.tasks.ZoneTask`) is made of: its
+    positive goal alone."""
+    return [str(task.positive)] if task.constraints else []

@@ -1,4 +1,4 @@
-"""A user's environment in a file of its own: ``--env tests/envs/depot_env.py:DepotEnv``.
+"""A user's environment in a file of its own: ``--env tests/envs/quarry_env.py:QuarryEnv``.
 
 What a user writes to bring their own robot: an agent class with primitives, an :class:`Env`
 subclass, the part types and areas its tasks may name, its tasks and a benchmark suite (a JSON
@@ -18,13 +18,13 @@ from sim import Env
 from sim.suites import register_suite
 from sim.tasks import Goal, Task, register_goals, register_task
 
-ENV_ID = "Depot-v0"
+ENV_ID = "Quarry-v0"
 
 
 class Hauler:
     """One robot that mines ore and unloads it at the depot or at the dump."""
 
-    def __init__(self, env: DepotEnv) -> None:
+    def __init__(self, env: QuarryEnv) -> None:
         self.env = env
 
     @condition(description="Ore is left in the mine.")
@@ -56,7 +56,7 @@ class Hauler:
         return self.env.unload("")
 
 
-class DepotEnv(Env):
+class QuarryEnv(Env):
     """The hauler's world (see the module docstring)."""
 
     env_id: ClassVar[str] = ENV_ID
@@ -113,4 +113,4 @@ for _task in (
     Task("dispose", (Goal("ore", "dump"),), "Take the ore to the dump."),
 ):
     register_task(_task, env=ENV_ID)
-register_suite("depot-v0", Path(__file__).with_name("depot-v0.json"))
+register_suite("quarry-v0", Path(__file__).with_name("quarry-v0.json"))
