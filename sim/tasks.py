@@ -415,8 +415,8 @@ def prompt_writer(env: str = DEFAULT_ENV) -> Callable[[Any, str, Any], str]:
 
         def goals_prompt(task: Any, style: str, rng: Any) -> str:
             t = get_task(task, env=env)
-            goals = [(g.part, g.area) for g in t.goals if not getattr(g, "never", False)]
-            leave = [g.part for g in t.goals if getattr(g, "never", False)]
+            goals = [(g.part, g.area) for g in t.positive]
+            leave = [g.part for g in t.goals if g.never]
             return write_goals_prompt(goals, style, rng, leave)
 
         return goals_prompt

@@ -108,7 +108,9 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
     trees from the simulator-guided search (no hand-written trees), simulated for its suite's
     steps, several successful trees per task and every training task in train (no dev split:
     each task is one of few)."""
-    if _has_composer(env) or settings.recipe:
+    from trainers.datasets.compose import has_composer
+
+    if has_composer(env) or settings.recipe:
         return settings
     # four search seeds: a tree that crosses the hazard on one start in four loses to one
     # that skirts it, so the constraint tasks' trees carry the avoidance
@@ -174,13 +176,6 @@ def _suite(env: str, name: str | None) -> Any:
     return suites[0]
 
 
-def _has_composer(env: str) -> bool:
-    """Whether ``env`` writes readable trees for its tasks (the ``compose`` recipe's source)."""
-    from trainers.datasets.compose import has_composer
-
-    return has_composer(env)
-
-
 def _test_tasks(suite: Any, s: Settings) -> list[str]:
     names = [t.task.name for t in suite.tasks if t.split == "test"]
     if s.eval_tasks:
@@ -201,7 +196,9 @@ def commands(
     ``env_arg`` is what the stages get as ``--env`` (a user's ``file.py:MyEnv``, which each
     child process imports again), by default ``env``."""
     spec = env_arg or env
-    recipe = s.recipe or ("compose" if _has_composer(env) else "default")
+    from trainers.datasets.compose import has_composer
+
+    recipe = s.recipe or ("compose" if has_composer(env) else "default")
     dataset = [
         "dataset", "recipe", recipe, "-o", str(out / "dataset"), "--trees", str(s.trees),
         "--prompts", str(s.prompts), "--steps", str(s.sim_steps), "--quiet",

@@ -19,20 +19,7 @@ from sim.phrases import STYLES
 
 from . import leakage
 
-__all__ = ["STYLES", "prompts_for", "task_prompts", "write_prompt"]
-
-
-def write_prompt(
-    goals: Sequence[tuple[str, str | None]],
-    style: str,
-    rng: np.random.Generator,
-    leave: Sequence[str] = (),
-) -> str:
-    """One prompt for (part, area) ``goals`` in ``style``, drawn with ``rng``; ``leave`` names
-    part types the task says to leave alone (:func:`sim.tasks.write_goals_prompt`)."""
-    from sim.tasks import write_goals_prompt
-
-    return write_goals_prompt(goals, style, rng, leave)
+__all__ = ["STYLES", "prompts_for", "task_prompts"]
 
 
 def task_prompts(
@@ -53,7 +40,12 @@ def task_prompts(
     Deterministic for a seed; fewer than ``n`` only when the templates run out of distinct
     texts within ``attempts * n`` draws.
     """
-    return _distinct(lambda rng: write_prompt(goals, style, rng, leave), n, seed, avoid, attempts)
+    from sim.tasks import write_goals_prompt
+
+    def write(rng: np.random.Generator) -> str:
+        return write_goals_prompt(goals, style, rng, leave)
+
+    return _distinct(write, n, seed, avoid, attempts)
 
 
 def prompts_for(

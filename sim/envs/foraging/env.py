@@ -40,8 +40,7 @@ class ForagingEnv(Env):
         """:func:`~.compose.candidates` of the task's (part, area) goals."""
         from .compose import candidates
 
-        goals = [(g.part, g.area) for g in task.goals if not getattr(g, "never", False)]
-        return candidates(goals, primitives)
+        return candidates([(g.part, g.area) for g in task.positive], primitives)
 
     prompt_description: ClassVar[str] = (
         "A swarm of robots works in a walled arena. The base, where the robots start, lies at the "
