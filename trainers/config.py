@@ -216,6 +216,15 @@ class RFTConfig(TrainerConfig):
     drawn afresh each iteration, are trained on beside the kept rows, so the tasks the loop does
     not sample keep their trees (each iteration's ``train.jsonl`` marks them ``replay``)."""
     replay_rows: int = 200
+    search_generations: int = 0
+    """The teacher for tasks the samples do not solve: a task with no kept row yet (none this
+    iteration, none earlier) gets a simulator-guided search (:mod:`trainers.datasets.search`)
+    started from its sampled trees, this many generations, on ``seeds``; a tree it finds is
+    kept when it also succeeds on ``min_success`` of four fresh training seeds; 0: no search."""
+    search_children: int = 16
+    """mutants per searched task per generation"""
+    search_initial: int = 64
+    """grammar-sampled trees added to the samples as the search's first population"""
     epochs: float = 2.0
     batch_size: int = 4
     grad_accum: int = 1
@@ -230,8 +239,10 @@ class RFTConfig(TrainerConfig):
         _check_sampling(self)
         _at_least_one(self, "batch_size", "grad_accum", "max_length")
         _at_least_one(self, "iterations", "k", "sample_batch", "keep_per_prompt", "max_rows")
-        if self.replay_rows < 0:
-            raise ConfigError(f"replay_rows must be >= 0, got {self.replay_rows}")
+        for name in ("replay_rows", "search_generations"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        _at_least_one(self, "search_children", "search_initial")
         for name in ("threshold", "min_success"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
@@ -256,6 +267,7 @@ class AdaptConfig(RFTConfig):
     restart_from_base: bool = False
     epochs: float = 1.0
     shots: tuple[int, ...] = (0,)
+    search_generations: int = 20
 
     specs_only: ClassVar[bool] = True
 

@@ -8,6 +8,12 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    path; ``sample_batch`` samples decoded together), temperature sampling, one seed per sample;
 2. **simulate** (``scored.jsonl``) — every valid tree on every seed, one batch; the reward is
    the task's score (invalid: 0);
+   **search** (``searched.jsonl``, ``search.json``; with ``search_generations``) — the tasks no
+   kept row solves yet (none this iteration's samples solve, none an earlier iteration kept)
+   get a simulator-guided search (:mod:`trainers.datasets.search`) whose first population is
+   their sampled trees: the model's near misses, mutated and recombined by the simulator's
+   score on ``seeds``; a tree it finds is kept for each of the task's prompts when it succeeds
+   on ``min_success`` of ``seeds`` and of four fresh training seeds (``source: search``);
 3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
    ``threshold`` and above that prompt's mean and that succeed on ``min_success`` of the seeds
    (at most ``keep_per_prompt``), merged with what earlier iterations kept (deduplicated:
@@ -250,6 +256,98 @@ def select(scored: list[dict[str, Any]], cfg: RFTConfig) -> list[dict[str, Any]]
     return kept
 
 
+SEARCH_FRESH_SEEDS = 4
+"""Fresh training seeds a searched tree must also succeed on (a tree fitted to ``seeds``)."""
+SEARCH_SEEDS_PER_TASK = 16
+"""Distinct sampled trees per task, best first, in the search's first population."""
+
+
+def search_unsolved(
+    scored: Sequence[dict[str, Any]],
+    solved: set[str],
+    prompts: Sequence[Row],
+    cfg: RFTConfig,
+    iteration: int,
+    *,
+    cache: Path | None = None,
+    progress: bool = False,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Rows for the prompts' tasks outside ``solved`` (see the module doc's **search**) and a
+    summary (tasks searched, trees found per task, simulations); none when
+    ``cfg.search_generations`` is 0 or every task is solved."""
+    from minions.core.tree import parse_xml
+
+    from .datasets import tasks as T
+    from .datasets.mutate import Mutator
+    from .datasets.search import Search, SearchConfig, resolve
+
+    todo = sorted({r.task for r in prompts} - solved)
+    if not todo or cfg.search_generations == 0:
+        return [], {"tasks": [], "found": {}, "simulations": 0, "seconds": 0.0}
+    _, grammar, primitives = resolve(None, None, cfg.env)
+    mutator = Mutator(grammar, primitives)
+    by_task: dict[str, dict[str, float]] = {}
+    for s in scored:
+        if s["tree"] and s["task"] in todo:
+            best = by_task.setdefault(s["task"], {})
+            best[s["tree"]] = max(best.get(s["tree"], 0.0), float(s["reward"]))
+    initial: list[str] = []
+    for task in todo:
+        ranked = sorted(by_task.get(task, {}).items(), key=lambda kv: (-kv[1], len(kv[0]), kv[0]))
+        initial += [x for x, _ in ranked if mutator.valid(parse_xml(x))][:SEARCH_SEEDS_PER_TASK]
+    fresh = tuple(range(10_000 + 100 * iteration, 10_000 + 100 * iteration + SEARCH_FRESH_SEEDS))
+    config = SearchConfig(
+        steps=cfg.steps,
+        seeds=cfg.seeds,
+        select_seeds=(),
+        final_seeds=fresh,
+        initial=cfg.search_initial,
+        generations=cfg.search_generations,
+        children=cfg.search_children,
+        keep=cfg.keep_per_prompt,
+    )
+    search = Search(
+        todo,
+        env=cfg.env,
+        config=config,
+        seed=cfg.seed * 1000 + iteration,
+        cache=cache,
+        progress=progress,
+        initial_trees=list(dict.fromkeys(initial)),
+        specs=True,
+    )
+    result = search.run()
+    rows: list[dict[str, Any]] = []
+    found: dict[str, int] = {}
+    for task in todo:
+        trees = []
+        for f in result.found.get(task, []):
+            on_seeds = search.sims.run([f.xml], cfg.seeds)[0] or []  # from the memo
+            t = search.tasks[todo.index(task)]
+            if (
+                on_seeds
+                and f.score >= cfg.threshold
+                and f.success_rate >= cfg.min_success
+                and T.success_rate(t, on_seeds) >= cfg.min_success
+                and T.success_rate(t, on_seeds) > 0
+            ):
+                trees.append(f)
+        found[task] = len(trees)
+        for row in (r for r in prompts if r.task == task):
+            rows += [
+                {"prompt": row.prompt, "task": task, "style": row.style, "tree": f.xml,
+                 "reward": f.score, "success": f.success_rate, "source": "search"}
+                for f in trees
+            ]  # fmt: skip
+    summary = {
+        "tasks": todo,
+        "found": found,
+        "simulations": result.simulations,
+        "seconds": round(result.seconds, 1),
+    }
+    return rows, summary
+
+
 def merge(
     earlier: list[dict[str, Any]], new: list[dict[str, Any]], limit: int
 ) -> list[dict[str, Any]]:
@@ -393,8 +491,22 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             _write_jsonl(folder / "scored.jsonl", score(samples, cfg))
         scored = _read_jsonl(folder / "scored.jsonl")
         times["simulate"] = time.perf_counter() - t
+        t = time.perf_counter()
+        picked = select(scored, cfg)
+        if cfg.search_generations and not (folder / "searched.jsonl").is_file():
+            solved = {r["task"] for r in [*kept_all, *picked]}
+            found, summary = search_unsolved(
+                scored, solved, train_prompts, cfg, it, cache=folder / "search-cache.jsonl",
+                progress=progress,
+            )  # fmt: skip
+            (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n")
+            _write_jsonl(folder / "searched.jsonl", found)
+        searched = (
+            _read_jsonl(folder / "searched.jsonl") if (folder / "searched.jsonl").is_file() else []
+        )
+        times["search"] = time.perf_counter() - t
         if not (folder / "kept.jsonl").is_file():
-            _write_jsonl(folder / "kept.jsonl", merge(kept_all, select(scored, cfg), cfg.max_rows))
+            _write_jsonl(folder / "kept.jsonl", merge(kept_all, picked + searched, cfg.max_rows))
         kept_all = _read_jsonl(folder / "kept.jsonl")
         t = time.perf_counter()
         model_dir = folder / "model"
@@ -437,7 +549,10 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
                 "mean_reward": round(sum(s["reward"] for s in scored) / n, 4),
                 "success": round(sum(s["success"] for s in scored) / n, 4),
                 "distinct_trees": len({s["tree"] for s in scored if s["tree"]}),
-                "kept_new": len(select(scored, cfg)),
+                "kept_new": len(picked),
+                "searched_tasks": len(_search_summary(folder).get("tasks", [])),
+                "search_solved": len({r["task"] for r in searched}),
+                "searched_rows": len(searched),
                 "rows": len(kept_all),
                 "replay_rows": sum(
                     1 for r in _read_jsonl(folder / "train.jsonl") if r.get("replay")
@@ -460,6 +575,11 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         shutil.rmtree(out / "model", ignore_errors=True)
         shutil.copytree(final, out / "model", ignore=shutil.ignore_patterns("checkpoints"))
     return table
+
+
+def _search_summary(folder: Path) -> dict[str, Any]:
+    path = folder / "search.json"
+    return dict(json.loads(path.read_text())) if path.is_file() else {}
 
 
 def _distinct_per_task(scored: Sequence[dict[str, Any]]) -> dict[str, int]:
@@ -496,13 +616,14 @@ def _write_table(out: Path, table: dict[str, Any]) -> None:
     (out / "iterations.json").write_text(json.dumps(table, indent=2))
     head = (
         "| iteration | samples | validity | mean reward | success | distinct trees | kept "
-        "| rows | dev score | dev success | sample s | simulate s | train s | eval s |"
+        "| searched (solved) | rows | dev score | dev success | sample s | simulate s "
+        "| search s | train s | eval s |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 16]
     for b in table.get("baselines", []):
         lines.append(
-            f"| {b['label']} ({b['model']}) | | | | | | | | {b['dev_score']:.3f} "
-            f"| {b['dev_success']:.0%} | | | | |"
+            f"| {b['label']} ({b['model']}) | | | | | | | | | {b['dev_score']:.3f} "
+            f"| {b['dev_success']:.0%} | | | | | |"
         )
     for r in table["rows"]:
         s = r["seconds"]
@@ -510,9 +631,10 @@ def _write_table(out: Path, table: dict[str, Any]) -> None:
         dev_success = "" if r["dev_success"] is None else f"{r['dev_success']:.0%}"
         lines.append(
             f"| {r['iteration']} | {r['samples']} | {r['validity']:.0%} | {r['mean_reward']:.3f} "
-            f"| {r['success']:.0%} | {r['distinct_trees']} | {r['kept_new']} | {r['rows']} "
+            f"| {r['success']:.0%} | {r['distinct_trees']} | {r['kept_new']} "
+            f"| {r.get('searched_tasks', 0)} ({r.get('search_solved', 0)}) | {r['rows']} "
             f"| {dev_score} | {dev_success} | {s.get('sample', 0)} | {s.get('simulate', 0)} "
-            f"| {s.get('train', 0)} | {s.get('evaluate', 0)} |"
+            f"| {s.get('search', 0)} | {s.get('train', 0)} | {s.get('evaluate', 0)} |"
         )
     (out / "iterations.md").write_text("\n".join(lines) + "\n")
     _plot(out / "iterations.png", table["rows"], table.get("baselines", []))

@@ -249,6 +249,7 @@ class Search:
         sampling: GenotypeParams | None = None,
         helpers: str = "goals",
         initial_trees: Sequence[str] = (),
+        specs: bool = False,
     ) -> None:
         """``helpers``: ``"goals"`` tracks each goal of a composed task as a task of its own;
         ``"all"`` tracks every train task the environment registers too (more donors, more
@@ -256,14 +257,18 @@ class Search:
         test task is never searched for: as a task it is a :class:`~minions.ConfigError`, as a
         goal helper it is left out. ``initial_trees``: XML trees
         added to the sampled initial population (e.g. :func:`.compose.candidates`, so the search
-        starts from the readable trees and mutates them); an invalid one is a ConfigError."""
+        starts from the readable trees and mutates them); an invalid one is a ConfigError.
+        ``specs``: the tasks are a task-adaptive run's specs (``minions train adapt``), which
+        may be a suite's test tasks; searched on training seeds only, as the run samples for
+        them, and never a dataset's rows."""
         if not tasks:
             raise ConfigError("search needs at least one task")
         if helpers not in ("goals", "all"):
             raise ConfigError(f"helpers must be goals or all, got {helpers!r}")
         self.config = config or SearchConfig()
         self.tasks = [T.get_task(t, env) for t in tasks]
-        T.refuse_test(self.tasks, env, what="dataset search")
+        if not specs:
+            T.refuse_test(self.tasks, env, what="dataset search")
         names = [t.name for t in self.tasks]
         extra: list[Any] = []
         for task in self.tasks:  # each goal of a composed task, as a task of its own
