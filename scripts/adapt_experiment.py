@@ -7,6 +7,8 @@ The protocol, one command:
 2. ``minions train adapt`` on the family's specs (goal strings only: the loop writes its own
    prompts, samples, simulates on training seeds, keeps, trains beside a replay of ``--replay``),
    one iteration at a time (``--iterations i --resume``);
+   a spec no sample solves gets the loop's simulator-guided search, seeded with its samples
+   (``--search-generations``);
 3. after each iteration, the iteration's model on the same test split: the family's tasks (whose
    hand-written prompts the loop never read) and the other test tasks (which must not regress),
    greedy, grammar-constrained, evaluation seeds from 10^6, 1000 steps.
@@ -76,6 +78,11 @@ def main() -> int:
     ap.add_argument("--threads", default="2")
     ap.add_argument("--seeds", type=int, default=3, help="evaluation seeds per trial")
     ap.add_argument("--family-only", action="store_true", help="evaluate the family's tasks only")
+    ap.add_argument(
+        "--search-generations",
+        default="20",
+        help="generations of the loop's search for the specs no sample solves (0: none)",
+    )
     args = ap.parse_args()
     args.family = [s.strip() for s in args.specs.split(";") if s.strip()]
     args.out.mkdir(parents=True, exist_ok=True)
@@ -95,6 +102,7 @@ def main() -> int:
         argv += ["-k", str(args.k), "--iterations", str(it), "--epochs", args.epochs]
         argv += ["--threads", args.threads, "--dev-trees", "0"]
         argv += ["--learning-rate", args.learning_rate]
+        argv += ["--search-generations", args.search_generations]
         if args.replay:
             argv += ["--replay", args.replay, "--replay-rows", str(args.replay_rows)]
         if loop.exists():
@@ -114,6 +122,9 @@ def main() -> int:
             "adapt_seconds": round(seconds, 1),
             "peak_rss_gb": round(peak_gb, 2),
             "kept_new": adapt_row["kept_new"],
+            "searched_tasks": adapt_row.get("searched_tasks", 0),
+            "search_solved": adapt_row.get("search_solved", 0),
+            "searched_rows": adapt_row.get("searched_rows", 0),
             "rows": adapt_row["rows"],
             "replay_rows": adapt_row.get("replay_rows"),
             "distinct_per_task": adapt_row.get("distinct_per_task"),
@@ -129,19 +140,27 @@ def _pct(v: float | None) -> str:
     return "—" if v is None else f"{100 * v:.1f}"
 
 
+def _searched(row: dict[str, Any]) -> str:
+    if "searched_tasks" not in row:
+        return ""
+    return f"{row['searched_tasks']} ({row['search_solved']})"
+
+
 def _write(out: Path, table: dict[str, Any]) -> None:
     (out / "adaptation.json").write_text(json.dumps(table, indent=2) + "\n")
     lines = [
         "| iteration | family exact % | other test tasks exact % | samples' success | kept "
-        "| rows | replay | min distinct trees per task | adapt s | peak RSS GB |",
-        "|" + " --- |" * 10,
+        "| specs searched (solved) | rows | replay | min distinct trees per task | adapt s "
+        "| peak RSS GB |",
+        "|" + " --- |" * 11,
     ]
     for r in table["rows"]:
         distinct = r.get("distinct_per_task") or {}
         lines.append(
             f"| {r['iteration']} | {_pct(r['family'])} ({r['family_trials']}) "
             f"| {_pct(r['others'])} ({r['other_trials']}) "
-            f"| {_pct(r.get('sample_success'))} | {r.get('kept_new', '')} | {r.get('rows', '')} "
+            f"| {_pct(r.get('sample_success'))} | {r.get('kept_new', '')} "
+            f"| {_searched(r)} | {r.get('rows', '')} "
             f"| {r.get('replay_rows', '')} | {min(distinct.values()) if distinct else ''} "
             f"| {r.get('adapt_seconds', '')} | {r.get('peak_rss_gb', '')} |"
         )

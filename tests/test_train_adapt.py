@@ -15,7 +15,7 @@ from sim.envs.foraging.trees import task_tree
 from sim.suites import EVAL_SEED_START, get_suite
 from trainers.config import AdaptConfig, RFTConfig
 from trainers.data import Row, check_not_evaluation
-from trainers.rft import replay_rows, training_prompts
+from trainers.rft import replay_rows, search_unsolved, training_prompts
 
 SPEC = "good:waste"  # a test task of foraging-v1: adapt may take it as a spec, never its prompts
 TEST_PROMPTS = {p.text for t in get_suite("foraging-v1").split("test") for p in t.prompts}
@@ -76,6 +76,39 @@ def test_replay_rows_are_drawn_per_iteration_and_never_test_rows(tmp_path: Path)
         replay_rows(AdaptConfig(tasks=(SPEC,), replay=str(bad)), 1)
 
 
+def test_the_search_teaches_an_unsolved_spec_only_trees_that_succeed_on_training_seeds() -> None:
+    """The model's near miss (here a hand-written tree with one rule too few) seeds the search;
+    what it keeps succeeds on the training seeds, a solved task is not searched."""
+    from sim.envs.zones.oracles import oracle
+    from sim.tasks import score_trees
+
+    spec = "aggregate:west"  # a test task of zones-v0
+    cfg = AdaptConfig(
+        tasks=(spec,), env="Zones-v0", seeds=(0, 1), steps=600, min_success=0.5,
+        search_generations=2, search_children=8, search_initial=8, keep_per_prompt=2,
+    )  # fmt: skip
+    prompts = training_prompts(cfg)
+    good = oracle(spec)
+    near = "<BehaviorTree><Selector><Sequence><Condition>is_in_west_zone</Condition><Action>stop</Action></Sequence><Action>state_random_walk</Action></Selector></BehaviorTree>"  # noqa: E501
+    scored = [
+        {"task": spec, "tree": t, "reward": r, "success": 0.0}
+        for t, r in ((near, 0.4), (good, 0.9))
+    ]
+    rows, summary = search_unsolved(scored, set(), prompts, cfg, 1)
+    assert summary["tasks"] == [spec] and summary["simulations"] > 0
+    assert rows and summary["found"][spec] >= 1
+    assert {r["prompt"] for r in rows} == {p.prompt for p in prompts}  # every prompt of the spec
+    assert all(r["source"] == "search" and r["success"] >= 0.5 for r in rows)
+    trees = sorted({r["tree"] for r in rows})
+    results = score_trees(trees, spec, seeds=cfg.seeds, steps=cfg.steps, env="Zones-v0")
+    assert all(r.success_rate >= 0.5 for r in results)  # on the training seeds themselves
+    assert search_unsolved(scored, {spec}, prompts, cfg, 1)[0] == []  # solved: no search
+    off = AdaptConfig(tasks=(spec,), env="Zones-v0", search_generations=0)
+    assert search_unsolved(scored, set(), prompts, off, 1)[0] == []
+    with pytest.raises(ConfigError, match="search_generations"):
+        AdaptConfig(tasks=(spec,), env="Zones-v0", search_generations=-1)
+
+
 @pytest.mark.slow
 def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
     pytest.importorskip("trl")
@@ -88,6 +121,7 @@ def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
         "--max-tokens", "320", "--steps", "1000", "--seeds", "0,1", "--max-steps", "1",
         "--batch-size", "2", "--dev-trees", "0", "--replay", str(replay), "--replay-rows", "3",
         "--threshold", "0", "--min-success", "0.5", "--sample-batch", "2",
+        "--search-generations", "1", "--search-children", "4", "--search-initial", "4",
     ]  # fmt: skip
     code = f"import sys; from minions.cli import main; sys.exit(main({argv!r}))"
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL)
@@ -108,6 +142,8 @@ def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
     assert {s["task"] for s in drawn} == {SPEC} and not {s["prompt"] for s in drawn} & TEST_PROMPTS
     kept = [json.loads(x) for x in (out / "iter-1" / "kept.jsonl").read_text().splitlines()]
     assert all(k["success"] >= 0.5 for k in kept)  # min_success, on the training seeds 0 and 1
+    searched = json.loads((out / "iter-1" / "search.json").read_text())
+    assert searched["tasks"] == ([] if any(k.get("source") != "search" for k in kept) else [SPEC])
     assert row["distinct_per_task"][SPEC] >= 1
     if kept:  # a kept tree trains the model beside the replay
         trained = [json.loads(x) for x in (out / "iter-1" / "train.jsonl").read_text().splitlines()]

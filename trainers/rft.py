@@ -269,12 +269,15 @@ def search_unsolved(
     cfg: RFTConfig,
     iteration: int,
     *,
+    donors: Sequence[str] = (),
     cache: Path | None = None,
     progress: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Rows for the prompts' tasks outside ``solved`` (see the module doc's **search**) and a
     summary (tasks searched, trees found per task, simulations); none when
-    ``cfg.search_generations`` is 0 or every task is solved."""
+    ``cfg.search_generations`` is 0 or every task is solved. ``donors``: trees that solve
+    other tasks (the rows kept so far), in the first population too, so their rules can be
+    recombined into the unsolved tasks' trees."""
     from minions.core.tree import parse_xml
 
     from .datasets import tasks as T
@@ -295,6 +298,7 @@ def search_unsolved(
     for task in todo:
         ranked = sorted(by_task.get(task, {}).items(), key=lambda kv: (-kv[1], len(kv[0]), kv[0]))
         initial += [x for x, _ in ranked if mutator.valid(parse_xml(x))][:SEARCH_SEEDS_PER_TASK]
+    initial += [x for x in dict.fromkeys(donors) if mutator.valid(parse_xml(x))]
     fresh = tuple(range(10_000 + 100 * iteration, 10_000 + 100 * iteration + SEARCH_FRESH_SEEDS))
     config = SearchConfig(
         steps=cfg.steps,
@@ -495,9 +499,10 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         picked = select(scored, cfg)
         if cfg.search_generations and not (folder / "searched.jsonl").is_file():
             solved = {r["task"] for r in [*kept_all, *picked]}
+            kept_trees = [r["tree"] for r in [*kept_all, *picked]]
             found, summary = search_unsolved(
-                scored, solved, train_prompts, cfg, it, cache=folder / "search-cache.jsonl",
-                progress=progress,
+                scored, solved, train_prompts, cfg, it, donors=kept_trees,
+                cache=folder / "search-cache.jsonl", progress=progress,
             )  # fmt: skip
             (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n")
             _write_jsonl(folder / "searched.jsonl", found)

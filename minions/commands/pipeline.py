@@ -14,6 +14,8 @@ its own, and a crash in one stage loses nothing of the others):
 4. ``adapt`` — ``minions train adapt`` from the SFT model on the test tasks' specs (task names
    only: its prompts are written from templates, its seeds lie below the evaluation range; the
    test prompts stay hidden), one iteration at a time while the time budget allows another;
+   a spec no sample solves gets a simulator-guided search seeded with the samples (its
+   ``--search-generations``);
 5. ``eval-adapt`` — the same experiment on the adapted model (its table names the adapted tasks).
 
 ``DIR/pipeline.json`` records each stage's command, status, seconds and peak memory (the child's
@@ -69,6 +71,8 @@ class Settings:
     adapt_k: int = 8
     adapt_max_steps: int = -1
     adapt_learning_rate: float = 5e-4
+    adapt_search_generations: int = 20
+    """generations of the adapt loop's search for the specs no sample solves (0: none)"""
     eval_seeds: int = 3
     eval_steps: int = 0
     """Simulation steps of the evaluations (0: the suite's own)."""
@@ -97,6 +101,7 @@ TINY = Settings(
     adapt_iterations=1,
     adapt_k=2,
     adapt_max_steps=1,
+    adapt_search_generations=1,
     eval_seeds=1,
     eval_steps=300,
     eval_registers=("terse",),
@@ -249,6 +254,7 @@ def commands(
         "--max-steps", str(s.adapt_max_steps), "--learning-rate", str(s.adapt_learning_rate),
         "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
         "--threads", str(s.threads), "--dev-trees", "0",
+        "--search-generations", str(s.adapt_search_generations),
     ]  # fmt: skip
     if env != "Foraging-v1":
         adapt += ["--env", spec]
