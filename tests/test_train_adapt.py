@@ -15,7 +15,7 @@ from sim.envs.foraging.trees import task_tree
 from sim.suites import EVAL_SEED_START, get_suite
 from trainers.config import AdaptConfig, RFTConfig
 from trainers.data import Row, check_not_evaluation
-from trainers.rft import replay_rows, search_unsolved, training_prompts
+from trainers.rft import merge, replay_rows, search_unsolved, training_prompts
 
 SPEC = "good:waste"  # a test task of foraging-v1: adapt may take it as a spec, never its prompts
 TEST_PROMPTS = {p.text for t in get_suite("foraging-v1").split("test") for p in t.prompts}
@@ -38,7 +38,8 @@ def _replay(path: Path, tasks: tuple[str, ...] = ("clean", "good:storage")) -> P
 
 def test_adapt_takes_test_task_specs_but_rft_does_not() -> None:
     cfg = AdaptConfig(tasks=(SPEC, "!good,scrap:source"))
-    assert cfg.model == "default" and not cfg.restart_from_base and cfg.min_success == 0.5
+    assert cfg.model == "default" and not cfg.restart_from_base and cfg.min_success == 0.75
+    assert cfg.seeds == (0, 1, 2, 3) and cfg.best_margin == 0.1 and cfg.search_generations == 20
     with pytest.raises(ConfigError, match="held out"):
         RFTConfig(tasks=(SPEC,))
     with pytest.raises(ConfigError, match="task specs"):
@@ -107,6 +108,21 @@ def test_the_search_teaches_an_unsolved_spec_only_trees_that_succeed_on_training
     assert search_unsolved(scored, set(), prompts, off, 1)[0] == []
     with pytest.raises(ConfigError, match="search_generations"):
         AdaptConfig(tasks=(spec,), env="Zones-v0", search_generations=-1)
+
+
+def test_merge_drops_half_measures_once_a_task_has_a_tree_that_always_succeeds() -> None:
+    def row(prompt: str, task: str, tree: str, reward: float, success: float) -> dict[str, object]:
+        return {"prompt": prompt, "task": task, "tree": tree, "reward": reward, "success": success}
+
+    earlier = [row("p1", "a", "half", 0.6, 0.5), row("p2", "b", "only", 0.4, 0.5)]
+    new = [row("p1", "a", "full", 0.95, 1.0), row("p3", "a", "close", 0.9, 1.0),
+           row("p4", "a", "low", 0.7, 1.0), row("p1", "a", "full", 0.9, 1.0)]  # fmt: skip
+    kept = merge(earlier, new, 100, 0.1)
+    assert [(r["prompt"], r["tree"]) for r in kept] == [("p1", "full"), ("p3", "close"),
+                                                        ("p2", "only")]  # fmt: skip
+    assert kept[0]["reward"] == 0.95  # the duplicate's better reward
+    assert len(merge(earlier, new, 100)) == 5  # margin 1: every distinct row
+    assert len(merge(earlier, new, 2, 0.1)) == 2
 
 
 @pytest.mark.slow

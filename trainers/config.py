@@ -207,6 +207,9 @@ class RFTConfig(TrainerConfig):
     0: the reward threshold alone (a tree that does one of a composition's two deliveries
     scores above 0.3 and is kept)."""
     keep_per_prompt: int = 2
+    best_margin: float = 1.0
+    """Per task, the kept rows (earlier iterations' too) that succeed as often as its best row
+    and score within this of it; 1: every kept row (:func:`trainers.rft.merge`)."""
     restart_from_base: bool = True
     """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
     False: it goes on training the current model's adapter on them (cheaper per iteration)."""
@@ -243,7 +246,7 @@ class RFTConfig(TrainerConfig):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         _at_least_one(self, "search_children", "search_initial")
-        for name in ("threshold", "min_success"):
+        for name in ("threshold", "min_success", "best_margin"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
@@ -262,11 +265,13 @@ class AdaptConfig(RFTConfig):
 
     model: str = "default"
     iterations: int = 3
-    min_success: float = 0.5
+    min_success: float = 0.75
     keep_per_prompt: int = 2
     restart_from_base: bool = False
     epochs: float = 1.0
     shots: tuple[int, ...] = (0,)
+    seeds: tuple[int, ...] = (0, 1, 2, 3)
+    best_margin: float = 0.1
     search_generations: int = 20
 
     specs_only: ClassVar[bool] = True

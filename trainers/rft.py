@@ -353,14 +353,33 @@ def search_unsolved(
 
 
 def merge(
-    earlier: list[dict[str, Any]], new: list[dict[str, Any]], limit: int
+    earlier: list[dict[str, Any]],
+    new: list[dict[str, Any]],
+    limit: int,
+    margin: float = 1.0,
 ) -> list[dict[str, Any]]:
-    """Earlier kept rows plus new ones, deduplicated by (prompt, tree); best first up to limit."""
+    """Earlier kept rows plus new ones, deduplicated by (prompt, tree); best first up to limit.
+
+    Per task, only the rows that succeed as often as the task's best row does and whose reward
+    is within ``margin`` of that row's are kept (1: every row): once a tree that always succeeds
+    is found, the trees that succeeded on half the seeds stop teaching the model their half
+    measures."""
     rows: dict[tuple[str, str], dict[str, Any]] = {}
     for r in [*earlier, *new]:
         key = (r["prompt"], r["tree"])
         if key not in rows or r["reward"] > rows[key]["reward"]:
             rows[key] = r
+    best: dict[str, tuple[float, float]] = {}
+    for r in rows.values():
+        mine = (float(r.get("success", 0.0)), float(r["reward"]))
+        best[r["task"]] = max(best.get(r["task"], mine), mine)
+    if margin < 1.0:
+        rows = {
+            key: r
+            for key, r in rows.items()
+            if float(r.get("success", 0.0)) >= best[r["task"]][0]
+            and float(r["reward"]) >= best[r["task"]][1] - margin
+        }
     return sorted(rows.values(), key=lambda r: -r["reward"])[:limit]
 
 
@@ -511,7 +530,8 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         )
         times["search"] = time.perf_counter() - t
         if not (folder / "kept.jsonl").is_file():
-            _write_jsonl(folder / "kept.jsonl", merge(kept_all, picked + searched, cfg.max_rows))
+            merged = merge(kept_all, picked + searched, cfg.max_rows, cfg.best_margin)
+            _write_jsonl(folder / "kept.jsonl", merged)
         kept_all = _read_jsonl(folder / "kept.jsonl")
         t = time.perf_counter()
         model_dir = folder / "model"
