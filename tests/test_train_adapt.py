@@ -15,7 +15,7 @@ from sim.envs.foraging.trees import task_tree
 from sim.suites import EVAL_SEED_START, get_suite
 from trainers.config import AdaptConfig, RFTConfig
 from trainers.data import Row, check_not_evaluation
-from trainers.rft import merge, replay_rows, search_unsolved, training_prompts
+from trainers.rft import merge, replay_rows, search_unsolved, task_rows, training_prompts
 
 SPEC = "good:waste"  # a test task of foraging-v1: adapt may take it as a spec, never its prompts
 TEST_PROMPTS = {p.text for t in get_suite("foraging-v1").split("test") for p in t.prompts}
@@ -123,6 +123,25 @@ def test_merge_drops_half_measures_once_a_task_has_a_tree_that_always_succeeds()
     assert kept[0]["reward"] == 0.95  # the duplicate's better reward
     assert len(merge(earlier, new, 100)) == 5  # margin 1: every distinct row
     assert len(merge(earlier, new, 2, 0.1)) == 2
+
+
+def test_task_rows_teach_every_prompt_of_a_task_its_best_shortest_trees() -> None:
+    long = "<BehaviorTree><Sequence><Action>a</Action><Action>b</Action></Sequence></BehaviorTree>"
+    short = "<BehaviorTree><Sequence><Action>a</Action></Sequence></BehaviorTree>"
+    worse = "<BehaviorTree><Sequence><Action>c</Action></Sequence></BehaviorTree>"
+    kept = [
+        {"prompt": "p1", "task": "x", "tree": long, "reward": 1.0, "success": 1.0},
+        {"prompt": "p2", "task": "x", "tree": short, "reward": 0.999, "success": 1.0},
+        {"prompt": "p2", "task": "x", "tree": worse, "reward": 0.9, "success": 0.75},
+        {"prompt": "q1", "task": "y", "tree": worse, "reward": 0.5, "success": 0.75},
+    ]
+    pairs = (("p1", "x"), ("p2", "x"), ("p3", "x"), ("q1", "y"), ("q2", "y"))
+    prompts = [Row(prompt=p, tree=short, style="layman", task=t) for p, t in pairs]
+    rows = task_rows(kept, prompts, 1)
+    assert [(r["prompt"], r["tree"]) for r in rows] == [
+        ("p1", short), ("p2", short), ("p3", short), ("q1", worse), ("q2", worse)
+    ]  # fmt: skip
+    assert len(task_rows(kept, prompts, 2)) == 3 * 2 + 2 * 1 and task_rows(kept, prompts, 0) == kept
 
 
 @pytest.mark.slow

@@ -210,6 +210,9 @@ class RFTConfig(TrainerConfig):
     best_margin: float = 1.0
     """Per task, the kept rows (earlier iterations' too) that succeed as often as its best row
     and score within this of it; 1: every kept row (:func:`trainers.rft.merge`)."""
+    trees_per_task: int = 0
+    """Train on each task's this many best kept trees, paired with every prompt of the task
+    (:func:`trainers.rft.task_rows`); 0: on the kept rows as they are (per prompt)."""
     restart_from_base: bool = True
     """True: each iteration trains a fresh adapter from the base on the kept rows (ReST-EM);
     False: it goes on training the current model's adapter on them (cheaper per iteration)."""
@@ -242,7 +245,7 @@ class RFTConfig(TrainerConfig):
         _check_sampling(self)
         _at_least_one(self, "batch_size", "grad_accum", "max_length")
         _at_least_one(self, "iterations", "k", "sample_batch", "keep_per_prompt", "max_rows")
-        for name in ("replay_rows", "search_generations"):
+        for name in ("replay_rows", "search_generations", "trees_per_task"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         _at_least_one(self, "search_children", "search_initial")
@@ -272,6 +275,7 @@ class AdaptConfig(RFTConfig):
     shots: tuple[int, ...] = (0,)
     seeds: tuple[int, ...] = (0, 1, 2, 3)
     best_margin: float = 0.1
+    trees_per_task: int = 2
     search_generations: int = 20
 
     specs_only: ClassVar[bool] = True

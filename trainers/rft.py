@@ -18,7 +18,9 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    ``threshold`` and above that prompt's mean and that succeed on ``min_success`` of the seeds
    (at most ``keep_per_prompt``), merged with what earlier iterations kept (deduplicated:
    replay), at most ``max_rows``;
-4. **train** (``train.jsonl``, ``model/``) — LoRA SFT on the merged rows plus ``replay_rows``
+4. **train** (``train.jsonl``, ``model/``) — LoRA SFT on the merged rows (with
+   ``trees_per_task``: each task's best few trees, shortest first among equals, paired with
+   every prompt of the task, :func:`task_rows`) plus ``replay_rows``
    rows of ``replay`` (a dataset the start model was trained on, so the tasks not sampled keep
    their trees; marked ``replay``): a fresh adapter on the base model each iteration
    (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
@@ -383,6 +385,39 @@ def merge(
     return sorted(rows.values(), key=lambda r: -r["reward"])[:limit]
 
 
+def task_rows(
+    kept: Sequence[dict[str, Any]], prompts: Sequence[Row], per_task: int
+) -> list[dict[str, Any]]:
+    """The training rows of the kept trees, one answer per task: each task's ``per_task``
+    best distinct trees (most successful, highest reward, then fewest nodes), each paired with
+    every one of the task's ``prompts``. Every prompt of a task then teaches the same tree and
+    every task gets as many rows as the next: no task's trees outnumber another's, and no
+    prompt's lucky sample decides what its wording means. 0: ``kept`` as it is."""
+    if per_task == 0:
+        return list(kept)
+    from minions.core.tree import parse_xml
+
+    best: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in kept:
+        mine = best.setdefault(r["task"], {})
+        if r["tree"] not in mine or r["reward"] > mine[r["tree"]]["reward"]:
+            mine[r["tree"]] = r
+    out: list[dict[str, Any]] = []
+    for task, trees in best.items():
+        ranked = sorted(
+            trees.values(),
+            key=lambda r: (
+                -float(r.get("success", 0.0)),
+                -round(float(r["reward"]), 2),
+                parse_xml(r["tree"]).size,
+                r["tree"],
+            ),
+        )[:per_task]
+        for row in (p for p in prompts if p.task == task):
+            out += [{**r, "prompt": row.prompt, "style": row.style, "task": task} for r in ranked]
+    return out
+
+
 def sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") -> SFTConfig:
     """One iteration's SFT, field by field: ``cfg``'s LoRA and optimiser settings and its SFT
     fields, training ``model`` into ``out`` from a fresh adapter or from ``init_adapter``'s. Its
@@ -536,7 +571,8 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         t = time.perf_counter()
         model_dir = folder / "model"
         if kept_all and not (folder / "train.jsonl").is_file():
-            _write_jsonl(folder / "train.jsonl", [*kept_all, *replay_rows(cfg, it)])
+            rows = task_rows(kept_all, train_prompts, cfg.trees_per_task)
+            _write_jsonl(folder / "train.jsonl", [*rows, *replay_rows(cfg, it)])
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 

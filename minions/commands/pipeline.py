@@ -136,6 +136,7 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
         min_success=0.0 if tiny else 0.75,
         search=search,
         dev="",
+        adapt_search_generations=settings.adapt_search_generations if tiny else 40,
     )
 
 
