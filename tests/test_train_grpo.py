@@ -46,6 +46,8 @@ def test_grpo_trains_on_the_prompts_rft_trains_on(tmp_path: Path) -> None:
     assert (train, dev) == prompt_split(RFTConfig(prompts=str(path), dev=dev5))
     expected = split_dev(training_prompts(RFTConfig(prompts=str(path))), DEV_FRACTION, 0)
     assert (train, dev) == expected and len(train) == 7 and len(dev) == 1
+    no_dev = RFTConfig(prompts=str(path), dev=EvalSettings(trees=0))  # nothing held out for none
+    assert prompt_split(no_dev) == (training_prompts(no_dev), []) and len(train) + 1 == 8
 
 
 @pytest.fixture(scope="module")

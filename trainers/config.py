@@ -193,6 +193,8 @@ class RFTConfig(TrainerConfig):
     tasks: tuple[str, ...] = ()
     """Task names to train on (default: every registered task; the paper's nine evaluation
     prompts are never among the prompts)."""
+    prompts_per_style: int = 2
+    """Prompts written per task and style when neither ``prompts`` nor ``data`` gives them."""
     iterations: int = 2
     k: int = 8
     temperature: float = 1.0
@@ -248,7 +250,7 @@ class RFTConfig(TrainerConfig):
         for name in ("replay_rows", "search_generations", "trees_per_task"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
-        _at_least_one(self, "search_children", "search_initial")
+        _at_least_one(self, "search_children", "search_initial", "prompts_per_style")
         for name in ("threshold", "min_success", "best_margin"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")

@@ -54,7 +54,8 @@ from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
 PROMPTS_PER_STYLE = 2
-"""Prompts per style and task written when no prompt file is given."""
+"""Prompts per style and task written when no prompt file is given (``prompts_per_style``'s
+default)."""
 DEV_FRACTION = 0.15
 """Share of the training prompts kept for the dev evaluation (split by prompt text)."""
 
@@ -79,7 +80,8 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
             task = T.get_task(name, cfg.env)
             for style in STYLES:
                 seed = task_seed(cfg.seed, f"rft/{task.name}/{style}")
-                found = prompts_for(task, style, PROMPTS_PER_STYLE, env=cfg.env, seed=seed)
+                n = getattr(cfg, "prompts_per_style", PROMPTS_PER_STYLE)
+                found = prompts_for(task, style, n, env=cfg.env, seed=seed)
                 for p in found:
                     rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:
@@ -458,6 +460,8 @@ def prompt_split(cfg: RFTConfig | GRPOConfig) -> tuple[list[Row], list[Row]]:
     """The training prompts and (at most ``cfg.dev.trees``) dev prompts, split by text; ``rft``
     and ``grpo`` split alike, so both train on the same prompts."""
     prompts = training_prompts(cfg)
+    if cfg.dev.trees == 0:  # no dev evaluation: every prompt is a training prompt
+        return prompts, []
     train, dev = split_dev(prompts, DEV_FRACTION if len(prompts) > 6 else 0.0, cfg.seed)
     return train, dev[: cfg.dev.trees]
 
