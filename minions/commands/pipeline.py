@@ -71,6 +71,7 @@ class Settings:
     adapt_k: int = 8
     adapt_max_steps: int = -1
     adapt_learning_rate: float = 5e-4
+    adapt_epochs: float = 1.0
     adapt_search_generations: int = 20
     """generations of the adapt loop's search for the specs no sample solves (0: none)"""
     eval_seeds: int = 3
@@ -137,6 +138,7 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
         search=search,
         dev="",
         adapt_search_generations=settings.adapt_search_generations if tiny else 40,
+        adapt_epochs=settings.adapt_epochs if tiny else 3.0,
     )
 
 
@@ -255,7 +257,7 @@ def commands(
         "--max-steps", str(s.adapt_max_steps), "--learning-rate", str(s.adapt_learning_rate),
         "--lora-r", str(s.lora_r), "--lora-alpha", str(2 * s.lora_r),
         "--threads", str(s.threads), "--dev-trees", "0",
-        "--search-generations", str(s.adapt_search_generations),
+        "--search-generations", str(s.adapt_search_generations), "--epochs", str(s.adapt_epochs),
     ]  # fmt: skip
     if env != "Foraging-v1":
         adapt += ["--env", spec]
