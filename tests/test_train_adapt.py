@@ -178,7 +178,8 @@ def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
     kept = [json.loads(x) for x in (out / "iter-1" / "kept.jsonl").read_text().splitlines()]
     assert all(k["success"] >= 0.5 for k in kept)  # min_success, on the training seeds 0 and 1
     searched = json.loads((out / "iter-1" / "search.json").read_text())
-    assert searched["tasks"] == ([] if any(k.get("source") != "search" for k in kept) else [SPEC])
+    sampled = any(k.get("source") != "search" and k["success"] >= 1.0 for k in kept)
+    assert searched["tasks"] == ([] if sampled else [SPEC])  # searched unless a sample always won
     assert row["distinct_per_task"][SPEC] >= 1
     if kept:  # a kept tree trains the model beside the replay
         trained = [json.loads(x) for x in (out / "iter-1" / "train.jsonl").read_text().splitlines()]

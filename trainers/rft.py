@@ -9,8 +9,8 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
 2. **simulate** (``scored.jsonl``) — every valid tree on every seed, one batch; the reward is
    the task's score (invalid: 0);
    **search** (``searched.jsonl``, ``search.json``; with ``search_generations``) — the tasks no
-   kept row solves yet (none this iteration's samples solve, none an earlier iteration kept)
-   get a simulator-guided search (:mod:`trainers.datasets.search`) whose first population is
+   kept row solves on every seed yet (in this iteration's samples or an earlier iteration's
+   rows) get a simulator-guided search (:mod:`trainers.datasets.search`) whose first population is
    their sampled trees: the model's near misses, mutated and recombined by the simulator's
    score on ``seeds``; a tree it finds is kept for each of the task's prompts when it succeeds
    on ``min_success`` of ``seeds`` and of four fresh training seeds (``source: search``);
@@ -556,7 +556,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         t = time.perf_counter()
         picked = select(scored, cfg)
         if cfg.search_generations and not (folder / "searched.jsonl").is_file():
-            solved = {r["task"] for r in [*kept_all, *picked]}
+            solved = {r["task"] for r in [*kept_all, *picked] if r["success"] >= 1.0}
             kept_trees = [r["tree"] for r in [*kept_all, *picked]]
             found, summary = search_unsolved(
                 scored, solved, train_prompts, cfg, it, donors=kept_trees,
