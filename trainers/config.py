@@ -226,9 +226,10 @@ class RFTConfig(TrainerConfig):
     replay_rows: int = 200
     search_generations: int = 0
     """The teacher for tasks the samples do not solve: a task with no kept row that succeeds on
-    every seed (this iteration's or earlier) gets a simulator-guided search (:mod:`trainers.datasets.search`)
-    started from its sampled trees, this many generations, on ``seeds``; a tree it finds is
-    kept when it also succeeds on ``min_success`` of four fresh training seeds; 0: no search."""
+    every seed (this iteration's or earlier) gets a simulator-guided search
+    (:mod:`trainers.datasets.search`) started from its sampled trees, this many generations, on
+    ``seeds``; a tree it finds is kept when it also succeeds on ``min_success`` of four fresh
+    training seeds; 0: no search."""
     search_children: int = 16
     """mutants per searched task per generation"""
     search_initial: int = 64
