@@ -327,7 +327,8 @@ def test_rft_one_iteration_end_to_end(tmp_path: Path) -> None:
         assert (tmp_path / "rft" / name).is_file()
     for name in ("samples.jsonl", "scored.jsonl", "kept.jsonl"):
         assert (tmp_path / "rft" / "iter-1" / name).is_file()
-    assert set(row["seconds"]) == {"sample", "simulate", "train", "evaluate"}
+    assert set(row["seconds"]) == {"sample", "simulate", "search", "train", "evaluate"}
+    assert row["searched_tasks"] == 0 and not (tmp_path / "rft" / "iter-1" / "search.json").exists()
     assert (tmp_path / "rft" / "iter-1" / "model" / "minions.json").is_file() == (row["rows"] > 0)
     # the curve starts from the untrained model (here also the start model: one baseline)
     assert [b["label"] for b in table["baselines"]] == ["untrained base"]
