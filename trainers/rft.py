@@ -327,17 +327,16 @@ def search_unsolved(
     result = search.run()
     rows: list[dict[str, Any]] = []
     found: dict[str, int] = {}
-    for task in todo:
+    for task, t in zip(todo, search.tasks, strict=True):
         trees = []
         for f in result.found.get(task, []):
             on_seeds = search.sims.run([f.xml], cfg.seeds)[0] or []  # from the memo
-            t = search.tasks[todo.index(task)]
+            on_training = T.success_rate(t, on_seeds) if on_seeds else 0.0
             if (
-                on_seeds
-                and f.score >= cfg.threshold
+                f.score >= cfg.threshold
                 and f.success_rate >= cfg.min_success
-                and T.success_rate(t, on_seeds) >= cfg.min_success
-                and T.success_rate(t, on_seeds) > 0
+                and on_training >= cfg.min_success
+                and on_training > 0
             ):
                 trees.append(f)
         found[task] = len(trees)
@@ -373,11 +372,11 @@ def merge(
         key = (r["prompt"], r["tree"])
         if key not in rows or r["reward"] > rows[key]["reward"]:
             rows[key] = r
-    best: dict[str, tuple[float, float]] = {}
-    for r in rows.values():
-        mine = (float(r.get("success", 0.0)), float(r["reward"]))
-        best[r["task"]] = max(best.get(r["task"], mine), mine)
     if margin < 1.0:
+        best: dict[str, tuple[float, float]] = {}
+        for r in rows.values():
+            mine = (float(r.get("success", 0.0)), float(r["reward"]))
+            best[r["task"]] = max(best.get(r["task"], mine), mine)
         rows = {
             key: r
             for key, r in rows.items()
