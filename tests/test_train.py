@@ -88,10 +88,10 @@ def test_rft_default_prompts_are_new_phrasings_of_the_tasks() -> None:
     from trainers.data import evaluation_prompts
     from trainers.datasets.recipe import search_rows
     from trainers.datasets.search import Found
-    from trainers.rft import PROMPTS_PER_STYLE, _trainable_base, training_prompts
+    from trainers.rft import _trainable_base, training_prompts
 
     rows = training_prompts(RFTConfig(tasks=("clean", "good:construction,scrap:waste")))
-    assert len(rows) == 2 * 3 * PROMPTS_PER_STYLE
+    assert len(rows) == 2 * 3 * RFTConfig().prompts_per_style == 2 * 3 * 2
     assert {r.task for r in rows} == {"clean", "good:construction,scrap:waste"}
     assert {r.style for r in rows} == {"layman", "technical", "spoonfed"}
     assert not {r.prompt for r in rows} & evaluation_prompts()

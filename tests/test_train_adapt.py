@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,14 @@ from sim.envs.foraging.trees import task_tree
 from sim.suites import EVAL_SEED_START, get_suite
 from trainers.config import AdaptConfig, RFTConfig
 from trainers.data import Row, check_not_evaluation
-from trainers.rft import merge, replay_rows, search_unsolved, task_rows, training_prompts
+from trainers.rft import (
+    merge,
+    replay_rows,
+    row_prompts,
+    search_unsolved,
+    task_rows,
+    training_prompts,
+)
 
 SPEC = "good:waste"  # a test task of foraging-v1: adapt may take it as a spec, never its prompts
 TEST_PROMPTS = {p.text for t in get_suite("foraging-v1").split("test") for p in t.prompts}
@@ -144,6 +152,24 @@ def test_task_rows_teach_every_prompt_of_a_task_its_best_shortest_trees() -> Non
     assert len(task_rows(kept, prompts, 2)) == 3 * 2 + 2 * 1 and task_rows(kept, prompts, 0) == kept
 
 
+def test_row_prompts_add_wordings_to_the_sampled_ones_never_a_dev_prompt() -> None:
+    cfg = AdaptConfig(tasks=(SPEC, "!good,scrap:source"))
+    sampled = training_prompts(cfg)
+    assert row_prompts(cfg, sampled, []) == sampled  # 0: the sampled prompts
+    more = replace(cfg, row_prompts_per_style=6)
+    dev = [sampled[-1]]
+    rows = row_prompts(more, sampled[:-1], dev)
+    texts = [r.prompt for r in rows]
+    assert texts[: len(sampled) - 1] == [r.prompt for r in sampled[:-1]]
+    assert len(set(texts)) == len(texts) and dev[0].prompt not in texts
+    for task in cfg.tasks:  # each task gets more wordings than it was sampled on
+        mine = [r for r in rows if r.task == task]
+        assert len(mine) > 2 * len([r for r in sampled if r.task == task])
+    assert not TEST_PROMPTS & set(texts)
+    with pytest.raises(ConfigError, match="row_prompts_per_style"):
+        AdaptConfig(tasks=(SPEC,), row_prompts_per_style=-1)
+
+
 @pytest.mark.slow
 def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
     pytest.importorskip("trl")
@@ -186,3 +212,20 @@ def test_adapt_end_to_end_with_a_kill_and_resume(tmp_path: Path) -> None:
         assert sum(bool(r.get("replay")) for r in trained) == 3 == row["replay_rows"]
         meta = json.loads((out / "model" / "minions.json").read_text())
         assert meta["adapted_tasks"] == [SPEC]
+
+
+def test_every_flag_says_what_its_field_means() -> None:
+    import argparse
+
+    from trainers.config import add_config_args, field_docs
+
+    parser = argparse.ArgumentParser()
+    add_config_args(parser, AdaptConfig)
+    helps = {a.dest: a.help or "" for a in parser._actions}
+    assert helps["min_success"].startswith("A kept tree must also succeed (the task's rule)")
+    assert helps["min_success"].endswith("(default: 0.75)")  # the subclass's default
+    assert "e.g. the start model's training set" in helps["replay"]  # not cut at "e.g."
+    assert "``" not in helps["best_margin"] and "trainers.rft.merge" in helps["best_margin"]
+    assert helps["lora_r"] == "(default: 8)"  # a group's field without a docstring
+    assert "bitsandbytes" in helps["qlora"]  # a group's field's docstring
+    assert field_docs(AdaptConfig)["env"] == field_docs(RFTConfig)["env"]

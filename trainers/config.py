@@ -24,8 +24,13 @@ ones. :func:`dump_toml` writes the flat keys back, each group under a comment.
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
+import functools
+import inspect
+import itertools
 import json
+import re
 import tomllib
 import typing
 from collections.abc import Mapping, Sequence
@@ -195,6 +200,11 @@ class RFTConfig(TrainerConfig):
     prompts are never among the prompts)."""
     prompts_per_style: int = 2
     """Prompts written per task and style when neither ``prompts`` nor ``data`` gives them."""
+    row_prompts_per_style: int = 0
+    """With ``trees_per_task``: the prompts per task and style that each task's best trees are
+    paired with in the training rows, written like the sampled prompts and including them, so
+    more wordings of a task teach its tree than are sampled for it (sampling costs ``k`` trees a
+    prompt, a training row one pass); 0: the sampled prompts."""
     iterations: int = 2
     k: int = 8
     temperature: float = 1.0
@@ -248,7 +258,8 @@ class RFTConfig(TrainerConfig):
         _check_sampling(self)
         _at_least_one(self, "batch_size", "grad_accum", "max_length")
         _at_least_one(self, "iterations", "k", "sample_batch", "keep_per_prompt", "max_rows")
-        for name in ("replay_rows", "search_generations", "trees_per_task"):
+        counts = ("replay_rows", "search_generations", "trees_per_task", "row_prompts_per_style")
+        for name in counts:
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         _at_least_one(self, "search_children", "search_initial", "prompts_per_style")
@@ -308,6 +319,9 @@ class GRPOConfig(TrainerConfig):
     data: str = ""
     """A dataset whose prompts are the training prompts (used when ``prompts`` is empty)."""
     tasks: tuple[str, ...] = ()
+    prompts_per_style: int = 2
+    """Prompts written per task and style when neither ``prompts`` nor ``data`` gives them (as
+    ``minions train rft`` writes them)."""
     num_generations: int = 8
     """G: completions per prompt (the group whose rewards are normalised)."""
     prompts_per_step: int = 1
@@ -340,6 +354,7 @@ class GRPOConfig(TrainerConfig):
         super().__post_init__()
         _check_sampling(self)
         _at_least_one(self, "num_generations", "prompts_per_step", "max_steps", "max_tokens")
+        _at_least_one(self, "prompts_per_style")
         if self.num_generations < 2:
             raise ConfigError("num_generations must be >= 2 (GRPO compares a prompt's samples)")
         if self.time_budget < 0:
@@ -478,10 +493,42 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file {path}: {exc}") from None
 
 
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstrings written under ``cls``'s fields (and its bases', the nearest class winning),
+    whitespace folded: what ``--help`` says of each flag."""
+    out: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        try:
+            tree = ast.parse(inspect.getsource(klass).strip())
+        except (OSError, TypeError, SyntaxError):  # a builtin, or source not shipped
+            continue
+        node = tree.body[0] if tree.body else None
+        body = node.body if isinstance(node, ast.ClassDef) else []
+        for field_node, doc in itertools.pairwise(body):
+            if (
+                isinstance(field_node, ast.AnnAssign)
+                and isinstance(field_node.target, ast.Name)
+                and isinstance(doc, ast.Expr)
+                and isinstance(doc.value, ast.Constant)
+                and isinstance(doc.value.value, str)
+            ):
+                out[field_node.target.id] = " ".join(doc.value.value.split())
+    return out
+
+
+def _help(doc: str, shown: Any) -> str:
+    plain = re.sub(r":\w+:`~?([^`]+)`", r"\1", doc).replace("``", "")  # reST roles, literals
+    first = re.split(r"(?<=[a-z0-9)])\.\s+(?=[A-Z])", plain)[0].rstrip(".")  # first sentence
+    return f"{first} (default: {shown})" if first else f"(default: {shown})"
+
+
 def add_config_args(
     parser: argparse.ArgumentParser, cls: type[TrainerConfig], *, skip: Sequence[str] = ()
 ) -> None:
-    """One ``--flag`` per flat key (default: not given, so the TOML file or the field wins)."""
+    """One ``--flag`` per flat key (default: not given, so the TOML file or the field wins),
+    its help the field's docstring's first sentence."""
+    hints = typing.get_type_hints(cls)
     for key in keys(cls).values():
         if key.name in skip:
             continue
@@ -492,10 +539,16 @@ def add_config_args(
             metavar = "BOOL"
         elif typing.get_origin(key.hint) is tuple:
             metavar = "A,B"
+        elif key.hint is int:
+            metavar = "N"
+        elif key.hint is float:
+            metavar = "X"
         else:
             metavar = key.name.split("_")[-1].upper()
+        owner: type = cls if key.group is None else hints[key.group]
+        doc = field_docs(owner).get(key.attr, "").replace("%", "%%")
         parser.add_argument(
-            flag, dest=key.name, default=None, metavar=metavar, help=f"(default: {shown})"
+            flag, dest=key.name, default=None, metavar=metavar, help=_help(doc, shown)
         )
 
 

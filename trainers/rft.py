@@ -20,7 +20,8 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    replay), at most ``max_rows``;
 4. **train** (``train.jsonl``, ``model/``) — LoRA SFT on the merged rows (with
    ``trees_per_task``: each task's best few trees, shortest first among equals, paired with
-   every prompt of the task, :func:`task_rows`) plus ``replay_rows``
+   every prompt of the task, :func:`task_rows`, and with ``row_prompts_per_style`` with more
+   prompts than were sampled, :func:`row_prompts`) plus ``replay_rows``
    rows of ``replay`` (a dataset the start model was trained on, so the tasks not sampled keep
    their trees; marked ``replay``): a fresh adapter on the base model each iteration
    (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
@@ -44,6 +45,7 @@ import random
 import shutil
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -53,15 +55,12 @@ from .config import EvalSettings, GRPOConfig, RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
 from .evaluate import evaluate_rows
 
-PROMPTS_PER_STYLE = 2
-"""Prompts per style and task written when no prompt file is given (``prompts_per_style``'s
-default)."""
 DEV_FRACTION = 0.15
 """Share of the training prompts kept for the dev evaluation (split by prompt text)."""
 
 
 def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
-    """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else ``PROMPTS_PER_STYLE``
+    """Prompts to sample for: ``cfg.prompts``, else ``cfg.data``'s, else ``cfg.prompts_per_style``
     per style for every task (``cfg.tasks``, default every registered Foraging-v1 task), written
     from the templates (:mod:`trainers.datasets.templates`) with seeds of their own, so they are
     not the default dataset recipe's prompts."""
@@ -80,8 +79,7 @@ def training_prompts(cfg: RFTConfig | GRPOConfig) -> list[Row]:
             task = T.get_task(name, cfg.env)
             for style in STYLES:
                 seed = task_seed(cfg.seed, f"rft/{task.name}/{style}")
-                n = getattr(cfg, "prompts_per_style", PROMPTS_PER_STYLE)
-                found = prompts_for(task, style, n, env=cfg.env, seed=seed)
+                found = prompts_for(task, style, cfg.prompts_per_style, env=cfg.env, seed=seed)
                 for p in found:
                     rows.append(Row(prompt=p, tree=_EMPTY, style=style, task=task.name))
     if cfg.tasks:
@@ -465,6 +463,19 @@ def prompt_split(cfg: RFTConfig | GRPOConfig) -> tuple[list[Row], list[Row]]:
     return train, dev[: cfg.dev.trees]
 
 
+def row_prompts(cfg: RFTConfig, sampled: Sequence[Row], dev: Sequence[Row]) -> list[Row]:
+    """The prompts :func:`task_rows` pairs each task's best trees with: ``sampled`` and, with
+    ``cfg.row_prompts_per_style`` above ``cfg.prompts_per_style`` (and prompts written from the
+    tasks, not read from a file), that many written per task and style, none of them a dev
+    prompt."""
+    if cfg.row_prompts_per_style <= cfg.prompts_per_style or cfg.prompts or cfg.data:
+        return list(sampled)
+    held = {r.prompt for r in dev}
+    more = training_prompts(replace(cfg, prompts_per_style=cfg.row_prompts_per_style))
+    seen = {r.prompt for r in sampled}
+    return [*sampled, *(r for r in more if r.prompt not in seen and r.prompt not in held)]
+
+
 def prepare_output(cfg: RFTConfig | GRPOConfig, resume: bool) -> Path:
     """``cfg.output_dir``, created, with the run's ``config.toml``; a non-empty one only when
     resuming."""
@@ -574,7 +585,8 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         t = time.perf_counter()
         model_dir = folder / "model"
         if kept_all and not (folder / "train.jsonl").is_file():
-            rows = task_rows(kept_all, train_prompts, cfg.trees_per_task)
+            paired = row_prompts(cfg, train_prompts, dev)
+            rows = task_rows(kept_all, paired, cfg.trees_per_task)
             _write_jsonl(folder / "train.jsonl", [*rows, *replay_rows(cfg, it)])
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
