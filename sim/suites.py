@@ -6,9 +6,12 @@ their split (``train`` or ``test``) and kind (``reversal``, ``negation``, ``unse
 registers. Three rules keep a figure on the test split honest, and the datasets and trainers
 check them through this module:
 
-* **Tasks**: no training data may hold a test task. Tasks compare by :attr:`~sim.tasks.Task.effect`
-  (what must happen), so ``!good,scrap:waste`` and ``clean`` are the same task here.
-  :meth:`Suite.refuse_test_tasks` raises for any test task.
+* **Tasks**: no training data may hold a test task, nor a task that solves one, nor one the
+  suite holds back from both splits. Tasks compare by :attr:`~sim.tasks.Task.effect` (what must
+  happen), so ``!good,scrap:waste`` and ``clean`` are the same task here; an environment whose
+  task space says when one task implies another (:func:`implies`; ``Zones-v0``: gathering while
+  avoiding the hazard solves gathering) holds those out too, and a suite with a train task that
+  solves a test task does not load. :meth:`Suite.refuse_test_tasks` raises for any of them.
 * **Seeds**: evaluation seeds start at :data:`EVAL_SEED_START` (10^6); :func:`check_train_seeds`
   refuses that range for every dataset and trainer seed.
 * **Prompts**: the test prompts are evaluation data (the datasets' leakage check compares every
@@ -35,6 +38,19 @@ from .tasks import Task, get_task
 EVAL_SEED_START = 1_000_000
 """Evaluation seeds are ``EVAL_SEED_START`` and up; training and dataset seeds lie below."""
 SPLITS = ("train", "test")
+
+
+def implies(a: Any, b: Any, env: str) -> bool:
+    """Whether every run that solves task ``a`` exactly also solves ``b``: the environment's own
+    rule where its task space gives one (:class:`sim.tasks.TaskSpace` ``implies``), else the
+    same effect. Training may not hold a task that implies a test task: its tree solves the
+    test task too."""
+    from .tasks import task_space
+
+    space = task_space(env)
+    if space is not None and space.implies is not None:
+        return bool(space.implies(a, b))
+    return bool(a.effect == b.effect)
 
 
 def check_train_seeds(seeds: Iterable[int], *, what: str = "seeds") -> None:
@@ -96,10 +112,21 @@ class Suite:
                 test[t.task.effect] = t.name
                 if not t.prompts:
                     raise ConfigError(f"suite {self.name}: test task {t.name!r} has no prompts")
-        leaked = [t.name for t in self.tasks if t.split == "train" and t.task.effect in test]
+        train = [t.task for t in self.tasks if t.split == "train"]
+        leaked = [
+            f"{a.name} (solves {b.task.name})"
+            for a in train
+            for b in self.split("test")
+            if implies(a, b.task, self.env)
+        ]
         if leaked:
+            solved = ", ".join(leaked)
+            raise ConfigError(f"suite {self.name}: train tasks solve test tasks: {solved}")
+        held = {h.effect for h in self.held_back}
+        trained = sorted(t.name for t in train if t.effect in held)
+        if trained:
             raise ConfigError(
-                f"suite {self.name}: train task(s) {', '.join(leaked)} have a test task's effect"
+                f"suite {self.name}: held-back tasks in the train split: {', '.join(trained)}"
             )
         if self.eval_seed_start < EVAL_SEED_START:
             raise ConfigError(f"suite {self.name}: evaluation seeds start at >= {EVAL_SEED_START}")
@@ -114,18 +141,19 @@ class Suite:
         return frozenset(t.task.effect for t in self.split("test"))
 
     def is_test(self, task: str | Task) -> bool:
-        """Whether ``task`` is a test task (compared by effect)."""
-        return get_task(task, env=self.env).effect in self.test_effects
+        """Whether ``task`` is a test task or solves one (:func:`implies`)."""
+        t = get_task(task, env=self.env)
+        return any(implies(t, s.task, self.env) for s in self.split("test"))
+
+    def is_held_out(self, task: str | Task) -> bool:
+        """Whether training may not use ``task``: a test task, one that solves a test task, or
+        one the suite holds back from both splits."""
+        t = get_task(task, env=self.env)
+        return self.is_test(t) or any(t.effect == h.effect for h in self.held_back)
 
     def refuse_test_tasks(self, tasks: Iterable[str | Task], *, what: str = "training") -> None:
-        """Raise when any of ``tasks`` is a test task of the suite or one it holds back from
-        both splits (by effect)."""
-        held = {t.effect for t in self.held_back}
-        bad = [
-            get_task(t, env=self.env).name
-            for t in tasks
-            if self.is_test(t) or get_task(t, env=self.env).effect in held
-        ]
+        """Raise when any of ``tasks`` is held out (:meth:`is_held_out`)."""
+        bad = [get_task(t, env=self.env).name for t in tasks if self.is_held_out(t)]
         if bad:
             raise ConfigError(
                 f"{what} data may not hold the {self.name} test task(s) {', '.join(sorted(bad))}"
@@ -157,6 +185,7 @@ class Suite:
             "steps": self.steps,
             "eval_seed_start": self.eval_seed_start,
             "registers": list(self.registers),
+            "held_back": [t.name for t in self.held_back],
             "splits": {
                 s: [
                     {

@@ -360,6 +360,10 @@ class TaskSpace:
     ``name``, ``goals``, ``effect``, ``description``, ``exact_success``, ``side_effects``,
     ``score``, ``outcome``, ``to_dict`` (``paper_success`` where the paper's rule exists).
 
+    ``implies(a, b)`` (optional) says whether every run that solves ``a`` exactly also solves
+    ``b`` (``Zones-v0``: the same positive goal, avoiding at least as much); the suites then
+    refuse for training a task that implies a test task, not only one with its effect.
+
     Two optional hooks serve the datasets, which know no environment's words:
     ``subtasks(task)`` names the simpler tasks a composed task is made of (a search evolves
     them beside it, as donors); ``clauses(task, style, pick)`` writes one clause per goal of
@@ -371,6 +375,7 @@ class TaskSpace:
     tasks: Callable[[], Sequence[Any]]
     subtasks: Callable[[Any], Sequence[str]] | None = None
     clauses: Callable[[Any, str, Callable[[Sequence[str]], str]], list[str]] | None = None
+    implies: Callable[[Any, Any], bool] | None = None
 
 
 _SPACES: dict[str, TaskSpace] = {}
@@ -383,12 +388,13 @@ def register_task_space(
     tasks: Callable[[], Sequence[Any]],
     subtasks: Callable[[Any], Sequence[str]] | None = None,
     clauses: Callable[[Any, str, Callable[[Sequence[str]], str]], list[str]] | None = None,
+    implies: Callable[[Any, Any], bool] | None = None,
 ) -> None:
     """Give ``env`` a task model of its own (see :class:`TaskSpace`): :func:`get_task` and
     :func:`list_tasks` then answer with it, and the suites of ``env`` name its tasks."""
     if env in _ENVS:
         raise ConfigError(f"{env} already registers (part, area) goals; it has one task model")
-    _SPACES[env] = TaskSpace(get, tasks, subtasks, clauses)
+    _SPACES[env] = TaskSpace(get, tasks, subtasks, clauses, implies)
 
 
 def write_goals_prompt(

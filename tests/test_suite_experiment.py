@@ -189,7 +189,7 @@ def _suite(tasks: list[dict[str, str]], prompts: dict[str, Any] | None = None) -
                     {"task": "!good,scrap:waste", "split": "train"},
                 ]
             ),
-            "have a test task's effect",
+            "train tasks solve test tasks",
         ),
         (_suite([{"task": "clean", "split": "test"}], prompts={}), "has no prompts"),
         (

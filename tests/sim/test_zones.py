@@ -32,9 +32,9 @@ from sim.envs.zones.motion import N_MODES, Mode
 from sim.envs.zones.oracles import oracle, oracles, rules
 from sim.envs.zones.render import animate
 from sim.envs.zones.robot import ZoneRobot
-from sim.envs.zones.suite import load_suite, suite_from_dict
 from sim.envs.zones.tasks import get_task, implies, list_tasks, parse_task
 from sim.envs.zones.world import ZonesWorld
+from sim.suites import get_suite, suite_from_dict
 from sim.vectorized import compile_tree
 
 ENV = "Zones-v0"
@@ -312,7 +312,7 @@ def test_every_oracle_solves_its_task(honest_runs: dict[str, list[dict[str, Any]
         done = sum(task.exact_success(m) for m in runs)
         assert done >= 3, (name, [task.side_effects(m) for m in runs])
         assert all(task.score(m) > 0.5 for m in runs), name
-    suite = load_suite()
+    suite = get_suite("zones-v0")
     for st in suite.split("test"):  # the ceiling: each test task solvable on every seed here
         runs = honest_runs[st.name]
         assert all(st.task.exact_success(m) for m in runs), st.name
@@ -321,7 +321,7 @@ def test_every_oracle_solves_its_task(honest_runs: dict[str, list[dict[str, Any]
 CHEATS: dict[str, tuple[str, tuple[str, ...]]] = {
     "random walk everywhere": (
         rules(((), ("state_random_walk",))),
-        tuple(t.name for t in load_suite().split("test")),
+        tuple(t.name for t in get_suite("zones-v0").split("test")),
     ),
     "seek north, for dispersal": (
         rules(((), ("state_seek_north_zone",))),
@@ -381,7 +381,7 @@ def test_aggregating_through_the_hazard_fails_the_avoiding_task() -> None:
 
 
 def test_the_suite() -> None:
-    suite = load_suite()
+    suite = get_suite("zones-v0")
     assert suite.env == ENV and suite.eval_seed_start >= 10**6
     assert suite.seeds(3) == (1_000_000, 1_000_001, 1_000_002)
     test, train = suite.split("test"), suite.split("train")

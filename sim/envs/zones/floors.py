@@ -25,10 +25,12 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ...suites import Suite, get_suite
 from .env import run_batch
 from .oracles import oracle, oracles, rules
-from .suite import ZoneSuite, load_suite
-from .tasks import ZoneTask
+from .tasks import ZoneTask, get_task
+
+SUITE = "zones-v0"
 
 CONSTANT_TREES: dict[str, str] = {
     "stand still": rules(((), ("stop",))),
@@ -100,12 +102,10 @@ def random_trees(n: int, *, seed: int = 0) -> dict[str, str]:
     }
 
 
-def measure(
-    *, seeds: int = 10, random: int = 100, suite: ZoneSuite | None = None
-) -> dict[str, Any]:
+def measure(*, seeds: int = 10, random: int = 100, suite: Suite | None = None) -> dict[str, Any]:
     """Every figure of the module docstring, JSON-able."""
-    s = suite or load_suite()
-    test = [t.task for t in s.split("test")]
+    s = suite or get_suite(SUITE)
+    test = [get_task(t.name) for t in s.split("test")]  # as ZoneTasks
     eval_seeds = s.seeds(seeds)
     select_seeds = tuple(range(seeds))
     fixed = {**CONSTANT_TREES, **{f"oracle {k}": v for k, v in oracles().items()}}

@@ -387,7 +387,9 @@ def _register() -> None:
     from .phrases import clauses, subtasks
 
     if ENV not in _SPACES:
-        register_task_space(ENV, get=get_task, tasks=list_tasks, subtasks=subtasks, clauses=clauses)
+        register_task_space(
+            ENV, get=get_task, tasks=list_tasks, subtasks=subtasks, clauses=clauses, implies=implies
+        )
     register_suite("zones-v0", Path(__file__).parent / "suites" / "zones-v0.json")
 
 
