@@ -42,6 +42,8 @@ def test_the_stages_commands_keep_evaluation_data_out(tmp_path: Path) -> None:
     # adapt gets the test tasks' names only; its prompts come from templates
     adapt = cmds["adapt"]
     assert "--tasks" in adapt and "--prompts" not in " ".join(adapt)
+    # beside a replay of the dataset stage's rows (training tasks only), so they keep their trees
+    assert adapt[adapt.index("--replay") + 1] == str(tmp_path / "dataset" / "train.jsonl")
     # both evaluations: the test split, 0-shot, constrained; the first beside the untrained base
     for stage in ("eval-sft", "eval-adapt"):
         cmd = cmds[stage]
@@ -113,6 +115,8 @@ def test_the_pipeline_runs_end_to_end_and_resumes_after_a_kill(tmp_path: Path) -
     table = (out / "pipeline.md").read_text()
     assert all(f"| {stage} | done |" in table for stage in STAGES)
     assert "% exact" in table
+    replayed = [json.loads(r) for r in (out / "adapt" / "iter-1" / "train.jsonl").open()]
+    assert any(r.get("replay") for r in replayed)  # the dataset's rows beside the loop's
     model = out / "model"
     assert json.loads((model / "minions.json").read_text())
     gen = subprocess.run(

@@ -15,7 +15,8 @@ its own, and a crash in one stage loses nothing of the others):
    only: its prompts are written from templates, its seeds lie below the evaluation range; the
    test prompts stay hidden), one iteration at a time while the time budget allows another;
    a spec no sample solves gets a simulator-guided search seeded with the samples (its
-   ``--search-generations``);
+   ``--search-generations``), and each iteration trains beside ``adapt_replay_rows`` (100)
+   rows of ``dataset/train.jsonl``, so the training tasks keep their trees;
 5. ``eval-adapt`` — the same experiment on the adapted model (its table names the adapted tasks).
 
 ``DIR/pipeline.json`` records each stage's command, status, seconds and peak memory (the child's
@@ -74,6 +75,12 @@ class Settings:
     adapt_epochs: float = 1.0
     adapt_search_generations: int = 20
     """generations of the adapt loop's search for the specs no sample solves (0: none)"""
+    adapt_replay_rows: int = 100
+    """rows of the dataset stage's ``train.jsonl`` trained on beside each adapt iteration's
+    rows, drawn afresh each iteration, so the training tasks keep their trees (0: none)"""
+    adapt_row_prompts: int = 0
+    """``--row-prompts-per-style`` of adapt: wordings per style each spec's trees are trained on
+    (0: the sampled prompts)"""
     eval_seeds: int = 3
     eval_steps: int = 0
     """Simulation steps of the evaluations (0: the suite's own)."""
@@ -103,6 +110,7 @@ TINY = Settings(
     adapt_k=2,
     adapt_max_steps=1,
     adapt_search_generations=1,
+    adapt_replay_rows=2,
     eval_seeds=1,
     eval_steps=300,
     eval_registers=("terse",),
@@ -259,6 +267,11 @@ def commands(
         "--threads", str(s.threads), "--dev-trees", "0",
         "--search-generations", str(s.adapt_search_generations), "--epochs", str(s.adapt_epochs),
     ]  # fmt: skip
+    if s.adapt_replay_rows:
+        adapt += ["--replay", str(out / "dataset" / "train.jsonl")]
+        adapt += ["--replay-rows", str(s.adapt_replay_rows)]
+    if s.adapt_row_prompts:
+        adapt += ["--row-prompts-per-style", str(s.adapt_row_prompts)]
     if env != "Foraging-v1":
         adapt += ["--env", spec]
     cmds = {
