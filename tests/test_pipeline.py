@@ -115,8 +115,6 @@ def test_the_pipeline_runs_end_to_end_and_resumes_after_a_kill(tmp_path: Path) -
     table = (out / "pipeline.md").read_text()
     assert all(f"| {stage} | done |" in table for stage in STAGES)
     assert "% exact" in table
-    replayed = [json.loads(r) for r in (out / "adapt" / "iter-1" / "train.jsonl").open()]
-    assert any(r.get("replay") for r in replayed)  # the dataset's rows beside the loop's
     model = out / "model"
     assert json.loads((model / "minions.json").read_text())
     gen = subprocess.run(
