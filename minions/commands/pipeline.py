@@ -78,9 +78,6 @@ class Settings:
     adapt_replay_rows: int = 100
     """rows of the dataset stage's ``train.jsonl`` trained on beside each adapt iteration's
     rows, drawn afresh each iteration, so the training tasks keep their trees (0: none)"""
-    adapt_row_prompts: int = 0
-    """``--row-prompts-per-style`` of adapt: wordings per style each spec's trees are trained on
-    (0: the sampled prompts)"""
     eval_seeds: int = 3
     eval_steps: int = 0
     """Simulation steps of the evaluations (0: the suite's own)."""
@@ -270,8 +267,6 @@ def commands(
     if s.adapt_replay_rows:
         adapt += ["--replay", str(out / "dataset" / "train.jsonl")]
         adapt += ["--replay-rows", str(s.adapt_replay_rows)]
-    if s.adapt_row_prompts:
-        adapt += ["--row-prompts-per-style", str(s.adapt_row_prompts)]
     if env != "Foraging-v1":
         adapt += ["--env", spec]
     cmds = {
