@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+from typing import Any
 
 from sim.suites import get_suite
 from trainers.data import Row
@@ -30,13 +30,6 @@ from trainers.datasets.templates import STYLES, prompts_for
 from trainers.evaluate import evaluate_rows, simulate_all, task_scorer
 from trainers.experiment import stats
 from trainers.rft import read_rows_loose
-
-
-def _success(result: dict[str, object]) -> dict[str, list[float]]:
-    by: dict[str, list[float]] = {}
-    for row in result["rows"]:  # type: ignore[attr-defined]
-        by.setdefault(row["task"], []).append(float(row["success"]))
-    return by
 
 
 def _mean(xs: list[float]) -> float:
@@ -70,20 +63,25 @@ def main() -> None:
                 if text not in seen:
                     written.append(Row(prompt=text, tree="", style=style, task=st.name))
     seeds = suite.seeds(args.seeds)
-    figures = {}
-    for label, rows in (("template", written), ("hand-written", hand)):
-        result = evaluate_rows(
-            args.model, rows, steps=suite.steps, seeds=seeds, progress=False, env=args.env
-        )
-        figures[label] = {
-            "success": result["success"],
-            "per_task": _success(result),
-            "n": len(rows),
-        }
+    result = evaluate_rows(  # one model load for both sets, split back by position
+        args.model, [*written, *hand], steps=suite.steps, seeds=seeds, progress=False, env=args.env
+    )
+    figures: dict[str, dict[str, Any]] = {}
+    for label, part in (
+        ("template", result["rows"][: len(written)]),
+        ("hand-written", result["rows"][len(written) :]),
+    ):
+        per_task: dict[str, list[float]] = {}
+        for row in part:
+            if row["success"] is not None:  # as evaluate_rows' mean: a row with no run is left out
+                per_task.setdefault(row["task"], []).append(float(row["success"]))
+        success = stats.mean_over(row["success"] for row in part)
+        figures[label] = {"success": success, "per_task": per_task, "n": len(part)}
     taught: dict[str, list[float]] = {}
     if args.taught:
         trees = sorted({(r.task, r.tree) for r in read_rows_loose(args.taught) if r.tree})
-        trees = [(task, tree) for task, tree in trees if task in {r.task for r in hand}]
+        test_names = {r.task for r in hand}
+        trees = [(task, tree) for task, tree in trees if task in test_names]
         scorer = task_scorer(args.env)
         sims = simulate_all([tree for _, tree in trees], seeds, suite.steps, args.env)
         for (task, _), runs in zip(trees, sims, strict=True):
@@ -96,7 +94,7 @@ def main() -> None:
         cells = []
         for label in figures:
             got = figures[label]["per_task"].get(st.name, [])
-            cells.append(f"{100 * sum(got) / max(1, len(got)):.1f} ({len(got)})")
+            cells.append(f"{100 * _mean(got):.1f} ({len(got)})")
         print(f"| {st.name} | {' | '.join(cells)} |")
     t, h = figures["template"], figures["hand-written"]
     row = f"| all | {100 * t['success']:.1f} ({t['n']}) | {100 * h['success']:.1f} ({h['n']}) |"
@@ -108,4 +106,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
