@@ -240,6 +240,13 @@ class RFTConfig(TrainerConfig):
     (:mod:`trainers.datasets.search`) started from its sampled trees, this many generations, on
     ``seeds``; a tree it finds is kept when it also succeeds on ``min_success`` of four fresh
     training seeds; 0: no search."""
+    simplify: bool = False
+    """Before the kept trees are merged, each is cut down to the smallest tree that succeeds on
+    as many of ``seeds`` and scores within ``simplify_tolerance`` of it
+    (:mod:`trainers.datasets.simplify`): the rows then teach the behaviour without the children
+    that change nothing, and tasks that share a goal share its part of the tree."""
+    simplify_tolerance: float = 0.02
+    """How far below a kept tree's reward its simplification may score."""
     search_children: int = 16
     """mutants per searched task per generation"""
     search_initial: int = 64
@@ -263,7 +270,7 @@ class RFTConfig(TrainerConfig):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         _at_least_one(self, "search_children", "search_initial", "prompts_per_style")
-        for name in ("threshold", "min_success", "best_margin"):
+        for name in ("threshold", "min_success", "best_margin", "simplify_tolerance"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
 
@@ -291,6 +298,7 @@ class AdaptConfig(RFTConfig):
     best_margin: float = 0.1
     trees_per_task: int = 2
     search_generations: int = 20
+    simplify: bool = True
 
     specs_only: ClassVar[bool] = True
 

@@ -16,8 +16,9 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    on ``min_success`` of ``seeds`` and of four fresh training seeds (``source: search``);
 3. **select** (``kept.jsonl``) — per prompt, the best distinct trees whose reward is at least
    ``threshold`` and above that prompt's mean and that succeed on ``min_success`` of the seeds
-   (at most ``keep_per_prompt``), merged with what earlier iterations kept (deduplicated:
-   replay), at most ``max_rows``;
+   (at most ``keep_per_prompt``); with ``simplify`` (adapt's default) each cut down to the
+   smallest tree that does as well on the seeds (:mod:`trainers.datasets.simplify`); merged
+   with what earlier iterations kept (deduplicated: replay), at most ``max_rows``;
 4. **train** (``train.jsonl``, ``model/``) — LoRA SFT on the merged rows (with
    ``trees_per_task``: each task's best few trees, shortest first among equals, paired with
    every prompt of the task, :func:`task_rows`, and with ``row_prompts_per_style`` with more
@@ -353,6 +354,33 @@ def search_unsolved(
     return rows, summary
 
 
+def simplify_kept(
+    items: Sequence[dict[str, Any]], cfg: RFTConfig, *, progress: bool = True
+) -> list[dict[str, Any]]:
+    """With ``cfg.simplify``: each kept tree replaced by its simplification on ``cfg.seeds``
+    (:func:`trainers.datasets.simplify.simplify`; it succeeds as often, so it still passes
+    ``min_success``), with its reward and success there and ``simplified_from`` the tree
+    it was cut from; without, ``items`` as they are."""
+    if not cfg.simplify or not items:
+        return list(items)
+    from .datasets.simplify import simplify
+
+    done = simplify(
+        [(i["task"], i["tree"]) for i in items],
+        env=cfg.env,
+        seeds=cfg.seeds,
+        steps=cfg.steps,
+        tolerance=cfg.simplify_tolerance,
+        workers=1,
+        progress=progress,
+    )
+    return [
+        {**i, "tree": d.xml, "reward": d.score, "success": d.success_rate,
+         "simplified_from": d.original} if d.changed else dict(i)
+        for i, d in zip(items, done, strict=True)
+    ]  # fmt: skip
+
+
 def merge(
     earlier: list[dict[str, Any]],
     new: list[dict[str, Any]],
@@ -579,7 +607,8 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         )
         times["search"] = time.perf_counter() - t
         if not (folder / "kept.jsonl").is_file():
-            merged = merge(kept_all, picked + searched, cfg.max_rows, cfg.best_margin)
+            new = simplify_kept(picked + searched, cfg, progress=progress)
+            merged = merge(kept_all, new, cfg.max_rows, cfg.best_margin)
             _write_jsonl(folder / "kept.jsonl", merged)
         kept_all = _read_jsonl(folder / "kept.jsonl")
         t = time.perf_counter()

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..core.errors import ConfigError
@@ -156,6 +157,30 @@ def register(sub: Any) -> None:
     p.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.set_defaults(func=_enrich)
+
+    p = ds.add_parser(
+        "simplify",
+        help="cut each row's tree to the smallest one that does its task as well",
+        description="Each row's tree cut down, one deleted child or unwrapped composite at a "
+        "time, to the smallest tree that succeeds on as many of the seeds and scores within "
+        "--tolerance of it (trainers.datasets.simplify). Simulations are cached in "
+        "OUT.sims.jsonl, so --resume after a kill simulates nothing twice; OUT is written "
+        "whole at the end.",
+    )
+    p.add_argument("file", metavar="FILE", help="rows (JSONL) with task and tree")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="JSONL file to write")
+    p.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
+    p.add_argument("--seeds", default="0,1,2,3", metavar="S,S", help="training seeds (0,1,2,3)")
+    p.add_argument(
+        "--steps", type=int, default=None, metavar="N", help="simulation steps (the env's)"
+    )
+    p.add_argument(
+        "--tolerance", type=float, default=0.02, metavar="X", help="score it may lose (0.02)"
+    )
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    p.add_argument("--resume", action="store_true", help="reuse OUT.sims.jsonl of a killed run")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_simplify)
 
     p = ds.add_parser("check", help="check rows and prompt overlap; exit 1 on problems")
     p.add_argument("files", nargs="+", metavar="FILE")
@@ -372,6 +397,53 @@ def _enrich(args: argparse.Namespace) -> int:
         resume=args.resume,
     )
     print(f"{added} rows added -> {args.output}", file=sys.stderr)
+    return 0
+
+
+def _simplify(args: argparse.Namespace) -> int:
+    import os
+
+    import sim
+    from trainers.datasets.io import read_rows
+    from trainers.datasets.search import Simulations
+    from trainers.datasets.simplify import simplify_rows
+
+    if args.env not in sim.registry:
+        raise ConfigError(f"unknown environment {args.env!r}; see `minions env list`")
+    out = Path(args.output)
+    cache = out.with_name(out.name + ".sims.jsonl")
+    if out.exists() and not args.resume:
+        raise ConfigError(f"{out} exists; pass --resume or choose another --output")
+    if cache.exists() and not args.resume:
+        cache.unlink()
+    rows = read_rows(args.file)
+    steps = args.steps if args.steps is not None else int(sim.registry[args.env].make().steps)
+    sims = Simulations(env=args.env, steps=steps, workers=args.workers, cache=cache)
+    try:
+        new, done = simplify_rows(
+            rows,
+            env=args.env,
+            seeds=_seeds(args.seeds),
+            steps=steps,
+            tolerance=args.tolerance,
+            sims=sims,
+            progress=not args.quiet,
+        )
+    finally:
+        sims.close()
+    tmp = out.with_name(out.name + ".tmp")
+    with tmp.open("w", encoding="utf-8") as f:
+        for row in new:
+            f.write(json.dumps(row) + "\n")
+    os.replace(tmp, out)
+    before = sum(d.original_nodes for d in done)
+    after = sum(d.nodes for d in done)
+    changed = len({d.original for d in done if d.changed})
+    print(
+        f"{len(rows)} rows -> {len(new)} rows ({changed} trees simplified; nodes {before} -> "
+        f"{after}) -> {out}",
+        file=sys.stderr,
+    )
     return 0
 
 

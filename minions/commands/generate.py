@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import ConfigError
+from ..generation.prompts import DEFAULT_ENV
 from ._llm import add_generation_args, add_model_args, backend_from_args, generator_from_args
 
 
@@ -25,6 +26,12 @@ def register(sub: Any) -> None:
         "--json",
         action="store_true",
         help="print one JSON object per task (task, tree, valid, issues, timing)",
+    )
+    parser.add_argument(
+        "--env",
+        default=DEFAULT_ENV,
+        metavar="E",
+        help=f"environment whose robot and shipped model write the tree (default: {DEFAULT_ENV})",
     )
     add_model_args(parser)
     add_generation_args(parser)
