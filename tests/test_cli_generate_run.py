@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -18,7 +19,7 @@ def test_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
         main([command, "--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    for flag in ("--model", "--backend", "--style", "--shots", "--seed", "--no-constrain"):
+    for flag in ("--model", "--backend", "--style", "--shots", "--seed", "--no-constrain", "--env"):
         assert flag in out
     if command == "generate":
         assert "--tasks" in out and "--json" in out and "--temperature" in out
@@ -31,6 +32,23 @@ def test_generate_one_task(capsys: pytest.CaptureFixture[str]) -> None:
     captured = capsys.readouterr()
     assert captured.out.startswith("<BehaviorTree>")
     assert "# valid" in captured.err and "forced" in captured.err
+
+
+def test_generate_for_another_world_uses_its_robot_and_model(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from minions import primitives_of
+    from sim.envs.zones.robot import ZoneRobot
+
+    task = "Gather in the north zone."
+    assert main(["generate", task, "--env", "Zones-v0", "--json", "--max-tokens", "200"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["valid"] is True and row["constrained"] is True
+    names = {p.name for p in primitives_of(ZoneRobot)}
+    leaves = re.findall(r">([a-z_]+)</(?:Condition|StateAction|ActuatorAction)>", row["tree"])
+    assert leaves and set(leaves) <= names
+    assert main(["generate", task, "--env", "Nowhere-v0"]) == 2
+    assert "unknown environment" in capsys.readouterr().err
 
 
 def test_generate_tasks_file_as_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

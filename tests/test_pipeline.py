@@ -152,6 +152,7 @@ def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> N
     suite = "zones-v0" if env == "Zones-v0" else "quarry-v0"
     assert state["suite"] == suite
     assert f"--suite {suite}" in " ".join(state["stages"]["eval-sft"]["command"])
+    assert "--simplify" in state["stages"]["dataset"]["command"]  # searched trees, cut down
     ran = subprocess.run(
         [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
          str(out / "model"), "--no-gif", "--json"],

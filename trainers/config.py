@@ -157,6 +157,14 @@ class TrainerConfig:
         _at_least_one(self, "threads", "save_steps", "save_total_limit", "logging_steps")
 
 
+LOSS_ON = ("tree", "choices")
+
+
+def _check_loss_on(value: str) -> None:
+    if value not in LOSS_ON:
+        raise ConfigError(f"loss_on must be one of {', '.join(LOSS_ON)}, got {value!r}")
+
+
 @dataclass(frozen=True)
 class SFTConfig(TrainerConfig):
     """Supervised LoRA fine-tuning on a dataset of (task, tree) rows."""
@@ -173,10 +181,16 @@ class SFTConfig(TrainerConfig):
     batch_size: int = 4
     grad_accum: int = 1
     max_length: int = 1024
+    loss_on: str = "tree"
+    """Which tree tokens the loss is on: ``tree``, all of them (and the end of the turn);
+    ``choices``, only those where the robot's grammar leaves a choice (a token the constrained
+    decoder forces, a closing tag or the rest of a name, is input but not target), so the loss
+    and the optimiser's step sizes are the decisions' (:meth:`trainers.data.RowEncoder.encode`)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _at_least_one(self, "batch_size", "grad_accum", "max_length")
+        _check_loss_on(self.loss_on)
         if not 0.0 <= self.dev_fraction < 1.0:
             raise ConfigError(f"dev_fraction must be in [0, 1), got {self.dev_fraction}")
         if self.epochs <= 0 and self.max_steps <= 0:
@@ -255,6 +269,9 @@ class RFTConfig(TrainerConfig):
     batch_size: int = 4
     grad_accum: int = 1
     max_length: int = 1024
+    loss_on: str = "tree"
+    """Each iteration's SFT loss: ``tree`` (every tree token) or ``choices`` (the tokens where
+    the grammar leaves a choice; :attr:`SFTConfig.loss_on`)."""
 
     specs_only: ClassVar[bool] = False
     """Whether ``tasks`` may name a benchmark's test tasks (as specs: never their prompts,
@@ -270,6 +287,7 @@ class RFTConfig(TrainerConfig):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         _at_least_one(self, "search_children", "search_initial", "prompts_per_style")
+        _check_loss_on(self.loss_on)
         for name in ("threshold", "min_success", "best_margin", "simplify_tolerance"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")

@@ -136,17 +136,22 @@ class RowEncoder:
         tokenizer: Any,
         *,
         prompt_format: str = "compact",
-        agent: str = DEFAULT_AGENT,
+        agent: str | type = DEFAULT_AGENT,
         examples: ExampleSet | None = None,
+        loss_on: str = "tree",
     ) -> None:
         from minions.core.primitives import load_agent
 
         self.tokenizer = tokenizer
         self.prompt_format = prompt_format
-        self.agent = load_agent(agent)
+        self.agent = load_agent(agent) if isinstance(agent, str) else agent
         self.examples = examples or ExampleSet.load()
         self._builders: dict[tuple[str, int], PromptBuilder] = {}
         self.end_id = turn_end_id(tokenizer)
+        if loss_on not in ("tree", "choices"):
+            raise ConfigError(f"loss_on must be tree or choices, got {loss_on!r}")
+        self.loss_on = loss_on
+        self._choices: ChoiceMask | None = None
 
     def builder(self, style: str, shots: int) -> PromptBuilder:
         key = (style, shots)
@@ -172,12 +177,19 @@ class RowEncoder:
         return [int(i) for i in self.tokenizer(text, add_special_tokens=False)["input_ids"]]
 
     def encode(self, row: Row, shots: int) -> dict[str, list[int]]:
+        """``input_ids`` and ``completion_mask``: the loss is on the tree and the end of the
+        turn, or with ``loss_on="choices"`` on the tree tokens the grammar does not force."""
         prompt = self.prompt_ids(row.prompt, row.style, shots)
-        tree = self.tokenizer(row.tree, add_special_tokens=False)["input_ids"]
-        completion = [int(i) for i in tree] + [self.end_id]
+        tree = [int(i) for i in self.tokenizer(row.tree, add_special_tokens=False)["input_ids"]]
+        completion = [*tree, self.end_id]
+        mask = [1] * len(completion)
+        if self.loss_on == "choices":
+            if self._choices is None:
+                self._choices = ChoiceMask(self.tokenizer, self.agent)
+            mask = [*self._choices(tree), 0]  # the grammar ends the turn once the tree closes
         return {
             "input_ids": prompt + completion,
-            "completion_mask": [0] * len(prompt) + [1] * len(completion),
+            "completion_mask": [0] * len(prompt) + mask,
         }
 
     def encode_all(
@@ -186,3 +198,51 @@ class RowEncoder:
         """Every row with a shot count drawn (seeded) from ``shots``."""
         rng = random.Random(seed)
         return [self.encode(row, rng.choice(list(shots))) for row in rows]
+
+
+class ChoiceMask:
+    """Which tokens of a tree carry a choice under the robot's grammar.
+
+    The constrained decoder evaluates, without sampling them, the bytes the grammar forces after
+    a sampled token (closing tags, the rest of a primitive's name; llguidance's forced bytes). A
+    tree token that lies wholly inside the bytes forced at its position is such a token (0); any
+    other token is one the model chooses (1). A tree the grammar does not accept token by token
+    (another robot's, or a tokenization llguidance refuses) gets 1 everywhere: its loss stays on
+    every token."""
+
+    def __init__(self, tokenizer: Any, agent: type) -> None:
+        import llguidance
+        import llguidance.hf
+
+        from minions import default_grammar
+        from minions.core.compile import compile_grammar
+        from minions.core.primitives import primitives_of
+        from minions.generation.backends.base import Constraint
+        from minions.generation.decoding.guidance import guidance_grammar
+
+        self._llg = llguidance
+        n_vocab = len(tokenizer)
+        self.lltok = llguidance.hf.from_tokenizer(tokenizer, n_vocab=n_vocab)
+        prims = primitives_of(agent)
+        gram = default_grammar()
+        constraint = Constraint.from_compiled(
+            compile_grammar(gram, prims, format="lark"), compile_grammar(gram, prims, format="gbnf")
+        )
+        self.grammar = guidance_grammar(constraint, self.lltok)
+        self.pieces = [
+            tokenizer.convert_tokens_to_string([t]).encode("utf-8")
+            for t in tokenizer.convert_ids_to_tokens(list(range(n_vocab)))
+        ]
+        self.refused = 0
+
+    def __call__(self, tree: Sequence[int]) -> list[int]:
+        matcher = self._llg.LLMatcher(self.lltok, self.grammar, log_level=0)
+        out = []
+        for token in tree:
+            forced = bytes(matcher.compute_ff_bytes())
+            piece = self.pieces[token] if 0 <= token < len(self.pieces) else b""
+            out.append(0 if piece and forced.startswith(piece) else 1)
+            if not matcher.consume_token(token):
+                self.refused += 1
+                return [1] * len(tree)
+        return out

@@ -463,6 +463,7 @@ def sft_config(cfg: RFTConfig, out: Path, model: str, init_adapter: str = "") ->
         batch_size=cfg.batch_size,
         grad_accum=cfg.grad_accum,
         max_length=cfg.max_length,
+        loss_on=cfg.loss_on,
         save_steps=cfg.save_steps,
         save_total_limit=cfg.save_total_limit,
         logging_steps=cfg.logging_steps,

@@ -280,7 +280,9 @@ def train_sft(
         tok, base = load_base(cfg, device)
     from .datasets.tasks import agent_of
 
-    encoder = RowEncoder(tok, prompt_format=cfg.prompt_format, agent=agent_of(cfg.env))
+    encoder = RowEncoder(
+        tok, prompt_format=cfg.prompt_format, agent=agent_of(cfg.env), loss_on=cfg.loss_on
+    )
     encoded = encoder.encode_all(train_rows, cfg.shots, cfg.seed)
     too_long = sum(len(e["input_ids"]) > cfg.max_length for e in encoded)
     if too_long:

@@ -96,6 +96,12 @@ def register(sub: Any) -> None:
         metavar="R",
         help="keep only trees that succeed exactly on at least this share of the final seeds (0)",
     )
+    p.add_argument(
+        "--simplify",
+        action="store_true",
+        help="cut each found tree to the smallest one that does its task as well on the final "
+        "seeds (as `dataset simplify`) before the rows are written",
+    )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (0)")
     p.add_argument("--resume", action="store_true", help="continue a killed build")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -468,6 +474,7 @@ def _recipe(args: argparse.Namespace) -> int:
         exclude=_task_list(args.exclude),
         cover=args.cover,
         min_success=args.min_success,
+        simplify=args.simplify,
         env=args.env,
         search=_config(args, base.search),
     )

@@ -6,7 +6,8 @@ its own, and a crash in one stage loses nothing of the others):
 1. ``dataset`` — ``minions dataset recipe`` over the environment's training tasks (the suite's
    train split and the compositions no suite holds out): ``compose`` where the environment has a
    composer of readable trees (Foraging), else ``default``, the simulator-guided search from
-   sampled trees (no hand-written trees);
+   sampled trees (no hand-written trees), each tree then cut to the smallest one that does its
+   task as well (``--simplify``);
 2. ``sft`` — ``minions train sft`` from the untrained embedded model on ``dataset/train.jsonl``;
 3. ``eval-sft`` — ``minions experiment run`` on the suite's test split, 0-shot, the untrained base
    beside the SFT model (the floors, best constant tree and random trees, and the ceiling go to
@@ -86,6 +87,9 @@ class Settings:
     eval_registers: tuple[str, ...] = ()
     min_success: float = 0.0
     """dataset trees must succeed exactly on this share of the final seeds (0: the best found)"""
+    simplify: bool = False
+    """the dataset's trees cut to the smallest ones that do as well (``dataset recipe
+    --simplify``); the adapt stage simplifies what it keeps either way (its default)"""
     search: tuple[str, ...] = ()
     """extra ``dataset recipe`` arguments for the simulator-guided search"""
     dev: str | None = None
@@ -140,6 +144,7 @@ def for_env(settings: Settings, env: str, suite: Any, *, tiny: bool = False) -> 
         prompts=settings.prompts if tiny else 3,
         epochs=settings.epochs if tiny else 3.0,
         min_success=0.0 if tiny else 0.75,
+        simplify=True,
         search=search,
         dev="",
         adapt_search_generations=settings.adapt_search_generations if tiny else 40,
@@ -224,6 +229,8 @@ def commands(
         dataset.append("--from-scratch")
     if s.min_success:
         dataset += ["--min-success", str(s.min_success)]
+    if s.simplify:
+        dataset.append("--simplify")
     if s.dev is not None:
         dataset += ["--dev", s.dev]
     dataset += list(s.search)

@@ -117,6 +117,11 @@ class Recipe:
     min_success: float = 0.0
     """keep only trees whose exact success rate on the final seeds reaches this (0: keep the
     best trees found, successful or not)"""
+    simplify: bool = False
+    """cut each found tree to the smallest one that succeeds on as many of the final seeds and
+    scores within ``simplify_tolerance`` of it (:mod:`trainers.datasets.simplify`), before the
+    rows are written (their metrics are the simplified tree's)"""
+    simplify_tolerance: float = 0.02
     env: str = "Foraging-v1"
     source: str = "search"
     """where trees come from: ``search`` (simulator-guided search) or ``compose`` (readable trees
@@ -139,6 +144,10 @@ class Recipe:
             )
         if self.dev is not None:
             T.refuse_test(list(self.dev), self.env, what="the recipe's dev")
+        if not 0.0 <= self.simplify_tolerance <= 1.0:
+            raise ConfigError(
+                f"simplify_tolerance must be in [0, 1], got {self.simplify_tolerance}"
+            )
 
 
 def composed_candidates(
@@ -239,6 +248,8 @@ def build_default(
         result = search.run()
         found_by_task = result.found
         evaluated, simulations = result.evaluated, result.simulations
+    if recipe.simplify:
+        found_by_task = _simplified(found_by_task, recipe, config, folder, progress)
     summary: dict[str, Any] = {
         "recipe": {**asdict(recipe), "search": asdict(config)},
         "train_tasks": train,
@@ -284,3 +295,58 @@ def build_default(
         summary[f"{split}_rows"] = len(rows)
     (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
+
+
+def _simplified(
+    found_by_task: dict[str, list[Found]],
+    recipe: Recipe,
+    config: SearchConfig,
+    folder: Path,
+    progress: bool,
+) -> dict[str, list[Found]]:
+    """Each task's found trees simplified on the final seeds (the rows' seeds), duplicates
+    dropped, ranked again by score then size."""
+    from .simplify import simplify
+
+    pairs = [(name, f.xml) for name, found in found_by_task.items() for f in found]
+    sims = Simulations(
+        env=recipe.env,
+        steps=config.steps,
+        workers=config.workers,
+        executor=config.executor,
+        cache=folder / "cache.jsonl",
+    )
+    try:
+        done = iter(
+            simplify(
+                pairs,
+                env=recipe.env,
+                seeds=config.final_seeds,
+                steps=config.steps,
+                tolerance=recipe.simplify_tolerance,
+                sims=sims,
+                progress=progress,
+            )
+        )
+    finally:
+        sims.close()
+    out: dict[str, list[Found]] = {}
+    for name, found in found_by_task.items():
+        kept: dict[str, Found] = {}
+        for f in found:
+            d = next(done)
+            new = f
+            if d.changed:
+                new = Found(
+                    task=name,
+                    xml=d.xml,
+                    score=d.score,
+                    success_rate=d.success_rate,
+                    seeds=d.seeds,
+                    metrics=d.metrics,
+                    nodes=d.nodes,
+                    search_score=f.search_score,
+                )
+            kept.setdefault(new.xml, new)
+        out[name] = sorted(kept.values(), key=lambda f: (-f.score, f.nodes, f.xml))
+    return out
