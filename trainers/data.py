@@ -142,14 +142,14 @@ class RowEncoder:
     ) -> None:
         from minions.core.primitives import load_agent
 
+        if loss_on not in ("tree", "choices"):
+            raise ConfigError(f"loss_on must be tree or choices, got {loss_on!r}")
         self.tokenizer = tokenizer
         self.prompt_format = prompt_format
         self.agent = load_agent(agent) if isinstance(agent, str) else agent
         self.examples = examples or ExampleSet.load()
         self._builders: dict[tuple[str, int], PromptBuilder] = {}
         self.end_id = turn_end_id(tokenizer)
-        if loss_on not in ("tree", "choices"):
-            raise ConfigError(f"loss_on must be tree or choices, got {loss_on!r}")
         self.loss_on = loss_on
         self._choices: ChoiceMask | None = None
 
