@@ -225,6 +225,7 @@ def test_rfts_sft_config_is_built_field_by_field() -> None:
             "dev_steps": 1000,
             "data": "seed-rows.jsonl",
             "env": "Zones-v0",
+            "loss_on": "choices",
         },
     )
     sft = sft_config(cfg, Path("run/iter-1/model"), "smollm2-135m", "run/iter-0/model")
@@ -241,5 +242,5 @@ def test_rfts_sft_config_is_built_field_by_field() -> None:
     ours, theirs = flat(cfg), flat(sft)
     dev = {name for name, key in keys(RFTConfig).items() if key.group == "dev"}
     passed = set(ours) & set(theirs) - {"output_dir", "model", "data"} - dev
-    assert len(passed) == 22  # env among them: each iteration trains for the loop's world
+    assert len(passed) == 23  # env and loss_on among them: each iteration trains as the loop does
     assert {k: theirs[k] for k in passed} == {k: ours[k] for k in passed}
