@@ -216,13 +216,7 @@ def build_default(
     config = replace(recipe.search, keep=recipe.trees)
     start = time.perf_counter()
     if recipe.source == "compose":
-        sims = Simulations(
-            env=recipe.env,
-            steps=config.steps,
-            workers=config.workers,
-            executor=config.executor,
-            cache=folder / "cache.jsonl",
-        )
+        sims = _dataset_sims(recipe, config, folder)
         found_by_task = compose(
             [*train, *dev],
             env=recipe.env,
@@ -297,6 +291,17 @@ def build_default(
     return summary
 
 
+def _dataset_sims(recipe: Recipe, config: SearchConfig, folder: Path) -> Simulations:
+    """The simulations of a recipe's trees, cached in the dataset folder's ``cache.jsonl``."""
+    return Simulations(
+        env=recipe.env,
+        steps=config.steps,
+        workers=config.workers,
+        executor=config.executor,
+        cache=folder / "cache.jsonl",
+    )
+
+
 def _simplified(
     found_by_task: dict[str, list[Found]],
     recipe: Recipe,
@@ -309,13 +314,7 @@ def _simplified(
     from .simplify import simplify
 
     pairs = [(name, f.xml) for name, found in found_by_task.items() for f in found]
-    sims = Simulations(
-        env=recipe.env,
-        steps=config.steps,
-        workers=config.workers,
-        executor=config.executor,
-        cache=folder / "cache.jsonl",
-    )
+    sims = _dataset_sims(recipe, config, folder)
     try:
         done = iter(
             simplify(
