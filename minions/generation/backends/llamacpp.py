@@ -18,7 +18,6 @@ One call runs at a time (a lock), so a server can share one backend between thre
 from __future__ import annotations
 
 import ctypes
-import os
 import threading
 import time
 from collections.abc import Sequence
@@ -28,6 +27,7 @@ import numpy as np
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.background import Job
+from ..decoding.cores import FreeCores
 from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
 from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, file_identity
@@ -99,14 +99,17 @@ class LlamaCppBackend:
         """Decoding defaults of a trained model (``TreeGenerator`` starts from them)."""
         """The prompt format the model was trained on (a trained adapter's), else None."""
         self.engine: Engine = engine
-        # Decoding (one sampled token plus the forced ones) runs on half the cores: llama.cpp's
-        # default gives batches every core, and when other processes share the machine its
-        # spinning thread barrier makes a batch of two forced tokens 10-20x slower than one
-        # sampled token. Long prompt batches get ``n_threads_batch`` threads when given (2 threads
-        # doubled prompt speed on 2 idle cores, and halved it on 2 busy ones, so the default is
-        # the same count as for decoding); it is switched around the prompt's evaluation.
-        threads = n_threads or max(1, (os.cpu_count() or 2) // 2)
+        # Decoding (one sampled token plus the forced ones) runs on the cores that other
+        # processes leave free, counted again before every tree (:mod:`..decoding.cores`): on two
+        # idle cores two threads decode ~1.5x faster than one, and with one core busy elsewhere
+        # llama.cpp's spinning thread barrier makes two threads ~2x slower than one. A given
+        # ``n_threads`` is kept as it is. Long prompt batches get ``n_threads_batch`` threads
+        # when given, switched around the prompt's evaluation; by default the same count.
+        free = FreeCores() if n_threads is None else None
+        self.free_cores = free
+        threads = n_threads if free is None else free.free()
         self.n_threads = threads
+        self.n_threads_batch = n_threads_batch
         self.n_threads_prompt = n_threads_batch or threads
         started = time.perf_counter()
         # llama.cpp trusts a GGUF header: a truncated adapter crashes the process (see
@@ -392,6 +395,16 @@ class LlamaCppBackend:
             common = self._truncate(common)
         self._eval_prompt(tokens[common:])
 
+    def _pick_threads(self) -> None:
+        """With no fixed ``n_threads``: decode this tree on the cores free right now."""
+        if self.free_cores is None:
+            return
+        threads = self.free_cores.free()
+        if threads != self.n_threads:
+            self.n_threads = threads
+            self.n_threads_prompt = self.n_threads_batch or threads
+            self._lc.llama_set_n_threads(self.llm._ctx.ctx, threads, threads)
+
     def _eval_prompt(self, rest: list[int]) -> None:
         llm = self.llm
         if len(rest) >= self.PROMPT_BATCH and self.n_threads_prompt != self.n_threads:
@@ -461,6 +474,7 @@ class LlamaCppBackend:
             wrap=wrap,
             max_tokens=max_tokens,
         )
+        self._pick_threads()
         self._feed_prompt(tokens, stable)
         prefill = time.perf_counter() - started
         forward = 0.0
@@ -521,6 +535,7 @@ class LlamaCppBackend:
         """
         with self._lock:
             started = time.perf_counter()
+            self._pick_threads()
             self._feed_prompt(tokens, stable)
             prefill = time.perf_counter() - started
             result: Any = self.llm.create_completion(

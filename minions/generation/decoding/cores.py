@@ -1,0 +1,94 @@
+"""How many CPU cores are free for llama.cpp's decoding threads, measured, not guessed.
+
+llama.cpp's threads meet at a spinning barrier after every layer. On two idle cores two threads
+decode a token about 1.5x faster than one; when another process keeps one of the two cores busy,
+two threads are about 2x *slower* than one (measured on the 2-core CI machine, SmolLM2-135M
+Q4_1). So the right count depends on what else runs, and it changes while a process lives (an
+experiment starts its simulation workers after the model is loaded).
+
+:class:`FreeCores` reads the machine's busy time from ``/proc/stat`` and this process's own CPU
+time, and counts the cores other processes kept busy since its last reading: the cores left are
+the threads to decode with. Where ``/proc/stat`` is missing (not Linux), it answers half the
+cores, the old fixed default.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+STAT = Path("/proc/stat")
+HZ = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+MIN_WINDOW = 0.1
+"""Seconds between two readings below which the last answer stands (``/proc/stat`` counts in
+ticks of 1/HZ s, too coarse to judge a shorter window)."""
+
+
+def cpu_count() -> int:
+    """Cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _busy_seconds() -> float | None:
+    """Seconds every core of the machine spent busy since boot, or None without ``/proc/stat``."""
+    try:
+        line = STAT.read_text().split("\n", 1)[0]
+    except OSError:
+        return None
+    fields = line.split()
+    if not fields or fields[0] != "cpu" or len(fields) < 5:
+        return None
+    ticks = [int(x) for x in fields[1:9]]
+    # user nice system idle iowait irq softirq steal: everything but idle and iowait is busy
+    busy = sum(ticks) - ticks[3] - (ticks[4] if len(ticks) > 4 else 0)
+    return busy / HZ
+
+
+def _own_seconds() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def _reading() -> tuple[float, float, float] | None:
+    busy = _busy_seconds()
+    if busy is None:
+        return None
+    return time.monotonic(), busy, _own_seconds()
+
+
+_IMPORTED = _reading()
+"""The reading when this module was imported: a backend made soon after (the model loads in
+between) judges its first tree over that window instead of a too-short one."""
+FRESH = 30.0
+"""Seconds for which the import-time reading stands in for a new backend's first."""
+
+
+class FreeCores:
+    """``free()``: the cores that processes other than this one left idle since the last call
+    (at least 1, at most :func:`cpu_count`)."""
+
+    def __init__(self, cores: int | None = None) -> None:
+        self.cores = cores or cpu_count()
+        self._fallback = max(1, self.cores // 2)
+        self._last = self._fallback
+        fresh = _IMPORTED is not None and time.monotonic() - _IMPORTED[0] < FRESH
+        self._mark = _IMPORTED if fresh else _reading()
+
+    def free(self) -> int:
+        now = _reading()
+        if now is None or self._mark is None:
+            return self._fallback
+        wall = now[0] - self._mark[0]
+        if wall < MIN_WINDOW:
+            return self._last
+        others = (now[1] - self._mark[1]) - (now[2] - self._mark[2])
+        busy_cores = max(0.0, others / wall)
+        self._mark = now
+        # a core counts as taken when others used more than a third of it: a thread sharing a
+        # core with a busy process stalls every barrier
+        self._last = max(1, min(self.cores, self.cores - int(busy_cores + 2 / 3)))
+        return self._last
