@@ -241,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     from minions.core.grammar import load_grammar
     from minions.core.primitives import load_agent, primitives_of
     from minions.core.validate import Validator
+    from minions.generation.backends import llama_weights
     from minions.generation.models import resolve_model
     from minions.generation.prompts import PromptBuilder
 
@@ -249,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     gbnf = compile_grammar(grammar, primitives_of(agent), format="gbnf").text
     builder = PromptBuilder(primitives_of(agent), style="layman", shots=0)
     validator = Validator(grammar, agent)
-    gguf = resolve_model(args.model).path
+    # llama.cpp's server runs the weights minions' server runs: the shipped model's cached merge
+    gguf, lora = llama_weights(resolve_model(args.model))
 
     def is_valid(tree: str) -> bool:
         return validator.validate(tree).valid
@@ -331,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
         if args.threads is not None:
             cmd += ["--n_threads", str(args.threads), "--n_threads_batch", str(args.threads)]
+        if lora is not None:
+            cmd += ["--lora_path", lora]
         return cmd, "/v1/models"
 
     t_start = time.perf_counter()

@@ -20,16 +20,14 @@ from minions.generation.models import SHIPPED_ADAPTER
 gguf = pytest.importorskip("gguf")
 pytest.importorskip("llama_cpp")
 
-pytestmark = pytest.mark.skipif(
-    not (SHIPPED_ADAPTER / "adapter.gguf").is_file(), reason="no adapter shipped in this tree"
-)
-
 
 @pytest.fixture(scope="module")
 def merged(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The shipped adapter merged at the default type (Q8_0), through the CLI."""
     from minions.cli import main
 
+    # the product ships it: a missing adapter is a broken install, not a reason to skip
+    assert (SHIPPED_ADAPTER / "adapter.gguf").is_file(), f"{SHIPPED_ADAPTER} is not installed"
     out = tmp_path_factory.mktemp("merged") / "foraging.gguf"
     assert main(["train", "export", str(SHIPPED_ADAPTER), "-o", str(out), "--format", "gguf"]) == 0
     return out
@@ -100,7 +98,8 @@ def test_merged_gguf_serves_like_the_adapter(merged: Path) -> None:
     assert time.perf_counter() - started < 10
     gen = TreeGenerator(one)
     assert gen.prompt_format == "compact" and gen.params.repetition_penalty == 1.0
-    adapter = load_backend("llama", str(SHIPPED_ADAPTER), persist_prefix=False)
+    adapter = load_backend("llama", str(SHIPPED_ADAPTER), persist_prefix=False, merge=False)
+    assert adapter.lora_path  # type: ignore[attr-defined]
     base = load_backend("llama", "smollm2-135m", persist_prefix=False)
     ids = adapter.tokenize(TreeGenerator(adapter).prompt("Take the scrap to the waste."))
 

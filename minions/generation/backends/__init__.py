@@ -49,8 +49,10 @@ def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Back
     """Load a backend by name with a model (see :mod:`minions.generation.models` for model names).
 
     Keyword arguments go to the backend's constructor: for ``llama`` ``n_ctx``, ``n_threads``,
-    ``n_gpu_layers``, ``engine``; for ``hf`` ``device``, ``dtype``; for ``openai``
-    ``base_url``, ``api_key``, ``grammar_mode``, ``timeout``.
+    ``n_gpu_layers``, ``engine``, and ``merge`` (a trained adapter merged into its base once
+    and cached: None, the default, for the shipped models only; see :func:`llama_weights`);
+    for ``hf`` ``device``, ``dtype``; for ``openai`` ``base_url``, ``api_key``,
+    ``grammar_mode``, ``timeout``.
     """
     canonical = backend_name(name)
     if canonical == "openai":
@@ -69,15 +71,47 @@ def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Back
             )
         from .llamacpp import LlamaCppBackend
 
-        if ref.adapter is not None:
-            kw.setdefault("lora_path", ref.lora_gguf)
+        merge = kw.pop("merge", None)
+        path = ref.path
+        if "lora_path" not in kw:
+            path, lora = llama_weights(ref, merge=merge)
+            if lora is not None:
+                kw["lora_path"] = lora
         kw.setdefault("prompt_format", ref.prompt_format)
         kw.setdefault("sampling", ref.sampling)
-        return LlamaCppBackend(ref.path, **kw)
+        return LlamaCppBackend(path, **kw)
     from .hf import TransformersBackend
 
     hf_backend: Backend = TransformersBackend(ref, **kw)
     return hf_backend
+
+
+def llama_weights(ref: Any, *, merge: bool | None = None) -> tuple[str, str | None]:
+    """The files llama.cpp runs for a resolved GGUF model (a ``ModelRef``): ``(model, lora)``.
+
+    A trained adapter directory is merged into its base once and cached
+    (:func:`minions.generation.merge.cached_merge`), so no adapter runs at run time: with
+    ``merge=None`` (the default) for the shipped models only (a user's adapter runs as it is;
+    ``minions train export --format gguf`` merges it), with ``True`` for any, with ``False``
+    never. Without the ``gguf`` package the adapter runs at run time."""
+    from pathlib import Path
+
+    from ..models import SHIPPED_ADAPTER
+
+    if ref.adapter is None:
+        return ref.path, None
+    shipped = Path(ref.adapter).resolve().parent == SHIPPED_ADAPTER.parent
+    if merge is False or (merge is None and not shipped):
+        return ref.path, ref.lora_gguf
+    from ...core.errors import MissingDependency
+    from ..merge import cached_merge
+
+    try:
+        return str(cached_merge(ref.adapter)), None
+    except MissingDependency:
+        if merge:
+            raise
+        return ref.path, ref.lora_gguf
 
 
 __all__ = [
@@ -92,5 +126,6 @@ __all__ = [
     "Message",
     "Prompt",
     "backend_name",
+    "llama_weights",
     "load_backend",
 ]
