@@ -119,6 +119,20 @@ def test_model_entries_and_conditions() -> None:
     )
 
 
+
+def test_default_is_the_worlds_own_shipped_model() -> None:
+    """``--models default --env Zones-v0`` evaluates the Zones model, as ``generate --env`` runs
+    it (it used to evaluate the foraging model on Zones' tasks: 0%)."""
+    from minions.generation.models import ENV_ADAPTERS, SHIPPED_ADAPTER
+    from trainers.experiment import ModelSpec
+
+    zones = ModelSpec.parse("default", ["constrained"], env="Zones-v0")
+    assert zones.name == "default" and zones.model == str(ENV_ADAPTERS["Zones-v0"])
+    assert ModelSpec.parse("default", ["constrained"], env="Foraging-v1").model == "default"
+    assert ModelSpec.parse("default", ["constrained"]).model == "default"
+    assert str(SHIPPED_ADAPTER) != zones.model
+
+
 def test_trials_file_drops_a_torn_last_line(tmp_path: Path) -> None:
     log = TrialLog(tmp_path)
     log.append([{"model": "m", "trial": 0}, {"model": "m", "trial": 1}])

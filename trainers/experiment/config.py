@@ -123,7 +123,15 @@ class ModelSpec:
     conditions: tuple[str, ...] = ()
 
     @classmethod
-    def parse(cls, entry: str, conditions: Sequence[str], backend: str | None = None) -> ModelSpec:
+    def parse(
+        cls,
+        entry: str,
+        conditions: Sequence[str],
+        backend: str | None = None,
+        env: str | None = None,
+    ) -> ModelSpec:
+        """``NAME[@CONDITION]`` or a server URL; ``default`` in an ``env`` that ships its own
+        model stands for that model (as ``minions generate --env`` does), under its name."""
         entry = entry.strip()
         if not entry:
             raise ConfigError("an empty model name in --models")
@@ -142,10 +150,16 @@ class ModelSpec:
         from minions.generation.backends import backend_name
         from minions.generation.models import resolve_model
 
-        ref = resolve_model(entry)  # ConfigError for a name it does not know
+        model = entry
+        if entry == "default" and env is not None:
+            from minions.generation.models import env_default
+
+            own = env_default(env)
+            model = str(own) if own is not None else entry
+        ref = resolve_model(model)  # ConfigError for a name it does not know
         local = "hf" if ref.kind in ("hf_dir", "hub") else "llama"
         name = backend_name(backend) if backend else local
-        return cls(entry, name, entry, None, conds)
+        return cls(entry, name, model, None, conds)
 
     def check_installed(self) -> None:
         """Fail now, not after an hour of other models, when this backend cannot load."""

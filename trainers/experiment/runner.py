@@ -144,7 +144,10 @@ def plan(config: ExperimentConfig) -> Plan:
                 f"prompt file {prompt_file.path!r}: task {task.name!r} names metrics {bad} that "
                 f"{config.env} does not report; it reports: {', '.join(sorted(known))}"
             )
-    models = tuple(ModelSpec.parse(m, config.conditions, config.backend) for m in config.models)
+    models = tuple(
+        ModelSpec.parse(m, config.conditions, config.backend, env=config.env)
+        for m in config.models
+    )
     seen: set[tuple[str, str]] = set()
     for spec in models:
         spec.check_installed()
