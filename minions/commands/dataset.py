@@ -188,6 +188,32 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_simplify)
 
+    p = ds.add_parser(
+        "regularize",
+        help="give sibling tasks trees built from each other's (renamed, composed)",
+        description="Each task's tree replaced by one built from other tasks' trees where the "
+        "simulator says it does the task as well (trainers.datasets.regularize): a family of "
+        "tasks that differ only in their arguments (cover:north, cover:south) gets one tree, "
+        "renamed; a task with a goal more than another task (X,avoid:hazard and X) gets X's "
+        "tree behind that goal's branch. Every row of a changed task gets its new tree. "
+        "Simulations are cached in OUT.sims.jsonl (--resume reuses them); OUT is written "
+        "whole at the end.",
+    )
+    p.add_argument("file", metavar="FILE", help="rows (JSONL) with task and tree")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="JSONL file to write")
+    p.add_argument("--env", default="Foraging-v1", metavar="E", help="environment id")
+    p.add_argument("--seeds", default="0,1,2,3", metavar="S,S", help="training seeds (0,1,2,3)")
+    p.add_argument(
+        "--steps", type=int, default=None, metavar="N", help="simulation steps (the env's)"
+    )
+    p.add_argument(
+        "--tolerance", type=float, default=0.02, metavar="X", help="score it may lose (0.02)"
+    )
+    p.add_argument("--no-compose", action="store_true", help="renaming within families only")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (CPUs)")
+    p.add_argument("--resume", action="store_true", help="reuse OUT.sims.jsonl of a killed run")
+    p.set_defaults(func=_regularize)
+
     p = ds.add_parser("check", help="check rows and prompt overlap; exit 1 on problems")
     p.add_argument("files", nargs="+", metavar="FILE")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -407,25 +433,12 @@ def _enrich(args: argparse.Namespace) -> int:
 
 
 def _simplify(args: argparse.Namespace) -> int:
-    import os
-
-    import sim
     from trainers.datasets.io import read_rows
-    from trainers.datasets.search import Simulations
     from trainers.datasets.simplify import simplify_rows
 
-    if args.env not in sim.registry:
-        raise ConfigError(f"unknown environment {args.env!r}; see `minions env list`")
-    out = Path(args.output)
-    cache = out.with_name(out.name + ".sims.jsonl")
-    if out.exists() and not args.resume:
-        raise ConfigError(f"{out} exists; pass --resume or choose another --output")
-    if cache.exists() and not args.resume:
-        cache.unlink()
-    rows = read_rows(args.file)
-    steps = args.steps if args.steps is not None else int(sim.registry[args.env].make().steps)
-    sims = Simulations(env=args.env, steps=steps, workers=args.workers, cache=cache)
+    out, sims, steps = _sims_for(args)
     try:
+        rows = read_rows(args.file)
         new, done = simplify_rows(
             rows,
             env=args.env,
@@ -437,17 +450,75 @@ def _simplify(args: argparse.Namespace) -> int:
         )
     finally:
         sims.close()
-    tmp = out.with_name(out.name + ".tmp")
-    with tmp.open("w", encoding="utf-8") as f:
-        for row in new:
-            f.write(json.dumps(row) + "\n")
-    os.replace(tmp, out)
+    _write_rows(out, new)
     before = sum(d.original_nodes for d in done)
     after = sum(d.nodes for d in done)
     changed = len({d.original for d in done if d.changed})
     print(
         f"{len(rows)} rows -> {len(new)} rows ({changed} trees simplified; nodes {before} -> "
         f"{after}) -> {out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _sims_for(args: argparse.Namespace) -> tuple[Path, Any, int]:
+    """``dataset simplify|regularize``'s output path, cached :class:`Simulations` and steps."""
+    import sim
+    from trainers.datasets.search import Simulations
+
+    if args.env not in sim.registry:
+        raise ConfigError(f"unknown environment {args.env!r}; see `minions env list`")
+    out = Path(args.output)
+    cache = out.with_name(out.name + ".sims.jsonl")
+    if out.exists() and not args.resume:
+        raise ConfigError(f"{out} exists; pass --resume or choose another --output")
+    if cache.exists() and not args.resume:
+        cache.unlink()
+    steps = args.steps if args.steps is not None else int(sim.registry[args.env].make().steps)
+    return out, Simulations(env=args.env, steps=steps, workers=args.workers, cache=cache), steps
+
+
+def _write_rows(out: Path, rows: list[dict[str, Any]]) -> None:
+    import os
+
+    tmp = out.with_name(out.name + ".tmp")
+    with tmp.open("w", encoding="utf-8") as f:
+        for row in rows:
+            f.write(json.dumps(row) + "\n")
+    os.replace(tmp, out)
+
+
+def _regularize(args: argparse.Namespace) -> int:
+    from trainers.datasets.io import read_rows
+    from trainers.datasets.regularize import regularize_rows
+
+    out, sims, steps = _sims_for(args)
+    try:
+        rows = read_rows(args.file)
+        new, done = regularize_rows(
+            rows,
+            env=args.env,
+            seeds=_seeds(args.seeds),
+            steps=steps,
+            tolerance=args.tolerance,
+            sims=sims,
+            compose_goals=not args.no_compose,
+        )
+    finally:
+        sims.close()
+    _write_rows(out, new)
+    for d in sorted(done.values(), key=lambda d: d.task):
+        if d.changed:
+            print(
+                f"  {d.task}: {d.source} (success {d.original_success_rate:.2f} -> "
+                f"{d.success_rate:.2f}, score {d.original_score:.3f} -> {d.score:.3f})",
+                file=sys.stderr,
+            )
+    changed = sum(d.changed for d in done.values())
+    print(
+        f"{len(rows)} rows -> {len(new)} rows ({changed} of {len(done)} tasks got a shared "
+        f"tree) -> {out}",
         file=sys.stderr,
     )
     return 0
