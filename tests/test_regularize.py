@@ -179,3 +179,20 @@ def test_cli_writes_resumes_and_refuses_to_overwrite(
     assert main([*args, "--resume"]) == 0
     assert cache.stat().st_size == before  # every simulation came from the cache
     assert [json.loads(line) for line in out.read_text().splitlines()] == rows
+
+
+def test_the_adapt_loop_shares_trees_before_it_trains_when_asked() -> None:
+    from trainers.config import AdaptConfig
+    from trainers.rft import regularized
+
+    rows = [{"prompt": f"p{i}", "task": t, "tree": x} for i, (t, x) in enumerate(PAIRS)]
+    rows.append({"prompt": "old", "task": "cover:north", "tree": COVER_NORTH, "replay": True})
+    cfg = AdaptConfig(
+        tasks=("cover:north",), env=ENV, output_dir="unused", steps=600, regularize=True
+    )
+    out = regularized(cfg, rows)
+    north = [r for r in out if r["task"] == "cover:north"]
+    assert [r["prompt"] for r in north] == ["p2", "old"] and north[1]["replay"]
+    assert {r["tree"] for r in north} == {COVER_WEST.replace("west", "north")}
+    off = AdaptConfig(tasks=("cover:north",), env=ENV, output_dir="unused")
+    assert not off.regularize and regularized(off, rows) == rows

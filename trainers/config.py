@@ -261,6 +261,12 @@ class RFTConfig(TrainerConfig):
     that change nothing, and tasks that share a goal share its part of the tree."""
     simplify_tolerance: float = 0.02
     """How far below a kept tree's reward its simplification may score."""
+    regularize: bool = False
+    """Before an iteration trains, its rows (the kept trees' and the replay's) get trees shared
+    across sibling tasks where the simulator says they do as well on ``seeds``
+    (:mod:`trainers.datasets.regularize`, with ``simplify_tolerance``): tasks that differ only
+    in an argument get one renamed tree, a task with one goal more gets the other's tree behind
+    that goal's branch."""
     search_children: int = 16
     """mutants per searched task per generation"""
     search_initial: int = 64

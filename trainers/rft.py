@@ -24,7 +24,8 @@ Each iteration ``i`` (files under ``DIR/iter-i/``; a phase whose file exists is 
    every prompt of the task, :func:`task_rows`, and with ``row_prompts_per_style`` with more
    prompts than were sampled, :func:`row_prompts`) plus ``replay_rows``
    rows of ``replay`` (a dataset the start model was trained on, so the tasks not sampled keep
-   their trees; marked ``replay``): a fresh adapter on the base model each iteration
+   their trees; marked ``replay``), with ``regularize`` their trees shared across sibling
+   tasks first (:func:`regularized`): a fresh adapter on the base model each iteration
    (``restart_from_base``, as in ReST-EM), or the current model's adapter trained on
    (``restart_from_base = false``: cheaper, and what a loop started from a trained model wants);
 5. **evaluate** (``eval.json``) — greedy trees for the dev prompts: validity, score, success.
@@ -381,6 +382,25 @@ def simplify_kept(
     ]  # fmt: skip
 
 
+def regularized(cfg: RFTConfig, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """With ``cfg.regularize``: ``rows`` with trees shared across sibling tasks
+    (:func:`trainers.datasets.regularize.regularize_rows` on ``cfg.seeds``); without, as they
+    are."""
+    if not cfg.regularize or not rows:
+        return rows
+    from .datasets.regularize import regularize_rows
+
+    out, _ = regularize_rows(
+        rows,
+        env=cfg.env,
+        seeds=cfg.seeds,
+        steps=cfg.steps,
+        tolerance=cfg.simplify_tolerance,
+        workers=1,
+    )
+    return out
+
+
 def merge(
     earlier: list[dict[str, Any]],
     new: list[dict[str, Any]],
@@ -617,7 +637,8 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         if kept_all and not (folder / "train.jsonl").is_file():
             paired = row_prompts(cfg, train_prompts, dev)
             rows = task_rows(kept_all, paired, cfg.trees_per_task)
-            _write_jsonl(folder / "train.jsonl", [*rows, *replay_rows(cfg, it)])
+            both = regularized(cfg, [*rows, *replay_rows(cfg, it)])
+            _write_jsonl(folder / "train.jsonl", both)
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 

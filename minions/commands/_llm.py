@@ -40,8 +40,9 @@ def add_model_args(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="llama backend's decoding threads (default: half the cores, which stays fast when "
-        "other jobs share the machine; on an idle machine all cores decode about 30%% faster)",
+        help="llama backend's decoding threads (default: the cores other processes leave "
+        "free, counted before each tree: all of them on an idle machine, fewer beside other "
+        "jobs, where llama.cpp's spinning threads would slow each other)",
     )
     parser.add_argument(
         "--base-url",
