@@ -231,10 +231,13 @@ def main(argv: list[str] | None = None) -> int:
         "--threads",
         type=int,
         default=None,
-        help="CPU threads for both servers (default: llama.cpp's)",
+        help="CPU threads for both servers (default: every core, for both: minions would "
+        "otherwise count the free cores and llama.cpp's server take half of them)",
     )
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = parser.parse_args(argv)
+    if args.threads is None:
+        args.threads = os.cpu_count() or 1
     levels = [int(x) for x in args.levels.split(",")]
 
     from minions.core.compile import compile_grammar

@@ -6,7 +6,7 @@ on this project's 2-core CPU the shipped adapter makes a decoded token about 20%
 same weights merged (9.9 against 8.4 ms at two threads). :func:`export_merged_gguf` writes the
 merge (``minions train export --format gguf`` calls it), and :func:`cached_merge` keeps one per
 adapter in the cache, which the llama backend loads for the shipped models
-(:func:`minions.generation.backends.load_backend`).
+(:func:`minions.generation.backends.llama_weights`).
 """
 
 from __future__ import annotations

@@ -185,23 +185,15 @@ def _regularize(
                 by_task[canon[name]].append(xml)
     task_of = {canon[n]: t for n, t in tasks.items()}
 
-    def figures(task: str, xmls: list[str]) -> list[tuple[float, float, tuple[Any, ...]] | None]:
-        out: list[tuple[float, float, tuple[Any, ...]] | None] = []
-        for runs in sims.run(xmls, seeds):
-            if runs is None:
-                out.append(None)
-            else:
-                t = task_of[task]
-                out.append((T.success_rate(t, runs), T.mean_score(t, runs), tuple(runs)))
-        return out
-
-    # each task's best own tree is its bar
+    # each task's best own tree is its bar (every task's trees in one batch)
+    jobs = [(task, task, xml) for task, xmls in sorted(by_task.items()) for xml in xmls]
+    scored: dict[str, list[tuple[tuple[float, float, tuple[Any, ...]], str]]] = {}
+    for (_, task, xml), fig in zip(jobs, _batch(sims, jobs, seeds, task_of), strict=True):
+        if fig is not None:
+            scored.setdefault(task, []).append((fig, xml))
     best: dict[str, dict[str, Any]] = {}
-    for task, xmls in sorted(by_task.items()):
-        scored = [(f, x) for f, x in zip(figures(task, xmls), xmls, strict=True) if f]
-        if not scored:
-            continue
-        (rate, score, runs), xml = max(scored, key=lambda p: (p[0][0], p[0][1], -len(p[1])))
+    for task, options in scored.items():
+        (rate, score, runs), xml = max(options, key=lambda p: (p[0][0], p[0][1], -len(p[1])))
         best[task] = {"xml": xml, "rate": rate, "score": score, "runs": runs, "source": "own"}
     bar = {t: (b["rate"], b["score"]) for t, b in best.items()}
     bar_xml = {t: str(b["xml"]) for t, b in best.items()}
