@@ -119,7 +119,6 @@ def test_model_entries_and_conditions() -> None:
     )
 
 
-
 def test_default_is_the_worlds_own_shipped_model() -> None:
     """``--models default --env Zones-v0`` evaluates the Zones model, as ``generate --env`` runs
     it (it used to evaluate the foraging model on Zones' tasks: 0%)."""

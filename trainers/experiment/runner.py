@@ -145,8 +145,7 @@ def plan(config: ExperimentConfig) -> Plan:
                 f"{config.env} does not report; it reports: {', '.join(sorted(known))}"
             )
     models = tuple(
-        ModelSpec.parse(m, config.conditions, config.backend, env=config.env)
-        for m in config.models
+        ModelSpec.parse(m, config.conditions, config.backend, env=config.env) for m in config.models
     )
     seen: set[tuple[str, str]] = set()
     for spec in models:
