@@ -56,7 +56,9 @@ def test_a_changed_adapter_is_merged_again_and_a_users_is_not_merged(
     assert llama_weights(ref) == (ref.path, ref.lora_gguf)  # a user's adapter runs as it is
     first = cached_merge(mine, quiet=True)
     meta = mine / "minions.json"
-    meta.write_text(meta.read_text().replace('"rows"', '"note": "retrained", "rows"'))
+    text = meta.read_text()
+    meta.write_text(text.replace('"rows"', '"note": "retrained", "rows"'))
+    assert meta.read_text() != text
     second, _ = llama_weights(resolve_model(str(mine)), merge=True)
     assert Path(second) != first and Path(second).is_file()
     assert not first.exists()  # the older merge of the same directory is removed
@@ -75,12 +77,16 @@ def test_a_broken_adapter_is_refused_before_merging(
     (mine / "adapter.gguf").write_bytes(data[:100_000])
     with pytest.raises((BackendError, ConfigError), match=r"adapter\.gguf"):
         cached_merge(mine, quiet=True)
-    assert not list((tmp_path / "cache" / "merged").glob("*.gguf"))
+    assert not list((tmp_path / "cache" / "merged").glob("*"))  # no partial file either
 
 
-def _stat(busy: int, idle: int) -> str:
-    # user nice system idle iowait irq softirq steal
-    return f"cpu  {busy} 0 0 {idle} 0 0 0 0 0 0\ncpu0 1 2 3 4\n"
+def _stat(busy: int, idle: int, other: int = 0) -> str:
+    """The total line and two cores' lines (user nice system idle iowait irq softirq steal):
+    core 0 gets ``busy`` ticks, core 1 ``other``."""
+    return (
+        f"cpu  {busy + other} 0 0 {2 * idle} 0 0 0 0 0 0\n"
+        f"cpu0 {busy} 0 0 {idle} 0 0 0 0 0 0\ncpu1 {other} 0 0 {idle} 0 0 0 0 0 0\n"
+    )
 
 
 def test_free_cores_count_what_other_processes_keep_busy(
@@ -94,6 +100,7 @@ def test_free_cores_count_what_other_processes_keep_busy(
     monkeypatch.setattr(cores.time, "monotonic", lambda: clock[0])
     monkeypatch.setattr(cores, "_own_seconds", lambda: own[0])
     monkeypatch.setattr(cores, "_IMPORTED", None)
+    monkeypatch.setattr(cores, "_affinity", lambda: {0, 1})
 
     stat.write_text(_stat(busy=10_000, idle=10_000))
     free = cores.FreeCores(cores=2)
@@ -119,6 +126,31 @@ def test_free_cores_count_what_other_processes_keep_busy(
     clock[0] += 1.0
     stat.write_text(_stat(busy=10_455, idle=10_347))
     assert free.free() == 2
+
+
+def test_free_cores_count_only_the_cores_this_process_may_use(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    stat = tmp_path / "stat"
+    monkeypatch.setattr(cores, "STAT", stat)
+    monkeypatch.setattr(cores, "HZ", 100)
+    clock = [0.0]
+    monkeypatch.setattr(cores.time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(cores, "_own_seconds", lambda: 0.0)
+    monkeypatch.setattr(cores, "_IMPORTED", None)
+    monkeypatch.setattr(cores, "_affinity", lambda: {0})  # taskset -c 0
+    stat.write_text(_stat(busy=0, idle=0))
+    free = cores.FreeCores(cores=1)
+    clock[0] += 1.0
+    stat.write_text(_stat(busy=0, idle=100, other=100))  # core 1, not ours, fully busy
+    assert free.free() == 1
+    quota = tmp_path / "cpu.max"
+    quota.write_text("100000 100000\n")  # a container's --cpus 1
+    monkeypatch.setattr(cores, "CPU_MAX", quota)
+    monkeypatch.setattr(cores, "_affinity", lambda: {0, 1, 2, 3})
+    assert cores.cpu_count() == 1
+    quota.write_text("max 100000\n")
+    assert cores.cpu_count() == 4
 
 
 def test_free_cores_without_proc_stat_is_half_the_cores(

@@ -87,6 +87,8 @@ def test_families_and_renaming() -> None:
     assert renaming("cover:north", "aggregate:north") is None  # another family
     assert renaming("disperse", "disperse") == {}
     assert renaming("a:x,b:x", "a:y,b:z") is None  # one argument cannot become two
+    assert renaming("a:x,b:x", "a:x,b:z") is None  # nor stay and change at once
+    assert renaming("a:x,b:y", "a:y,b:x") == {"x": "y", "y": "x"}  # a swap is one renaming
     names = {"is_in_north_zone", "is_in_south_zone", "state_seek_south_zone", "stop"}
     tree = parse_xml(_bt(_seq(_c("is_in_north_zone"), _a("stop"))))
     out = rename(tree, {"north": "south"}, names)
@@ -132,6 +134,8 @@ def test_rows_get_their_tasks_new_tree_and_bad_rows_pass(tmp_path: Path) -> None
         {"prompt": "Broken.", "task": "cover:west", "tree": "<BehaviorTree><Sequence>"},
         {"prompt": "Unknown.", "task": "cover:west", "tree": _bt(_seq(_s("dance")))},
         {"prompt": "no task", "tree": COVER_NORTH},
+        {"prompt": "no tree", "task": "cover:north"},
+        {"prompt": "Sweep the west zone.", "task": "cover:west", "tree": COVER_WEST},  # a repeat
     ]
     new, done = regularize_rows(rows, env=ENV, workers=1)
     assert [r["prompt"] for r in new] == [r["prompt"] for r in rows]

@@ -187,10 +187,10 @@ MERGED_QUANT = "q8_0"
 
 def cached_merge(directory: str | Path, *, quant: str = MERGED_QUANT, quiet: bool = False) -> Path:
     """The merge of the trained adapter directory ``directory`` into its base, written once into
-    ``cache_dir()/merged/`` and reused while the adapter, its ``minions.json`` and the base stay
-    the same (the file name carries a hash of the three); an older merge of the same directory
-    name is removed. The first call takes a few seconds (5 s for the shipped adapter) and says
-    so on stderr unless ``quiet``."""
+    ``cache_dir()/merged/`` and reused while the adapter, its ``minions.json`` and the base (its
+    file name and size) stay the same (the file name carries a hash of them and of the
+    directory's path); an older merge of the same directory is removed. The first call takes
+    a few seconds (5 s for the shipped adapter) and says so on stderr unless ``quiet``."""
     from .backends.lora import META_FILE, adapter_gguf
     from .models import cache_dir, resolve_model
 
@@ -203,8 +203,12 @@ def cached_merge(directory: str | Path, *, quant: str = MERGED_QUANT, quiet: boo
     digest.update(adapter_gguf(directory).read_bytes())
     digest.update((directory / META_FILE).read_bytes())
     digest.update(f"{base.name}:{base.stat().st_size}:{quant}".encode())
+    # the directory's own path in the name: two adapters of one directory name never clean up
+    # each other's merge
+    where = hashlib.sha256(str(directory.resolve()).encode()).hexdigest()[:8]
+    stem = f"{directory.name}-{where}"
     root = cache_dir() / "merged"
-    target = root / f"{directory.name}-{digest.hexdigest()[:16]}.{quant}.gguf"
+    target = root / f"{stem}-{digest.hexdigest()[:16]}.{quant}.gguf"
     done = target.with_name(target.name + ".ok")
     if target.is_file() and done.is_file() and done.read_text() == str(target.stat().st_size):
         return target
@@ -221,8 +225,11 @@ def cached_merge(directory: str | Path, *, quant: str = MERGED_QUANT, quiet: boo
     finally:
         partial.unlink(missing_ok=True)
     done.write_text(str(target.stat().st_size))
-    for old in root.glob(f"{directory.name}-*.{quant}.gguf"):
-        if old != target and len(old.name) == len(target.name):  # this name's older merges only
-            old.unlink(missing_ok=True)
-            old.with_name(old.name + ".ok").unlink(missing_ok=True)
+    import glob
+
+    for old in root.glob(f"{glob.escape(stem)}-*"):
+        # this directory's older merges, and partial files a killed merge of it left
+        if old.name.startswith(target.name) or old.name == target.name + ".ok":
+            continue
+        old.unlink(missing_ok=True)
     return target

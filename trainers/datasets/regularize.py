@@ -84,12 +84,12 @@ def renaming(source: str, target: str) -> dict[str, str] | None:
     mapping: dict[str, str] = {}
     for a, b in zip(source.split(","), target.split(","), strict=True):
         (_, x), (_, y) = split_goal(a), split_goal(b)
-        if x is None or y is None or x == y:
+        if x is None or y is None:
             continue
         if mapping.get(x, y) != y:
-            return None  # one argument would have to become two
+            return None  # one argument would have to become two (kept ones count)
         mapping[x] = y
-    return mapping
+    return {x: y for x, y in mapping.items() if x != y}
 
 
 def rename(tree: Node, mapping: Mapping[str, str], primitives: set[str]) -> Node | None:
@@ -175,7 +175,9 @@ def _regularize(
     compose_goals: bool,
 ) -> dict[str, Regularized]:
     tasks = {name: T.get_task(name, env) for name, _ in pairs}
-    canon = {name: t.name for name, t in tasks.items()}
+    # keyed by the composition string (its goals): a named task (``maintain``) joins the
+    # families and compositions of the goals it is made of
+    canon = {name: str(getattr(t, "composition", t.name)) for name, t in tasks.items()}
     by_task: dict[str, list[str]] = {}
     for name, xml in pairs:
         node = _parse(xml)
@@ -354,31 +356,40 @@ def regularize_rows(
     rows: Sequence[Mapping[str, Any]], *, env: str, **kwargs: Any
 ) -> tuple[list[dict[str, Any]], dict[str, Regularized]]:
     """Rows with each task's tree replaced by its regularized tree (every row of a task gets
-    the same tree), and the per-task results. Rows without a task, or of a task left out, pass
-    unchanged; a dataset row (one with ``metrics``) gets the new tree's metrics on the seeds.
-    Rows that become equal in prompt and tree are kept once."""
-    todo = [(str(r["task"]), str(r["tree"])) for r in rows if r.get("task")]
+    the same tree), and the per-task results (keyed by the task's composition string). Rows
+    without a task or a tree, or of a task left out, pass unchanged; a dataset row (one with
+    ``metrics``) gets the new tree's metrics on the seeds, a sampled row (``reward``,
+    ``success``) the new tree's figures. A rewritten row equal in prompt and tree to a row
+    already kept is dropped; the input's own rows are never."""
+    todo = [(str(r["task"]), str(r["tree"])) for r in rows if r.get("task") and r.get("tree")]
     done = regularize(todo, env=env, **kwargs)
     out: list[dict[str, Any]] = []
     seen: set[tuple[str, str]] = set()
     for row in rows:
         new = dict(row)
-        if row.get("task"):
-            d = done.get(T.get_task(str(row["task"]), env).name)
-            if d is not None and d.changed:
-                new["regularized_from"] = str(row["tree"])
-                new["regularized"] = d.source
-                new["tree"] = d.xml
-                if "metrics" in new:
-                    new.update(
-                        seeds=list(d.seeds),
-                        metrics=[dict(m) for m in d.metrics],
-                        score=d.score,
-                        success_rate=d.success_rate,
-                    )
-        pair = (str(new.get("prompt", "")), str(new["tree"]))
-        if pair in seen:
-            continue
-        seen.add(pair)
+        d = None
+        if row.get("task") and row.get("tree"):
+            t = T.get_task(str(row["task"]), env)
+            d = done.get(str(getattr(t, "composition", t.name)))
+        if d is not None and d.changed:
+            new["regularized_from"] = str(row["tree"])
+            new["regularized"] = d.source
+            new["tree"] = d.xml
+            for key, value in (("reward", d.score), ("success", d.success_rate)):
+                if key in new:  # a sampled row's figures are the new tree's
+                    new[key] = value
+            if "metrics" in new:
+                new.update(
+                    seeds=list(d.seeds),
+                    metrics=[dict(m) for m in d.metrics],
+                    score=d.score,
+                    success_rate=d.success_rate,
+                )
+            pair = (str(new.get("prompt", "")), str(new["tree"]))
+            if pair in seen:  # a rewritten row equal to one kept already
+                continue
+            seen.add(pair)
+        elif row.get("tree"):
+            seen.add((str(row.get("prompt", "")), str(row["tree"])))
         out.append(new)
     return out, done

@@ -93,7 +93,8 @@ def llama_weights(ref: Any, *, merge: bool | None = None) -> tuple[str, str | No
     (:func:`minions.generation.merge.cached_merge`), so no adapter runs at run time: with
     ``merge=None`` (the default) for the shipped models only (a user's adapter runs as it is;
     ``minions train export --format gguf`` merges it), with ``True`` for any, with ``False``
-    never. Without the ``gguf`` package the adapter runs at run time."""
+    never. Without the ``gguf`` package, or when the merge cannot be written (a full disk, a
+    read-only cache), the default runs the adapter at run time instead."""
     from pathlib import Path
 
     from ..models import SHIPPED_ADAPTER
@@ -103,14 +104,18 @@ def llama_weights(ref: Any, *, merge: bool | None = None) -> tuple[str, str | No
     shipped = Path(ref.adapter).resolve().parent == SHIPPED_ADAPTER.parent
     if merge is False or (merge is None and not shipped):
         return ref.path, ref.lora_gguf
-    from ...core.errors import MissingDependency
+    import sys
+
+    from ...core.errors import ConfigError, MissingDependency
     from ..merge import cached_merge
 
     try:
         return str(cached_merge(ref.adapter)), None
-    except MissingDependency:
+    except (MissingDependency, ConfigError, OSError) as exc:
         if merge:
             raise
+        if not isinstance(exc, MissingDependency):  # a full disk, a read-only cache
+            print(f"note: running the adapter unmerged ({exc})", file=sys.stderr)
         return ref.path, ref.lora_gguf
 
 

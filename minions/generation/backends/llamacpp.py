@@ -105,9 +105,9 @@ class LlamaCppBackend:
         # llama.cpp's spinning thread barrier makes two threads ~2x slower than one. A given
         # ``n_threads`` is kept as it is. Long prompt batches get ``n_threads_batch`` threads
         # when given, switched around the prompt's evaluation; by default the same count.
-        free = FreeCores() if n_threads is None else None
+        free = FreeCores() if not n_threads else None  # 0 or None: counted
         self.free_cores = free
-        threads = n_threads if free is None else free.free()
+        threads = free.free() if free is not None else int(n_threads or 1)
         self.n_threads = threads
         self.n_threads_batch = n_threads_batch
         self.n_threads_prompt = n_threads_batch or threads

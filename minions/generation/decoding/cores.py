@@ -25,27 +25,54 @@ MIN_WINDOW = 0.1
 ticks of 1/HZ s, too coarse to judge a shorter window)."""
 
 
-def cpu_count() -> int:
-    """Cores this process may run on (its affinity mask where the OS has one)."""
+CPU_MAX = Path("/sys/fs/cgroup/cpu.max")
+
+
+def _affinity() -> set[int] | None:
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        return set(os.sched_getaffinity(0))
     except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
+        return None
+
+
+def cpu_count() -> int:
+    """Cores this process may run on: its affinity mask where the OS has one, capped by a cgroup
+    CPU quota (``cpu.max``, a container's ``--cpus``)."""
+    mask = _affinity()
+    cores = len(mask) if mask else (os.cpu_count() or 1)
+    try:
+        quota, period = CPU_MAX.read_text().split()[:2]
+        if quota != "max":
+            cores = min(cores, max(1, int(int(quota) / int(period))))
+    except (OSError, ValueError):
+        pass
+    return max(1, cores)
 
 
 def _busy_seconds() -> float | None:
-    """Seconds every core of the machine spent busy since boot, or None without ``/proc/stat``."""
+    """Seconds the cores this process may run on spent busy since boot (the ``cpuN`` lines of its
+    affinity mask; the ``cpu`` total without one), or None without ``/proc/stat``."""
     try:
-        line = STAT.read_text().split("\n", 1)[0]
+        lines = STAT.read_text().splitlines()
     except OSError:
         return None
-    fields = line.split()
-    if not fields or fields[0] != "cpu" or len(fields) < 5:
-        return None
-    ticks = [int(x) for x in fields[1:9]]
-    # user nice system idle iowait irq softirq steal: everything but idle and iowait is busy
-    busy = sum(ticks) - ticks[3] - (ticks[4] if len(ticks) > 4 else 0)
-    return busy / HZ
+    mask = _affinity()
+    busy = 0
+    seen = False
+    for line in lines:
+        fields = line.split()
+        if len(fields) < 6 or not fields[0].startswith("cpu"):
+            continue
+        name = fields[0][3:]
+        if (mask is None and name) or (
+            mask is not None and (not name.isdigit() or int(name) not in mask)
+        ):
+            continue
+        ticks = [int(x) for x in fields[1:9]]
+        # user nice system idle iowait irq softirq steal: all but idle and iowait are busy
+        busy += sum(ticks) - ticks[3] - ticks[4]
+        seen = True
+    return busy / HZ if seen else None
 
 
 def _own_seconds() -> float:
