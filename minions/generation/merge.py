@@ -2,8 +2,9 @@
 ``lora_path``.
 
 llama.cpp applies a LoRA adapter at run time as extra matrix products in every adapted layer:
-on this project's 2-core CPU the shipped adapter makes a decoded token about 20% slower than the
-same weights merged (9.9 against 8.4 ms at two threads). :func:`export_merged_gguf` writes the
+on this project's 2-core CPU the shipped adapter makes a decoded token 15–50% slower than the
+same weights merged (``python scripts/bench_threads.py``: 14.4 against 9.6 ms at two threads
+in one run, 9.9 against 8.4 ms in another). :func:`export_merged_gguf` writes the
 merge (``minions train export --format gguf`` calls it), and :func:`cached_merge` keeps one per
 adapter in the cache, which the llama backend loads for the shipped models
 (:func:`minions.generation.backends.llama_weights`).
