@@ -55,6 +55,7 @@ from minions.core.errors import ConfigError
 
 from .config import EvalSettings, GRPOConfig, RFTConfig, SFTConfig, dump_toml
 from .data import Row, check_not_evaluation, read_rows, split_dev
+from .datasets.io import write_rows
 from .evaluate import evaluate_rows
 
 DEV_FRACTION = 0.15
@@ -145,12 +146,6 @@ def read_rows_loose(path: str) -> list[Row]:
         except (ValueError, KeyError, TypeError) as exc:
             raise ConfigError(f"prompts {path}: line {n}: {exc}") from None
     return out
-
-
-def _write_jsonl(path: Path, items: Sequence[dict[str, Any]]) -> None:
-    partial = path.with_name(path.name + ".part")
-    partial.write_text("".join(json.dumps(i) + "\n" for i in items), encoding="utf-8")
-    partial.replace(path)
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -604,12 +599,12 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             made = sample(current, train_prompts, cfg, it, progress=progress)
             # wall time of the phase: a batch's samples each carry the whole batch's seconds
             (folder / "sample.json").write_text(json.dumps({"seconds": time.perf_counter() - t}))
-            _write_jsonl(folder / "samples.jsonl", made)
+            write_rows(folder / "samples.jsonl", made)
         samples = _read_jsonl(folder / "samples.jsonl")
         times["sample"] = time.perf_counter() - t
         t = time.perf_counter()
         if not (folder / "scored.jsonl").is_file():
-            _write_jsonl(folder / "scored.jsonl", score(samples, cfg))
+            write_rows(folder / "scored.jsonl", score(samples, cfg))
         scored = _read_jsonl(folder / "scored.jsonl")
         times["simulate"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -622,7 +617,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
                 cache=folder / "search-cache.jsonl", progress=progress,
             )  # fmt: skip
             (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n")
-            _write_jsonl(folder / "searched.jsonl", found)
+            write_rows(folder / "searched.jsonl", found)
         searched = (
             _read_jsonl(folder / "searched.jsonl") if (folder / "searched.jsonl").is_file() else []
         )
@@ -630,7 +625,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
         if not (folder / "kept.jsonl").is_file():
             new = simplify_kept(picked + searched, cfg, progress=progress)
             merged = merge(kept_all, new, cfg.max_rows, cfg.best_margin)
-            _write_jsonl(folder / "kept.jsonl", merged)
+            write_rows(folder / "kept.jsonl", merged)
         kept_all = _read_jsonl(folder / "kept.jsonl")
         t = time.perf_counter()
         model_dir = folder / "model"
@@ -638,7 +633,7 @@ def run_rft(cfg: RFTConfig, *, resume: bool = False, progress: bool = True) -> d
             paired = row_prompts(cfg, train_prompts, dev)
             rows = task_rows(kept_all, paired, cfg.trees_per_task)
             both = regularized(cfg, [*rows, *replay_rows(cfg, it)])
-            _write_jsonl(folder / "train.jsonl", both)
+            write_rows(folder / "train.jsonl", both)
         if kept_all and not (model_dir / "minions.json").is_file():
             from .sft import train_sft
 

@@ -433,7 +433,7 @@ def _enrich(args: argparse.Namespace) -> int:
 
 
 def _simplify(args: argparse.Namespace) -> int:
-    from trainers.datasets.io import read_rows
+    from trainers.datasets.io import read_rows, write_rows
     from trainers.datasets.simplify import simplify_rows
 
     out, sims, steps = _sims_for(args)
@@ -450,7 +450,7 @@ def _simplify(args: argparse.Namespace) -> int:
         )
     finally:
         sims.close()
-    _write_rows(out, new)
+    write_rows(out, new)
     before = sum(d.original_nodes for d in done)
     after = sum(d.nodes for d in done)
     changed = len({d.original for d in done if d.changed})
@@ -479,18 +479,8 @@ def _sims_for(args: argparse.Namespace) -> tuple[Path, Any, int]:
     return out, Simulations(env=args.env, steps=steps, workers=args.workers, cache=cache), steps
 
 
-def _write_rows(out: Path, rows: list[dict[str, Any]]) -> None:
-    import os
-
-    tmp = out.with_name(out.name + ".tmp")
-    with tmp.open("w", encoding="utf-8") as f:
-        for row in rows:
-            f.write(json.dumps(row) + "\n")
-    os.replace(tmp, out)
-
-
 def _regularize(args: argparse.Namespace) -> int:
-    from trainers.datasets.io import read_rows
+    from trainers.datasets.io import read_rows, write_rows
     from trainers.datasets.regularize import regularize_rows
 
     out, sims, steps = _sims_for(args)
@@ -507,7 +497,7 @@ def _regularize(args: argparse.Namespace) -> int:
         )
     finally:
         sims.close()
-    _write_rows(out, new)
+    write_rows(out, new)
     for d in sorted(done.values(), key=lambda d: d.task):
         if d.changed:
             print(

@@ -71,6 +71,15 @@ def _scan(path: Path) -> _Scan:
     return _Scan(rows, good, len(data) - good, open_end)
 
 
+def write_rows(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write ``rows`` as a whole JSONL file, atomically: a partial file beside ``path`` replaces
+    it, so a kill leaves the old file or the new one, never half of either."""
+    path = Path(path)
+    partial = path.with_name(path.name + ".part")
+    partial.write_text("".join(json.dumps(dict(r)) + "\n" for r in rows), encoding="utf-8")
+    partial.replace(path)
+
+
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
     """Every row of a JSONL file, a last line without its newline included when it parses.
 

@@ -36,12 +36,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from minions import ConfigError, Node, parse_xml, to_xml
+from minions import Node, parse_xml, to_xml
 
 from . import tasks as T
 from .mutate import Mutator
-from .search import Simulations, resolve
-from .simplify import SEEDS, TOLERANCE
+from .search import Simulations
+from .simplify import SEEDS, TOLERANCE, _parse, prepared, with_figures
 
 ROOT = "BehaviorTree"
 
@@ -119,13 +119,6 @@ def compose(piece: Node, rest: Node) -> Node:
     return Node(ROOT, (Node("Selector", (piece, *branches(rest))),))
 
 
-def _parse(xml: str) -> Node | None:
-    try:
-        return parse_xml(xml)
-    except ValueError:
-        return None
-
-
 def regularize(
     trees: Iterable[tuple[str, str]],
     *,
@@ -142,19 +135,10 @@ def regularize(
     """One tree per task for the ``(task, xml)`` pairs (a task may come with several trees: its
     best on ``seeds`` stands for it), regularized as the module docstring says. Tasks whose
     trees all fail to parse, validate or simulate are left out of the answer."""
-    if tolerance < 0:
-        raise ConfigError(f"tolerance must be >= 0, got {tolerance}")
-    if not seeds:
-        raise ConfigError("regularize needs at least one seed")
-    _, gram, prims = resolve(agent, grammar, env)
-    mutator = Mutator(gram, prims)
+    mutator, prims, sims, own = prepared(
+        "regularize", env, seeds, tolerance, steps, agent, grammar, workers, "process", sims
+    )
     names = {p.name for p in prims}
-    if steps is None:
-        import sim
-
-        steps = int(sim.registry[env].make().steps)
-    own = sims is None
-    sims = sims or Simulations(env=env, steps=steps, agent=agent, grammar=grammar, workers=workers)
     try:
         return _regularize(
             list(trees), env, tuple(seeds), tolerance, sims, mutator, names, compose_goals
@@ -257,11 +241,7 @@ def _families(
                 new = rename(tree, mapping or {}, names) if mapping is not None else None
                 if new is not None and mutator.valid(new):
                     jobs.append((src, dst, to_xml(new, pretty=False)))
-        results = _batch(sims, jobs, seeds, task_of)
-        wins: dict[str, list[tuple[str, str, Any]]] = {}
-        for (src, dst, xml), fig in zip(jobs, results, strict=True):
-            if passes(dst, fig):
-                wins.setdefault(src, []).append((dst, xml, fig))
+        wins = _wins(sims, jobs, seeds, task_of, passes)
         if not wins:
             continue
         src = max(sorted(wins), key=lambda s: _rank(wins[s], best[s]))
@@ -288,6 +268,22 @@ def _rank(wins: list[tuple[str, str, Any]], template: Mapping[str, Any]) -> tupl
         template["source"] != "own",
         -len(template["xml"]),
     )
+
+
+def _wins(
+    sims: Simulations,
+    jobs: list[tuple[str, str, str]],
+    seeds: tuple[int, ...],
+    task_of: Any,
+    passes: Any,
+) -> dict[str, list[tuple[str, str, Any]]]:
+    """Per source (a template's task, a piece), the ``(task, xml, figures)`` of its candidates
+    that pass their task's bar, every job ``(source, task, xml)`` simulated in one batch."""
+    wins: dict[str, list[tuple[str, str, Any]]] = {}
+    for (src, task, xml), fig in zip(jobs, _batch(sims, jobs, seeds, task_of), strict=True):
+        if passes(task, fig):
+            wins.setdefault(src, []).append((task, xml, fig))
+    return wins
 
 
 def _batch(
@@ -338,11 +334,7 @@ def _compose(
                 cand = compose(piece, parse_xml(best[rest]["xml"]))
                 if mutator.valid(cand):
                     jobs.append((key, task, to_xml(cand, pretty=False)))
-        results = _batch(sims, jobs, seeds, task_of)
-        wins: dict[str, list[tuple[str, str, Any]]] = {}
-        for (key, task, xml), fig in zip(jobs, results, strict=True):
-            if passes(task, fig):
-                wins.setdefault(key, []).append((task, xml, fig))
+        wins = _wins(sims, jobs, seeds, task_of, passes)
         if not wins:
             continue
         key = max(sorted(wins), key=lambda k: (len(wins[k]), -len(k)))  # then the shorter
@@ -378,13 +370,7 @@ def regularize_rows(
             for key, value in (("reward", d.score), ("success", d.success_rate)):
                 if key in new:  # a sampled row's figures are the new tree's
                     new[key] = value
-            if "metrics" in new:
-                new.update(
-                    seeds=list(d.seeds),
-                    metrics=[dict(m) for m in d.metrics],
-                    score=d.score,
-                    success_rate=d.success_rate,
-                )
+            with_figures(new, d)
             pair = (str(new.get("prompt", "")), str(new["tree"]))
             if pair in seen:  # a rewritten row equal to one kept already
                 continue

@@ -79,6 +79,49 @@ def _figures(task: Any, runs: Sequence[Mapping[str, Any]]) -> tuple[float, float
     return T.mean_score(task, runs), T.success_rate(task, runs)
 
 
+def prepared(
+    what: str,
+    env: str,
+    seeds: Sequence[int],
+    tolerance: float,
+    steps: int | None,
+    agent: Any,
+    grammar: Any,
+    workers: int | None,
+    executor: str,
+    sims: Simulations | None,
+) -> tuple[Mutator, Any, Simulations, bool]:
+    """The settings :func:`simplify` and ``regularize.regularize`` share, checked: the mutator
+    (validity), the primitives, the simulations (the caller's, or new ones for ``steps``, by
+    default the environment's episode length) and whether they are new (the caller closes)."""
+    if tolerance < 0:
+        raise ConfigError(f"tolerance must be >= 0, got {tolerance}")
+    if not seeds:
+        raise ConfigError(f"{what} needs at least one seed")
+    _, gram, prims = resolve(agent, grammar, env)
+    if steps is None:
+        import sim
+
+        steps = int(sim.registry[env].make().steps)
+    own = sims is None
+    sims = sims or Simulations(
+        env=env, steps=steps, agent=agent, grammar=grammar, workers=workers, executor=executor
+    )
+    return Mutator(gram, prims), prims, sims, own
+
+
+def with_figures(row: dict[str, Any], done: Any) -> None:
+    """A dataset row (one with ``metrics``) gets the new tree's metrics and figures on the
+    seeds ``done`` (a :class:`Simplified` or ``Regularized``) ran, so it re-simulates to them."""
+    if "metrics" in row:
+        row.update(
+            seeds=list(done.seeds),
+            metrics=[dict(m) for m in done.metrics],
+            score=done.score,
+            success_rate=done.success_rate,
+        )
+
+
 def simplify(
     pairs: Iterable[tuple[str, str]],
     *,
@@ -99,20 +142,9 @@ def simplify(
     A tree whose simulation fails, or that is not valid for the agent and grammar, comes back
     unchanged with zero figures and ``rounds == 0``. ``steps`` defaults to the environment's
     episode length; ``sims`` reuses a caller's simulation cache."""
-    if tolerance < 0:
-        raise ConfigError(f"tolerance must be >= 0, got {tolerance}")
-    if not seeds:
-        raise ConfigError("simplify needs at least one seed")
     pairs = list(pairs)
-    _, gram, prims = resolve(agent, grammar, env)
-    mutator = Mutator(gram, prims)
-    if steps is None:
-        import sim
-
-        steps = int(sim.registry[env].make().steps)
-    own = sims is None
-    sims = sims or Simulations(
-        env=env, steps=steps, agent=agent, grammar=grammar, workers=workers, executor=executor
+    mutator, _, sims, own = prepared(
+        "simplify", env, seeds, tolerance, steps, agent, grammar, workers, executor, sims
     )
     tasks = {name: T.get_task(name, env) for name, _ in pairs}
     compact = [_compact(xml) for _, xml in pairs]
@@ -217,13 +249,7 @@ def simplify_rows(
                 new["simplified_from"] = d.original
                 if "nodes" in new:
                     new["nodes"] = d.nodes
-                if "metrics" in new:
-                    new.update(
-                        seeds=list(d.seeds),
-                        metrics=[dict(m) for m in d.metrics],
-                        score=d.score,
-                        success_rate=d.success_rate,
-                    )
+                with_figures(new, d)
         pair = (str(new.get("prompt", "")), str(new["tree"]))
         if pair in seen:
             continue
