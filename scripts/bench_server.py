@@ -213,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--servers",
         default="minions,llama.cpp",
-        help="comma list of minions, minions-batch (minions serve --batch-llama), llama.cpp",
+        help="comma list of minions, minions-batch (minions serve --batch-llama), "
+        "minions-decoders (minions serve --decoders N), llama.cpp",
     )
     parser.add_argument("--max-tokens", type=int, default=384)
     parser.add_argument(
@@ -226,6 +227,12 @@ def main(argv: list[str] | None = None) -> int:
         help="the penalty's window in tokens, for both servers (default 64, llama.cpp's)",
     )
     parser.add_argument("--max-batch", type=int, default=16, help="minions-batch: --max-batch")
+    parser.add_argument(
+        "--decoders",
+        type=int,
+        default=2,
+        help="minions-decoders: minions serve --decoders N, each on threads/N threads (default 2)",
+    )
     parser.add_argument("--model", default="default")
     parser.add_argument(
         "--threads",
@@ -293,12 +300,17 @@ def main(argv: list[str] | None = None) -> int:
 
         return ask
 
-    threads = [] if args.threads is None else ["--threads", str(args.threads)]
     results: list[Level] = []
 
     def command(kind: str, port: int) -> tuple[list[str], str]:
         if kind.startswith("minions"):
-            extra = ["--batch-llama", "--max-batch", str(args.max_batch)]
+            threads = ["--threads", str(args.threads)]
+            extra: list[str] = []
+            if kind == "minions-batch":
+                extra = ["--batch-llama", "--max-batch", str(args.max_batch)]
+            elif kind == "minions-decoders":  # the same cores, split between the decoders
+                share = max(1, args.threads // args.decoders)
+                extra, threads = ["--decoders", str(args.decoders)], ["--threads", str(share)]
             return [
                 sys.executable,
                 "-m",
@@ -314,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
                 "256",
                 "--log-level",
                 "warning",
-                *(extra if kind == "minions-batch" else []),
+                *extra,
                 *threads,
             ], "/health"
         cmd = [
@@ -343,8 +355,11 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     kinds = [k.strip() for k in args.servers.split(",") if k.strip()]
     for kind in kinds:
-        if kind not in ("minions", "minions-batch", "llama.cpp"):
-            parser.error(f"unknown server {kind!r}; choose minions, minions-batch, llama.cpp")
+        if kind not in ("minions", "minions-batch", "minions-decoders", "llama.cpp"):
+            parser.error(
+                f"unknown server {kind!r}; choose minions, minions-batch, minions-decoders, "
+                "llama.cpp"
+            )
         for clients in levels:
             # a fresh server per level: a level's abandoned requests cannot slow the next one
             port = free_port()
@@ -403,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     ratios: dict[str, dict[int, float]] = {}
     by = {(r.server, r.clients): r for r in results}
-    for name in ("minions", "minions-batch"):
+    for name in ("minions", "minions-batch", "minions-decoders"):
         for c in levels:
             m, ll = by.get((name, c)), by.get(("llama.cpp", c))
             if m and ll and ll.valid_per_s > 0:
@@ -429,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
                     "ratios": ratios,
                     "generate": {"p50_s": gen_p50, "p99_s": gen_p99, "n": len(single)},
                     "max_tokens": args.max_tokens,
+                    "threads": args.threads,
+                    "decoders": args.decoders,
                     "policy": policy,
                     "model": gguf,
                 },

@@ -19,6 +19,7 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
+from minions.core.errors import ConfigError
 from minions.core.validate import Validator
 from minions.generation.backends import load_backend
 from minions.generation.generate import TreeGenerator
@@ -526,3 +527,52 @@ def test_serve_with_env_takes_the_worlds_robot_and_shipped_model() -> None:
     assert s.model == str(ENV_ADAPTERS["Zones-v0"])  # not the foraging adapter
     plain = settings_from_args(build_parser().parse_args(["serve"]))
     assert plain.model == "default"  # the foraging world's shipped model
+
+
+def test_two_decoders_serve_concurrent_requests(
+    generator: TreeGenerator, checker: Validator
+) -> None:
+    # --decoders 2: two model contexts, one thread each, taking requests from one queue
+    tasks = [TASK, "Collect the scrap and drop it in the waste area.", "Stay still.", TASK]
+    app = create_app(ServerSettings(model="smollm2-135m", decoders=2))
+
+    async def once_loaded() -> tuple[dict[str, Any], list[httpx.Response]]:
+        async with app.router.lifespan_context(app):
+            transport = httpx.ASGITransport(app=app)
+            client = httpx.AsyncClient(transport=transport, base_url="http://t", timeout=120)
+            async with client as c:
+                for _ in range(600):
+                    health = (await c.get("/health")).json()
+                    if health["status"] != "loading":
+                        break
+                    await asyncio.sleep(0.1)
+                posts = (c.post("/v1/trees", json={"task": t, "max_tokens": 160}) for t in tasks)
+                return health, list(await asyncio.gather(*posts))
+
+    health, responses = asyncio.run(once_loaded())
+    assert health["status"] == "ok" and health["decoders"] == 2, health
+    assert [r.status_code for r in responses] == [200] * 4, [r.text for r in responses]
+    worker = app.state.minions.worker
+    assert worker.decoders == 2 and sum(worker.stats.per_decoder) == 4
+    assert min(worker.stats.per_decoder) >= 1  # both decoders took requests
+    trees = [r.json()["tree"] for r in responses]
+    assert all(_valid(checker, t) for t in trees)
+    # greedy: each decoder (one thread) writes the tree the module's generator writes
+    assert trees == [generator.generate(t, max_tokens=160).xml for t in tasks]
+
+
+def test_decoders_with_a_loaded_generator_is_reported(generator: TreeGenerator) -> None:
+    with TestClient(create_app(generator, settings=ServerSettings(decoders=2))) as c:
+        for _ in range(100):
+            r = c.get("/health")
+            if r.json()["status"] != "loading":
+                break
+            time.sleep(0.02)
+        assert r.json()["status"] == "error" and "decoders > 1" in r.json()["detail"]
+
+
+def test_decoders_and_llama_batching_exclude_each_other() -> None:
+    with pytest.raises(ConfigError, match="choose one"):
+        ServerSettings(decoders=2, batch_llama=True)
+    with pytest.raises(ConfigError, match="decoders must be > 0"):
+        ServerSettings(decoders=0)

@@ -63,6 +63,15 @@ def register(sub: Any) -> None:
         "instead of queueing them (see minions.generation.backends.llamacpp_batch)",
     )
     parser.add_argument(
+        "--decoders",
+        type=int,
+        default=defaults.decoders,
+        metavar="N",
+        help="model contexts decoding concurrent requests at once, each on its own thread "
+        "(llama: cores/N threads each unless --threads); on a CPU two one-thread decoders serve "
+        f"more trees/s than one two-thread one (default: {defaults.decoders})",
+    )
+    parser.add_argument(
         "--max-queue",
         type=int,
         default=defaults.max_queue,
@@ -110,6 +119,7 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         api_key=args.api_key or os.environ.get("MINIONS_API_KEY") or None,
         max_batch=args.max_batch,
         batch_llama=args.batch_llama,
+        decoders=args.decoders,
         max_queue=args.max_queue,
         request_timeout_s=args.timeout,
         backend_options=options,

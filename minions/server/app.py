@@ -154,6 +154,7 @@ def create_app(
             batching=worker.batching if worker is not None else None,
             queued=worker.queued if worker is not None else 0,
             running=worker.running if worker is not None else 0,
+            decoders=worker.decoders if worker is not None else st.settings.decoders,
             detail=st.detail,
         )
         return JSONResponse(body.model_dump(), status_code=200 if st.status == "ok" else 503)

@@ -42,6 +42,7 @@ class Health(BaseModel):
     batching: bool | None = None
     queued: int = 0
     running: int = 0
+    decoders: int = 1
     detail: str | None = None
 
 

@@ -36,6 +36,12 @@ class ServerSettings:
     multi-sequence context (``LlamaCppBackend.batching()``) instead of queueing them. Off by
     default: on two CPU cores it gained at most 1.4x in throughput at 16 clients and lost latency
     at 4 (see that module)."""
+    decoders: int = 1
+    """Model contexts decoding at once, each on its own thread taking requests from the one
+    queue (the app loads them itself; with the llama backend and no ``n_threads`` in
+    ``backend_options``, each gets ``cores // decoders`` threads). On a CPU, llama.cpp's threads
+    spin at a barrier after every layer, so two one-thread decoders on two cores serve more
+    trees per second than one two-thread decoder (``scripts/bench_server.py``)."""
     batch_wait_s: float = 0.02
     """How long the worker waits for more requests before it starts a batch."""
     request_timeout_s: float = 120.0
@@ -67,10 +73,15 @@ class ServerSettings:
             "max_agents": self.max_agents,
             "simulate_timeout_s": self.simulate_timeout_s,
             "simulate_workers": self.simulate_workers,
+            "decoders": self.decoders,
         }
         for name, value in positive.items():
             if not value > 0:
                 raise ConfigError(f"{name} must be > 0, got {value}")
+        if self.decoders > 1 and self.batch_llama:
+            raise ConfigError(
+                "decoders > 1 and batch_llama are two ways to serve concurrent requests; choose one"
+            )
         if self.batch_wait_s < 0:
             raise ConfigError(f"batch_wait_s must be >= 0, got {self.batch_wait_s}")
         if self.max_parts < 0:

@@ -13,6 +13,7 @@ import copy
 import logging
 import threading
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -69,24 +70,39 @@ class ServerState:
 
     def _load(self) -> None:
         s = self.settings
+        extra: list[TreeGenerator] = []
         try:
             generator = self.generator
             if generator is None:
-                from ..generation.backends import load_backend
-
-                backend = load_backend(s.backend, s.model, **s.backend_options)
-                generator = TreeGenerator(backend, agent=s.agent, grammar=s.grammar, env=s.env)
+                generator, *extra = [self._load_one() for _ in range(s.decoders)]
+            elif s.decoders > 1:
+                raise MinionsError(
+                    "decoders > 1 needs the app to load the model itself (settings only)"
+                )
             if s.warmup:
-                generator.generate("warm up", params=replace(generator.params, max_tokens=8))
+                for each in (generator, *extra):
+                    each.generate("warm up", params=replace(each.params, max_tokens=8))
         except Exception as exc:  # reported by /health, never raised into the loop
             log.exception("loading the model failed")
             self.status, self.detail = "error", f"loading the model failed: {exc}"
             return
         self.generator = generator
         self.validator = generator.validator
-        self._start_worker(generator)
+        self._start_worker(generator, extra)
 
-    def _start_worker(self, generator: TreeGenerator) -> None:
+    def _load_one(self) -> TreeGenerator:
+        """One decoder: its own backend (its own model context) and generator."""
+        from ..generation.backends import load_backend
+        from ..generation.decoding.cores import cpu_count
+
+        s = self.settings
+        options = dict(s.backend_options)
+        if s.decoders > 1 and s.backend == "llama" and not options.get("n_threads"):
+            options["n_threads"] = max(1, cpu_count() // s.decoders)
+        backend = load_backend(s.backend, s.model, **options)
+        return TreeGenerator(backend, agent=s.agent, grammar=s.grammar, env=s.env)
+
+    def _start_worker(self, generator: TreeGenerator, extra: Sequence[TreeGenerator] = ()) -> None:
         s = self.settings
         backend = generator.backend
         if s.max_batch > 1 and s.batch_llama and _is_llama(backend):
@@ -95,7 +111,11 @@ class ServerState:
             generator = copy.copy(generator)  # the caller's generator keeps its backend
             generator.backend = self._batched
         worker = ModelWorker(
-            generator, max_batch=s.max_batch, max_queue=s.max_queue, batch_wait_s=s.batch_wait_s
+            generator,
+            max_batch=s.max_batch,
+            max_queue=s.max_queue,
+            batch_wait_s=s.batch_wait_s,
+            extra=extra,
         )
         worker.start()
         self.worker = worker

@@ -10,6 +10,11 @@ jobs one after another in arrival order. A job runs to its end once started: a n
 request never interrupts it. A job whose caller gave up (timeout, disconnect) before it started
 is dropped.
 
+Several decoders (``minions serve --decoders N``): the worker then has one thread per generator,
+each with its own model context, all taking jobs from the one queue. On a CPU, llama.cpp's
+threads meet at a spinning barrier after every layer, so two one-thread decoders on two cores
+serve more trees per second than one decoder on two threads (``scripts/bench_server.py``).
+
 Which jobs share a batch: ``generate_batch`` takes one :class:`DecodingParams` for all prompts
 and gives prompt ``i`` the seed ``seed + i``. Greedy jobs (temperature 0, where the seed does not
 matter) with the same style, shots, ``top_p``, ``top_k`` and ``max_tokens`` are merged; a
@@ -86,10 +91,13 @@ class WorkerStats:
     dropped: int = 0
     failed: int = 0
     largest_batch: int = 0
+    per_decoder: list[int] = field(default_factory=list)
+    """Trees each decoder made (index 0: ``generator``, then ``extra``)."""
 
 
 class ModelWorker:
-    """Serves :class:`Job` s on one thread with one :class:`TreeGenerator`."""
+    """Serves :class:`Job` s: one thread per :class:`TreeGenerator` (``generator`` and
+    ``extra``), all taking jobs from one queue."""
 
     def __init__(
         self,
@@ -99,10 +107,12 @@ class ModelWorker:
         max_queue: int = 64,
         batch_wait_s: float = 0.02,
         batching: bool | None = None,
+        extra: Sequence[TreeGenerator] = (),
     ) -> None:
         if max_batch < 1 or max_queue < 1 or batch_wait_s < 0:
             raise ConfigError("max_batch and max_queue must be >= 1, batch_wait_s >= 0")
         self.generator = generator
+        self.generators = [generator, *extra]
         self.max_batch = max_batch
         self.batch_wait_s = batch_wait_s
         self.batching = max_batch > 1 and (
@@ -110,25 +120,29 @@ class ModelWorker:
         )
         self._queue: queue.Queue[Job] = queue.Queue(maxsize=max_queue)
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.running = 0
-        self.stats = WorkerStats()
+        self._threads: list[threading.Thread] = []
+        self._lock = threading.Lock()
+        self._running: dict[int, int] = {}
+        self.stats = WorkerStats(per_decoder=[0] * len(self.generators))
 
     # ----- lifecycle -----------------------------------------------------------------------
 
     def start(self) -> None:
-        if self._thread is None:
-            self._thread = threading.Thread(
-                target=self._loop, name="minions-model-worker", daemon=True
-            )
-            self._thread.start()
+        if not self._threads:
+            for i, generator in enumerate(self.generators):
+                name = "minions-model-worker" + (f"-{i}" if i else "")
+                thread = threading.Thread(
+                    target=self._loop, args=(i, generator), name=name, daemon=True
+                )
+                self._threads.append(thread)
+                thread.start()
 
     def stop(self, timeout: float = 30.0) -> None:
-        """Stop taking jobs, fail the waiting ones, and wait for the running one to end."""
+        """Stop taking jobs, fail the waiting ones, and wait for the running ones to end."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        for thread in self._threads:
+            thread.join(timeout)
+        self._threads = []
         while True:
             try:
                 job = self._queue.get_nowait()
@@ -140,6 +154,15 @@ class ModelWorker:
     @property
     def queued(self) -> int:
         return self._queue.qsize()
+
+    @property
+    def running(self) -> int:
+        """Tasks being decoded now, over all decoders."""
+        return sum(self._running.values())
+
+    @property
+    def decoders(self) -> int:
+        return len(self.generators)
 
     # ----- the caller's side ---------------------------------------------------------------
 
@@ -158,7 +181,7 @@ class ModelWorker:
 
     # ----- the worker's side ---------------------------------------------------------------
 
-    def _loop(self) -> None:
+    def _loop(self, index: int, generator: TreeGenerator) -> None:
         while not self._stop.is_set():
             try:
                 first = self._queue.get(timeout=0.1)
@@ -168,7 +191,7 @@ class ModelWorker:
             if self.batching:
                 jobs.extend(self._more(len(first.tasks)))
             for group in self._groups(jobs):
-                self._serve(group)
+                self._serve(group, index, generator)
 
     def _more(self, have: int) -> list[Job]:
         """Jobs that arrive within ``batch_wait_s`` (or are already waiting), up to the batch."""
@@ -202,37 +225,41 @@ class ModelWorker:
         groups.sort(key=lambda call: call[0].enqueued)
         return groups
 
-    def _serve(self, group: list[Job]) -> None:
+    def _serve(self, group: list[Job], index: int, generator: TreeGenerator) -> None:
         live = [job for job in group if job.future.set_running_or_notify_cancel()]
-        self.stats.dropped += len(group) - len(live)
+        with self._lock:
+            self.stats.dropped += len(group) - len(live)
         if not live:
             return
         head = live[0]
         tasks = [task for job in live for task in job.tasks]
-        self.running = len(tasks)
+        self._running[index] = len(tasks)
         try:
             if len(tasks) == 1:
                 gens = [
-                    self.generator.generate(
+                    generator.generate(
                         tasks[0], style=head.style, shots=head.shots, params=head.params
                     )
                 ]
             else:
-                gens = self.generator.generate_many(
+                gens = generator.generate_many(
                     tasks, style=head.style, shots=head.shots, params=head.params
                 )
         except Exception as exc:  # a failed call fails its requests, never the worker
             log.exception("generation failed")
-            self.stats.failed += len(live)
+            with self._lock:
+                self.stats.failed += len(live)
             for job in live:
                 job.future.set_exception(exc)
             return
         finally:
-            self.running = 0
-        self.stats.calls += 1
-        self.stats.jobs += len(live)
-        self.stats.trees += len(tasks)
-        self.stats.largest_batch = max(self.stats.largest_batch, len(tasks))
+            self._running[index] = 0
+        with self._lock:
+            self.stats.calls += 1
+            self.stats.jobs += len(live)
+            self.stats.trees += len(tasks)
+            self.stats.per_decoder[index] += len(tasks)
+            self.stats.largest_batch = max(self.stats.largest_batch, len(tasks))
         start = 0
         for job in live:
             job.future.set_result(gens[start : start + len(job.tasks)])
