@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         "--decoders",
         type=int,
         default=2,
-        help="minions-decoders: minions serve --decoders N, each on threads/N threads (default 2)",
+        help="minions-decoders: minions serve --decoders N, sharing the cores (default 2)",
     )
     parser.add_argument("--model", default="default")
     parser.add_argument(
@@ -308,9 +308,8 @@ def main(argv: list[str] | None = None) -> int:
             extra: list[str] = []
             if kind == "minions-batch":
                 extra = ["--batch-llama", "--max-batch", str(args.max_batch)]
-            elif kind == "minions-decoders":  # the same cores, split between the decoders
-                share = max(1, args.threads // args.decoders)
-                extra, threads = ["--decoders", str(args.decoders)], ["--threads", str(share)]
+            elif kind == "minions-decoders":  # the same threads, shared by the decoders
+                extra = ["--decoders", str(args.decoders)]
             return [
                 sys.executable,
                 "-m",

@@ -175,3 +175,49 @@ def test_the_llama_backend_picks_its_threads_unless_told(monkeypatch: pytest.Mon
     assert auto.n_threads == 2  # type: ignore[attr-defined]
     gen.generate("find parts", max_tokens=24)
     assert auto.n_threads == 1  # type: ignore[attr-defined]
+
+
+def test_a_thread_share_splits_the_free_cores_among_active_decoders() -> None:
+    share = cores.ThreadShare(cores=4)
+    assert share.threads() == 4 and share.active == 0
+    with share.decoding():
+        assert share.threads() == 4 and share.threads(free=3) == 3  # alone: every free core
+        with share.decoding():
+            assert share.active == 2 and share.threads() == 2 and share.threads(free=3) == 1
+            with share.decoding(), share.decoding(), share.decoding():
+                assert share.threads() == 1  # never below one
+    assert share.active == 0
+    with pytest.raises(RuntimeError), share.decoding():
+        raise RuntimeError("a failed tree")
+    assert share.active == 0  # left even when decoding fails
+
+
+def test_decoders_sharing_cores_switch_threads_between_passes(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from minions.core.errors import ConfigError
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
+
+    share = cores.ThreadShare(cores=2)
+    with pytest.raises(ConfigError, match="leave n_threads out"):
+        load_backend("llama", "smollm2-135m", persist_prefix=False, n_threads=1, thread_share=share)
+    backend = load_backend("llama", "smollm2-135m", persist_prefix=False, thread_share=share)
+    monkeypatch.setattr(backend.free_cores, "free", lambda: 2)  # type: ignore[attr-defined]
+    seen: list[int] = []
+    real = backend._set_threads  # type: ignore[attr-defined]
+
+    def record(free: int) -> None:
+        real(free)
+        seen.append(backend.n_threads)  # type: ignore[attr-defined]
+
+    monkeypatch.setattr(backend, "_set_threads", record)
+    gen = TreeGenerator(backend)
+    alone = gen.generate("find parts", max_tokens=24)
+    assert set(seen) == {2} and alone.tokens_generated > 0  # alone: both cores, every pass
+    seen.clear()
+    with share.decoding():  # another decoder is decoding beside it
+        beside = gen.generate("find parts", max_tokens=24)
+    assert set(seen) == {1}
+    assert beside.text == alone.text  # the thread count does not change the greedy tree
+    assert share.active == 0

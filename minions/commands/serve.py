@@ -67,9 +67,10 @@ def register(sub: Any) -> None:
         type=int,
         default=defaults.decoders,
         metavar="N",
-        help="model contexts decoding concurrent requests at once, each on its own thread "
-        "(llama: cores/N threads each unless --threads); on a CPU two one-thread decoders serve "
-        f"more trees/s than one two-thread one (default: {defaults.decoders})",
+        help="model contexts decoding concurrent requests at once, each on its own thread; "
+        "llama: they share the free cores, at most --threads (alone all, two together half "
+        "each); on a CPU two one-thread decoders serve more trees/s than one two-thread one "
+        f"(default: {defaults.decoders})",
     )
     parser.add_argument(
         "--max-queue",
@@ -90,7 +91,8 @@ def register(sub: Any) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="CPU threads for the llama backend (default: llama.cpp's)",
+        help="CPU threads for the llama backend, shared by all --decoders (default: the cores "
+        "other processes leave free)",
     )
     parser.add_argument(
         "--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"]

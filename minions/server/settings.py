@@ -38,10 +38,12 @@ class ServerSettings:
     at 4 (see that module)."""
     decoders: int = 1
     """Model contexts decoding at once, each on its own thread taking requests from the one
-    queue (the app loads them itself; with the llama backend and no ``n_threads`` in
-    ``backend_options``, each gets ``cores // decoders`` threads). On a CPU, llama.cpp's threads
-    spin at a barrier after every layer, so two one-thread decoders on two cores serve more
-    trees per second than one two-thread decoder (``scripts/bench_server.py``)."""
+    queue (the app loads them itself). With the llama backend they share the free cores, at
+    most ``n_threads`` of ``backend_options`` where given (``decoding.cores.ThreadShare``): a
+    decoder alone uses all of them, two decoding together half each, counted before every
+    forward pass. On a CPU, llama.cpp's threads spin at a barrier after every layer, so two
+    one-thread decoders on two cores serve more trees per second than one two-thread decoder
+    (``scripts/bench_server.py``)."""
     batch_wait_s: float = 0.02
     """How long the worker waits for more requests before it starts a batch."""
     request_timeout_s: float = 120.0

@@ -55,6 +55,7 @@ class ServerState:
         self.sim_running = 0
         self._loader: threading.Thread | None = None
         self._batched: Any = None
+        self._threads: Any = None  # the decoders' ThreadShare
 
     # ----- lifecycle -----------------------------------------------------------------------
 
@@ -93,12 +94,17 @@ class ServerState:
     def _load_one(self) -> TreeGenerator:
         """One decoder: its own backend (its own model context) and generator."""
         from ..generation.backends import load_backend
-        from ..generation.decoding.cores import cpu_count
+        from ..generation.decoding.cores import ThreadShare, cpu_count
 
         s = self.settings
         options = dict(s.backend_options)
-        if s.decoders > 1 and s.backend == "llama" and not options.get("n_threads"):
-            options["n_threads"] = max(1, cpu_count() // s.decoders)
+        if s.decoders > 1 and s.backend == "llama":
+            # the decoders split the free cores (at most n_threads, the server's budget) among
+            # those decoding at each forward pass
+            budget = options.pop("n_threads", None)
+            if self._threads is None:
+                self._threads = ThreadShare(budget or cpu_count())
+            options["thread_share"] = self._threads
         backend = load_backend(s.backend, s.model, **options)
         return TreeGenerator(backend, agent=s.agent, grammar=s.grammar, env=s.env)
 

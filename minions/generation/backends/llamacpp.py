@@ -21,13 +21,14 @@ import ctypes
 import threading
 import time
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ...core.errors import BackendError, ConfigError, MissingDependency
 from ..decoding.background import Job
-from ..decoding.cores import FreeCores
+from ..decoding.cores import FreeCores, ThreadShare
 from ..decoding.guidance import GuidanceCache, WrapUp, check_gbnf
 from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, file_identity
@@ -82,10 +83,13 @@ class LlamaCppBackend:
         verbose: bool = False,
         prefix_store: PrefixStore | None = None,
         persist_prefix: bool = True,
+        thread_share: ThreadShare | None = None,
     ) -> None:
         """``prefix_store``: where the evaluated prompt prefixes go (default: a :class:`PrefixStore`
         under :func:`minions.generation.models.cache_dir`); ``persist_prefix=False`` keeps them in
-        memory only."""
+        memory only. ``thread_share``: the cores this backend shares with the other decoders of
+        its process (the server's ``--decoders``); the threads are then counted before every
+        forward pass, and ``n_threads`` must be left out."""
         if engine not in ENGINES:
             raise ConfigError(
                 f"unknown llama.cpp grammar engine {engine!r}; valid: {', '.join(ENGINES)}"
@@ -105,9 +109,15 @@ class LlamaCppBackend:
         # llama.cpp's spinning thread barrier makes two threads ~2x slower than one. A given
         # ``n_threads`` is kept as it is. Long prompt batches get ``n_threads_batch`` threads
         # when given, switched around the prompt's evaluation; by default the same count.
+        # With a ``thread_share`` the free cores are split among the decoders decoding at that
+        # moment, asked again before every forward pass.
+        if thread_share is not None and n_threads:
+            raise ConfigError("thread_share counts the threads itself: leave n_threads out")
         free = FreeCores() if not n_threads else None  # 0 or None: counted
         self.free_cores = free
+        self.thread_share = thread_share
         threads = free.free() if free is not None else int(n_threads or 1)
+        self._free = threads
         self.n_threads = threads
         self.n_threads_batch = n_threads_batch
         self.n_threads_prompt = n_threads_batch or threads
@@ -396,14 +406,30 @@ class LlamaCppBackend:
         self._eval_prompt(tokens[common:])
 
     def _pick_threads(self) -> None:
-        """With no fixed ``n_threads``: decode this tree on the cores free right now."""
+        """With no fixed ``n_threads``: decode this tree on the cores free right now (split
+        with the decoders decoding beside it, with a ``thread_share``)."""
         if self.free_cores is None:
             return
-        threads = self.free_cores.free()
+        self._free = self.free_cores.free()
+        self._set_threads(self._free)
+
+    def _share_threads(self) -> None:
+        """Before a forward pass: this decoder's part of the free cores now."""
+        if self.thread_share is not None:
+            self._set_threads(self._free)
+
+    def _set_threads(self, free: int) -> None:
+        share = self.thread_share
+        threads = share.threads(free) if share is not None else free
         if threads != self.n_threads:
             self.n_threads = threads
             self.n_threads_prompt = self.n_threads_batch or threads
             self._lc.llama_set_n_threads(self.llm._ctx.ctx, threads, threads)
+
+    def _sharing(self) -> AbstractContextManager[None]:
+        """Counted among the decoders of the ``thread_share`` while a tree is decoded."""
+        share = self.thread_share
+        return share.decoding() if share is not None else nullcontext()
 
     def _eval_prompt(self, rest: list[int]) -> None:
         llm = self.llm
@@ -439,7 +465,7 @@ class LlamaCppBackend:
             if grammar is not None and grammar.nesting_tags
             else None
         )
-        with self._lock:
+        with self._lock, self._sharing():
             return self._decode(tokens, matcher, params, max_tokens, wrap, stable)
 
     def generate_batch(
@@ -479,7 +505,9 @@ class LlamaCppBackend:
         prefill = time.perf_counter() - started
         forward = 0.0
         clock = time.perf_counter
+        share = self._share_threads
         while new := decoder.step(self._logits()):
+            share()
             tick = clock()
             self.llm.eval(new)
             forward += clock() - tick
@@ -533,7 +561,7 @@ class LlamaCppBackend:
         same as in our loop); llama.cpp's penalty counts its last ``repeat_last_n`` = 64
         tokens, which ``params.repetition_last_n`` must match for an equal policy.
         """
-        with self._lock:
+        with self._lock, self._sharing():
             started = time.perf_counter()
             self._pick_threads()
             self._feed_prompt(tokens, stable)

@@ -15,7 +15,10 @@ cores, the old fixed default.
 from __future__ import annotations
 
 import os
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 STAT = Path("/proc/stat")
@@ -119,3 +122,39 @@ class FreeCores:
         # core with a busy process stalls every barrier
         self._last = max(1, min(self.cores, self.cores - int(busy_cores + 2 / 3)))
         return self._last
+
+
+class ThreadShare:
+    """The cores of one process split among the decoders decoding in it right now.
+
+    Several llama.cpp contexts in one process (``minions serve --decoders N``) see each other's
+    work as this process's own, which :class:`FreeCores` does not count. Each decoder holds the
+    share while it decodes a tree (:meth:`decoding`) and asks :meth:`threads` before every
+    forward pass: alone it decodes on every free core, beside another on half of them, so the
+    spinning barriers of two contexts never share a core.
+    """
+
+    def __init__(self, cores: int | None = None) -> None:
+        self.cores = cores or cpu_count()
+        self._active = 0
+        self._lock = threading.Lock()
+
+    @property
+    def active(self) -> int:
+        return self._active
+
+    @contextmanager
+    def decoding(self) -> Iterator[None]:
+        with self._lock:
+            self._active += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._active -= 1
+
+    def threads(self, free: int | None = None) -> int:
+        """Threads for one decoder now: ``free`` (default: all of :attr:`cores`) over the
+        decoders active, at least 1."""
+        cores = min(self.cores, free) if free else self.cores
+        return max(1, cores // max(1, self._active))
