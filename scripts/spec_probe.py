@@ -58,12 +58,13 @@ def template_rows(
     tasks: list[Any], per_style: int, env: str, seed: int, skip: set[str]
 ) -> list[tuple[str, str]]:
     rows = []
+    avoid = tuple(skip)  # nor a near-copy of one (the dataset templates' leakage rule)
     for task in tasks:
         for style in STYLES:
             s = task_seed(seed, f"spec/{task.name}/{style}")
-            for text in prompts_for(task.task, style, per_style, env=env, seed=s):
-                if text not in skip:
-                    rows.append((text, task.name))
+            for text in prompts_for(task.task, style, per_style, env=env, seed=s, avoid=avoid):
+                if text not in skip:  # the answer: the task's composition, never a task name
+                    rows.append((text, str(canonical(task.name, env))))
     return rows
 
 
@@ -152,6 +153,13 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lora-r", type=int, default=16)
+    ap.add_argument(
+        "--specs",
+        choices=["all", "train"],
+        default="all",
+        help="train on the train split's specs and the test specs (all, as the adapt loop "
+        "sees them) or on the train split's alone (train: every test goal string is new)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--out", type=Path, default=Path("runs/spec-probe"))
@@ -168,7 +176,7 @@ def main() -> None:
     suite = get_suite(args.suite)
     hand = [(p.text, t.name) for t, p in suite.test_prompts()]
     skip = {text for text, _ in hand}
-    specs = [*suite.split("train"), *suite.split("test")]
+    specs = [*suite.split("train"), *(suite.split("test") if args.specs == "all" else [])]
     rows = template_rows(specs, args.per_style, args.env, args.seed, skip)
     skip |= {text for text, _ in rows}
     fresh_test = template_rows(suite.split("test"), args.probe_per_style, args.env, 777, skip)
