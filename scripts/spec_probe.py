@@ -115,16 +115,60 @@ def train(
     return losses
 
 
-def answers(lm: Any, tok: Any, texts: list[str], desc: str) -> list[str]:
+def goal_strings(env: str) -> list[str]:
+    """Every goal string of a (part, area) world: each part absent, picked up, delivered to an
+    area or never touched, with one goal at least that is not a negation."""
+    import itertools
+
+    from sim.tasks import env_goals
+
+    parts, areas = env_goals(env)
+    if not parts:
+        raise SystemExit(f"--constrain: {env} has no (part, area) goals to enumerate")
+    choices = [[None, p, f"!{p}", *(f"{p}:{a}" for a in areas)] for p in parts]
+    out = set()
+    for pick in itertools.product(*choices):
+        goals = [g for g in pick if g]
+        if goals and any(not g.startswith("!") for g in goals):
+            name = canonical(",".join(goals), env)
+            if name:
+                out.add(name)
+    return sorted(out)
+
+
+def trie_of(tok: Any, strings: list[str]) -> dict[tuple[int, ...], set[int]]:
+    """Prefix (token ids) -> the tokens that may follow it, over ``strings`` then the end."""
+    allowed: dict[tuple[int, ...], set[int]] = {}
+    for text in strings:
+        ids = tok(text, add_special_tokens=False)["input_ids"] + [tok.eos_token_id]
+        for i in range(len(ids)):
+            allowed.setdefault(tuple(ids[:i]), set()).add(ids[i])
+    return allowed
+
+
+def answers(
+    lm: Any, tok: Any, texts: list[str], desc: str, only: list[str] | None = None
+) -> list[str]:
+    """Greedy answers; with ``only``, each is one of those strings (a token trie)."""
     import torch
 
+    trie = trie_of(tok, only) if only else None
     out = []
     for text in tqdm(texts, desc=desc, unit="prompt"):
         prompt = tok.apply_chat_template(messages(text), tokenize=False, add_generation_prompt=True)
         ids = tok(prompt, return_tensors="pt", add_special_tokens=False)
+        start = ids["input_ids"].shape[1]
+        extra: dict[str, Any] = {}
+        if trie is not None:
+
+            def allow(_: int, sofar: Any, start: int = start) -> list[int]:
+                assert trie is not None
+                return sorted(trie.get(tuple(sofar[start:].tolist()), {tok.eos_token_id}))
+
+            extra["prefix_allowed_tokens_fn"] = allow
         with torch.no_grad():
             gen = lm.generate(
-                **ids, max_new_tokens=24, do_sample=False, pad_token_id=tok.eos_token_id
+                **ids, max_new_tokens=24, do_sample=False, pad_token_id=tok.eos_token_id, **extra
             )
         out.append(tok.decode(gen[0, ids["input_ids"].shape[1] :], skip_special_tokens=True))
     return out
@@ -163,6 +207,18 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--out", type=Path, default=Path("runs/spec-probe"))
+    ap.add_argument(
+        "--load-adapter",
+        type=Path,
+        default=None,
+        help="read this trained adapter instead of training one (the same rows are built)",
+    )
+    ap.add_argument(
+        "--constrain",
+        action="store_true",
+        help="answers restricted to the world's goal strings (every valid composition of its "
+        "parts and areas, not the suite's specs); (part, area) worlds only",
+    )
     args = ap.parse_args()
 
     import torch
@@ -193,7 +249,8 @@ def main() -> None:
         "template, train specs": fresh_train,
     }
     figures: dict[str, Any] = {}
-    base_hand = answers(lm, tok, [t for t, _ in hand], "base")
+    only = goal_strings(args.env) if args.constrain else None
+    base_hand = answers(lm, tok, [t for t, _ in hand], "base", only)
     figures["base"] = {
         "hand-written": score(base_hand, [a for _, a in hand], args.env),
         "examples": base_hand[:5],
@@ -218,16 +275,23 @@ def main() -> None:
             "down_proj",
         ],
     )
-    lm = get_peft_model(lm, lora)
-    started = time.perf_counter()
-    losses = train(lm, tok, rows, args.epochs, args.lr, args.batch, args.seed)
-    train_s = time.perf_counter() - started
+    losses: list[float] = []
+    train_s = 0.0
     args.out.mkdir(parents=True, exist_ok=True)
-    lm.save_pretrained(args.out / "adapter")
+    if args.load_adapter is not None:
+        from peft import PeftModel
+
+        lm = PeftModel.from_pretrained(lm, str(args.load_adapter)).eval()
+    else:
+        lm = get_peft_model(lm, lora)
+        started = time.perf_counter()
+        losses = train(lm, tok, rows, args.epochs, args.lr, args.batch, args.seed)
+        train_s = time.perf_counter() - started
+        lm.save_pretrained(args.out / "adapter")
     trained: dict[str, Any] = {}
     written: dict[str, list[str]] = {}
     for name, items in sets.items():
-        written[name] = answers(lm, tok, [t for t, _ in items], name)
+        written[name] = answers(lm, tok, [t for t, _ in items], name, only)
         trained[name] = score(written[name], [a for _, a in items], args.env)
     figures["trained"] = trained
     misses = [
@@ -237,7 +301,7 @@ def main() -> None:
     ]
     print(
         f"\ntrained {train_s:.0f} s, {len(losses)} steps, last loss "
-        f"{sum(losses[-10:]) / min(10, len(losses)):.3f}"
+        f"{sum(losses[-10:]) / max(1, min(10, len(losses))):.3f}"
     )
     print("| answers | " + " | ".join(sets) + " |\n|" + " --- |" * (len(sets) + 1))
     for label in ("trained", "most frequent"):
