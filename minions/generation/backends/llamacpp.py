@@ -415,8 +415,7 @@ class LlamaCppBackend:
 
     def _share_threads(self) -> None:
         """Before a forward pass: this decoder's part of the free cores now."""
-        if self.thread_share is not None:
-            self._set_threads(self._free)
+        self._set_threads(self._free)
 
     def _set_threads(self, free: int) -> None:
         share = self.thread_share
@@ -505,9 +504,10 @@ class LlamaCppBackend:
         prefill = time.perf_counter() - started
         forward = 0.0
         clock = time.perf_counter
-        share = self._share_threads
+        share = self._share_threads if self.thread_share is not None else None
         while new := decoder.step(self._logits()):
-            share()
+            if share is not None:  # decoders sharing the cores: this pass's thread count
+                share()
             tick = clock()
             self.llm.eval(new)
             forward += clock() - tick
