@@ -26,93 +26,33 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import time
 from collections import Counter, defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from minions.generation.goals import goal_messages as messages
 from sim.suites import get_suite
-from sim.tasks import get_task
-from trainers.datasets.recipe import task_seed
-from trainers.datasets.templates import STYLES, prompts_for
-
-SYSTEM = "You read a task for a robot swarm and answer with its goal string only."
-
-
-def messages(text: str) -> list[dict[str, str]]:
-    return [{"role": "system", "content": SYSTEM}, {"role": "user", "content": text}]
-
-
-def canonical(text: str, env: str) -> str | None:
-    """The task a written goal string names (its composition), or None when it does not parse."""
-    try:
-        return str(get_task(text.strip(), env=env).composition)
-    except Exception:  # any unparsable answer is a miss
-        return None
+from trainers.goals import GoalsConfig, canonical, goal_rows, train_goal_adapter
 
 
 def template_rows(
-    tasks: list[Any], per_style: int, env: str, seed: int, skip: set[str]
+    tasks: Sequence[Any], per_style: int, env: str, seed: int, skip: set[str]
 ) -> list[tuple[str, str]]:
-    rows = []
-    avoid = tuple(skip)  # nor a near-copy of one (the dataset templates' leakage rule)
-    for task in tasks:
-        for style in STYLES:
-            s = task_seed(seed, f"spec/{task.name}/{style}")
-            for text in prompts_for(task.task, style, per_style, env=env, seed=s, avoid=avoid):
-                if text not in skip:  # the answer: the task's composition, never a task name
-                    rows.append((text, str(canonical(task.name, env))))
-    return rows
-
-
-def encode(tok: Any, text: str, answer: str) -> tuple[list[int], list[int]]:
-    """Token ids of the chat prompt and answer, and labels (-100 on the prompt)."""
-    prompt = tok.apply_chat_template(messages(text), tokenize=False, add_generation_prompt=True)
-    p_ids = tok(prompt, add_special_tokens=False)["input_ids"]
-    a_ids = tok(answer + tok.eos_token, add_special_tokens=False)["input_ids"]
-    return p_ids + a_ids, [-100] * len(p_ids) + a_ids
+    """``trainers.goals.goal_rows``: the answer is the task's composition, never its name."""
+    return goal_rows(tasks, GoalsConfig(env=env, per_style=per_style, seed=seed), skip=skip)
 
 
 def train(
     lm: Any, tok: Any, rows: list[tuple[str, str]], epochs: float, lr: float, batch: int, seed: int
 ) -> list[float]:
-    import torch
-
-    data = [encode(tok, text, answer) for text, answer in rows]
-    opt = torch.optim.AdamW([p for p in lm.parameters() if p.requires_grad], lr=lr)
-    steps = max(1, int(epochs * len(data) / batch))
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: max(0.0, 1 - i / steps))
-    rng = random.Random(seed)
-    order: list[int] = []
-    losses: list[float] = []
-    lm.train()
-    pad = tok.pad_token_id if tok.pad_token_id is not None else tok.eos_token_id
-    for _ in tqdm(range(steps), desc="train", unit="step"):
-        if len(order) < batch:
-            more = list(range(len(data)))
-            rng.shuffle(more)
-            order += more
-        pick, order = order[:batch], order[batch:]
-        width = max(len(data[i][0]) for i in pick)
-        ids = torch.full((len(pick), width), pad)
-        labels = torch.full((len(pick), width), -100)
-        mask = torch.zeros((len(pick), width), dtype=torch.long)
-        for row, i in enumerate(pick):
-            x, y = data[i]
-            ids[row, : len(x)] = torch.tensor(x)
-            labels[row, : len(y)] = torch.tensor(y)
-            mask[row, : len(x)] = 1
-        loss = lm(input_ids=ids, attention_mask=mask, labels=labels).loss
-        loss.backward()
-        opt.step()
-        sched.step()
-        opt.zero_grad()
-        losses.append(float(loss))
-    lm.eval()
-    return losses
+    """``trainers.goals.train_goal_adapter`` (what ``minions train goals`` trains)."""
+    return train_goal_adapter(
+        lm, tok, rows, GoalsConfig(epochs=epochs, lr=lr, batch=batch, seed=seed)
+    )
 
 
 def goal_strings(env: str) -> list[str]:

@@ -396,3 +396,21 @@ def test_settings_check_on_resume() -> None:
         ConfigError, match="seeds: \\[1000000, 1000001, 1000002\\] there, \\[1000000\\] now"
     ):
         _check_settings(ExperimentConfig(out=Path("x"), seeds=1), old)
+
+
+def test_the_experiments_prompt_describes_its_own_world(tmp_path: Path) -> None:
+    """A chat-format model in a Zones-v0 experiment reads Zones-v0's description, not the
+    foraging world's (the generator once fell back to the default environment)."""
+    from minions.generation.prompts import environment_description
+    from trainers.experiment.runner import _generator
+
+    class Plain:  # no model is loaded: only the prompt is built
+        prompt_format = "chat"
+
+    config = ExperimentConfig(
+        out=tmp_path, env="Zones-v0", agent="sim.envs.zones.robot:ZoneRobot", suite="zones-v0"
+    )
+    gen = _generator(Plain(), "constrained", config)
+    system = gen.prompt("Patrol the east zone.")[0]["content"]  # type: ignore[index]
+    assert environment_description("Zones-v0") in system
+    assert environment_description("Foraging-v1") not in system

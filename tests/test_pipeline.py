@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from minions.cli import main
-from minions.commands.pipeline import STAGES, TINY, commands
+from minions.commands.pipeline import GOAL_STAGES, STAGES, TINY, commands
 
 
 def _state(out: Path) -> dict:  # type: ignore[type-arg]
@@ -35,7 +35,7 @@ def test_the_stages_commands_keep_evaluation_data_out(tmp_path: Path) -> None:
 
     suite = get_suite("foraging-v1")
     cmds = commands("Foraging-v1", tmp_path, suite, TINY)
-    assert list(cmds) == list(STAGES)
+    assert list(cmds) == [*STAGES, *GOAL_STAGES]
     # the SFT stage starts from the untrained embedded model, 0-shot
     sft = cmds["sft"]
     assert sft[sft.index("--model") + 1] == "smollm2-135m" and "--no-eval" in sft
@@ -163,6 +163,44 @@ def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> N
     assert record["generation"]["valid"], record  # the world's grammar: its robot's tree
     metrics = record["simulation"]  # simulated in the world it was written for
     assert metrics and ("n_ore_parts" in metrics) == (env == USER_ENV)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("env", "task"),
+    [("Zones-v0", "Gather in the north zone."), (USER_ENV, "Take the ore to the dump.")],
+    ids=["zones", "user-file"],
+)
+def test_the_goals_first_pipeline(tmp_path: Path, env: str, task: str) -> None:
+    """``--goals-first``: the goals stage (an adapter naming goal strings, a searched tree per
+    goal string) and its evaluation; ``run`` takes the model and answers with a library tree."""
+    out = tmp_path / "pipe"
+    argv = [sys.executable, "-m", "minions.cli", "pipeline", "--tiny", "--goals-first"]
+    done = subprocess.run(
+        [*argv, "-o", str(out), "--env", env], capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    state = _state(out)
+    assert set(state["stages"]) == set(GOAL_STAGES)
+    assert all(state["stages"][stage]["status"] == "done" for stage in GOAL_STAGES)
+    assert "searched trees" in state["stages"]["goals"]["figure"]
+    assert "exact" in state["stages"]["eval-goals"]["figure"]
+    library = json.loads((out / "model" / "goals.json").read_text())
+    assert library["env"] == state["env"] and not (out / "model" / "search-cache.jsonl").exists()
+    ran = subprocess.run(
+        [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
+         str(out / "model"), "--no-gif", "--json"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert ran.returncode in (0, 1), ran.stderr[-2000:]
+    record = json.loads(ran.stdout)
+    assert record["generation"]["valid"], record
+    assert record["generation"]["goals"] in library["trees"]
+    again = subprocess.run(
+        [*argv, "-o", str(out), "--env", env, "--resume"], capture_output=True, text=True,
+        timeout=300,
+    )  # fmt: skip
+    assert again.returncode == 0 and "done earlier, skipped" in again.stdout
 
 
 def test_a_user_env_file_is_loaded_or_refused_clearly(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from minions.core.errors import ConfigError
 from minions.generation.backends.lora import META_FILE, AdapterInfo, adapter_gguf
+from minions.generation.goals import LIBRARY_FILE
 from minions.generation.merge import MIN_KEPT as MIN_KEPT
 from minions.generation.merge import QUANTS as QUANTS
 from minions.generation.merge import export_merged_gguf as export_merged_gguf
@@ -35,6 +36,11 @@ def export(
         raise ConfigError(f"a quantisation type applies to --format gguf only, not {format!r}")
     if not (directory / META_FILE).is_file():
         raise ConfigError(f"{directory} is not a trained model directory (no {META_FILE})")
+    if (directory / LIBRARY_FILE).is_file():
+        raise ConfigError(
+            f"{directory} is a goals-first model: its trees are in {LIBRARY_FILE}, which no "
+            "exported file carries; use (or copy) the directory itself as --model"
+        )
     if format in ("lora-gguf", "gguf") and out.suffix.lower() != ".gguf":
         raise ConfigError(f"a GGUF file name ends in .gguf, got {str(out)!r}")
     if format == "gguf":

@@ -31,6 +31,7 @@ from typing import Any, TypeVar
 import minions
 from minions.core.errors import ConfigError, MissingDependency
 from minions.generation.backends.lora import GGUF_ARCHS, GGUF_FILE, AdapterInfo, export_peft_dir
+from minions.generation.goals import LIBRARY_FILE
 
 from .config import LoraSettings, SFTConfig, TrainerConfig, dump_toml
 from .data import Row, RowEncoder, check_not_evaluation, read_rows, split_dev
@@ -420,6 +421,11 @@ def trained_adapter(name: str, cfg: C) -> tuple[Path, C]:
     if ref.adapter is None:
         raise ConfigError(f"{name!r} is not a trained model")
     directory = Path(ref.adapter)
+    if (directory / LIBRARY_FILE).is_file():
+        raise ConfigError(
+            f"{name!r} is a goals-first model (it names goals; its trees are {LIBRARY_FILE}'s): "
+            "it cannot be trained on as a tree writer; `minions train goals` builds a new one"
+        )
     config_file = directory / "adapter_config.json"
     if not config_file.is_file():
         raise ConfigError(f"{name!r}: {config_file} is missing")

@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(gen.to_dict()), flush=True)
             continue
         print(gen.xml if gen.xml else "(no tree)")
+        if "goals" in gen.extra:
+            print(f"# goals: {gen.extra['goals']} (the library's tree for them)", file=sys.stderr)
         forced = f", {gen.tokens_forced} forced" if gen.tokens_forced else ""
         status = "valid" if gen.valid else f"INVALID: {gen.reason}"
         guarantee = "" if gen.constrained or not args.constrain else " (validity not guaranteed)"

@@ -20,6 +20,11 @@ its own, and a crash in one stage loses nothing of the others):
    rows of ``dataset/train.jsonl``, so the training tasks keep their trees;
 5. ``eval-adapt`` — the same experiment on the adapted model (its table names the adapted tasks).
 
+``--goals-first`` runs two other stages instead: ``goals`` — ``minions train goals`` (an adapter
+trained on template prompts of the suite's specs to answer a task's goal string, and the
+simulator-guided search's tree for each goal string: :mod:`trainers.goals`) — and
+``eval-goals``, the same experiment on that model beside the untrained base.
+
 ``DIR/pipeline.json`` records each stage's command, status, seconds and peak memory (the child's
 maximum resident set); ``DIR/pipeline.md`` is the same as a table with each stage's figure (rows,
 final loss, exact success on the test split). ``DIR/model`` is the last stage's model, which
@@ -50,6 +55,7 @@ from typing import Any
 from ..core.errors import ConfigError
 
 STAGES = ("dataset", "sft", "eval-sft", "adapt", "eval-adapt")
+GOAL_STAGES = ("goals", "eval-goals")
 BASE = "smollm2-135m"
 
 
@@ -96,8 +102,17 @@ class Settings:
     """``--dev`` of the dataset recipe (None: its default draw; empty: no dev tasks)"""
     extra: dict[str, tuple[str, ...]] = field(default_factory=dict)
     """Extra arguments per stage, passed through."""
+    goals_first: bool = False
+    """the ``goals`` and ``eval-goals`` stages instead of dataset → SFT → adapt"""
+    goals: tuple[str, ...] = ()
+    """extra ``minions train goals`` arguments"""
 
 
+TINY_GOALS = (
+    "--per-style", "1", "--epochs", "0.5", "--initial", "16", "--generations", "1",
+    "--children", "2", "--search-seeds", "0",
+)  # fmt: skip
+"""``minions train goals`` at smoke-test size."""
 TINY = Settings(
     trees=1,
     prompts=1,
@@ -115,6 +130,7 @@ TINY = Settings(
     eval_seeds=1,
     eval_steps=300,
     eval_registers=("terse",),
+    goals=TINY_GOALS,
 )
 
 
@@ -167,7 +183,14 @@ def register(sub: Any) -> None:
     )
     parser.add_argument("--resume", action="store_true", help="continue a killed run in DIR")
     parser.add_argument("--tiny", action="store_true", help="a smoke test of every stage")
-    parser.add_argument("--stop-after", choices=STAGES, default=None, help="end after this stage")
+    parser.add_argument(
+        "--stop-after", choices=(*STAGES, *GOAL_STAGES), default=None, help="end after this stage"
+    )
+    parser.add_argument(
+        "--goals-first",
+        action="store_true",
+        help="a goals-first model (train goals, then the experiment) instead of SFT and adapt",
+    )
     parser.add_argument(
         "--adapt-iterations", type=int, default=None, metavar="N", help="at most N (3)"
     )
@@ -276,12 +299,20 @@ def commands(
         adapt += ["--replay-rows", str(s.adapt_replay_rows)]
     if env != "Foraging-v1":
         adapt += ["--env", spec]
+    goals = [
+        "train", "goals", "-o", str(out / "goals"), "--suite", suite.name, "--env", spec,
+        *s.goals,
+    ]  # fmt: skip
+    if s.eval_tasks:
+        goals += ["--tasks", ";".join(tasks) + ";"]
     cmds = {
         "dataset": dataset,
         "sft": sft,
         "eval-sft": experiment("eval-sft", f"{BASE},{out / 'sft'}"),
         "adapt": adapt,
         "eval-adapt": experiment("eval-adapt", str(out / "adapt" / "model")),
+        "goals": goals,
+        "eval-goals": experiment("eval-goals", f"{BASE},{out / 'goals'}"),
     }
     for stage, more in s.extra.items():
         cmds[stage] = [*cmds[stage], *more]
@@ -386,7 +417,7 @@ class Pipeline:
 
     def run_stage(self, stage: str, argv: list[str], *, resume: bool) -> None:
         entry = self.state["stages"].setdefault(stage, {"seconds": 0.0, "peak_mb": 0.0, "runs": 0})
-        if resume and stage in ("dataset", "sft", "adapt"):
+        if resume and stage in ("dataset", "sft", "adapt", "goals"):
             argv = [*argv, "--resume"]
         entry.update(status="running", command=["minions", *argv])
         self.save()
@@ -440,8 +471,12 @@ class Pipeline:
                 losses = [h.get("loss", h.get("train_loss")) for h in log]
                 losses = [x for x in losses if x is not None]
                 return {"figure": f"training loss {losses[-1]:.3f}" if losses else ""}
-            if stage in ("eval-sft", "eval-adapt"):
+            if stage in ("eval-sft", "eval-adapt", "eval-goals"):
                 return {"figure": _exact(out / stage)}
+            if stage == "goals":
+                library = json.loads((out / "goals" / "goals.json").read_text())
+                rows = json.loads((out / "goals" / "goals-train.json").read_text())["rows"]
+                return {"figure": f"{rows} goal rows, {len(library['trees'])} searched trees"}
             if stage == "adapt":
                 table = json.loads((out / "adapt" / "iterations.json").read_text())
                 rows = table.get("rows", [])
@@ -462,7 +497,8 @@ class Pipeline:
             "| stage | status | seconds | peak memory (MB) | figure |",
             "| --- | --- | --- | --- | --- |",
         ]
-        shown = [*STAGES, *(s for s in self.state["stages"] if s not in STAGES)]  # moved evals
+        ordered = (*GOAL_STAGES, *STAGES)
+        shown = [*ordered, *(s for s in self.state["stages"] if s not in ordered)]  # moved evals
         for stage in shown:
             st = self.state["stages"].get(stage)
             if st is None:
@@ -509,13 +545,15 @@ def _banner(text: str) -> None:
 
 
 def _final_model(out: Path, state: dict[str, Any]) -> Path | None:
-    """``DIR/model``: a copy of the adapted model, else the SFT model."""
-    for src in (out / "adapt" / "model", out / "sft"):
+    """``DIR/model``: a copy of the adapted model, else the SFT model, else the goals-first
+    model."""
+    for src in (out / "adapt" / "model", out / "sft", out / "goals"):
         if (src / "minions.json").is_file():
             dst = out / "model"
             if dst.exists():
                 shutil.rmtree(dst)
-            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "checkpoint-*"))
+            skip = shutil.ignore_patterns("checkpoints", "checkpoint-*", "search-cache.jsonl")
+            shutil.copytree(src, dst, ignore=skip)
             state["model"] = str(src)
             return dst
     return None
@@ -529,6 +567,8 @@ def run(args: argparse.Namespace) -> int:
     if args.budget_hours <= 0:
         raise ConfigError(f"--budget-hours must be > 0, got {args.budget_hours}")
     settings = TINY if args.tiny else Settings()
+    if getattr(args, "goals_first", False):
+        settings = replace(settings, goals_first=True)
     if args.adapt_iterations is not None:
         if args.adapt_iterations < 0:
             raise ConfigError("--adapt-iterations must be >= 0")
@@ -550,7 +590,7 @@ def run(args: argparse.Namespace) -> int:
     if args.resume:
         pipe.load()
     try:
-        for stage in STAGES:
+        for stage in GOAL_STAGES if settings.goals_first else STAGES:
             if pipe.done(stage):
                 _banner(f"{stage}: done earlier, skipped")
             elif stage == "adapt":
@@ -576,4 +616,4 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["STAGES", "TINY", "Settings", "commands", "run"]
+__all__ = ["GOAL_STAGES", "STAGES", "TINY", "Settings", "commands", "run"]

@@ -103,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
             f"model {args.model} on {record['backend']}: {gen.tokens_generated} tokens{forced} "
             f"in {gen.seconds:.2f} s; load + first tree {first_tree:.1f} s"
         )
+        if "goals" in gen.extra:
+            _say(f"goals: {gen.extra['goals']} (the tree is the model's library tree for them)")
     if not gen.valid or gen.tree is None:
         record["simulation"] = None
         _write_metrics(out, record)

@@ -1,5 +1,5 @@
-"""``minions train sft|rft|adapt|grpo|export``: LoRA fine-tuning, rejection sampling, the
-task-adaptive loop, GRPO, export.
+"""``minions train sft|rft|adapt|grpo|goals|export``: LoRA fine-tuning, rejection sampling, the
+task-adaptive loop, GRPO, goals-first models, export.
 
 Every option of ``sft``, ``rft``, ``adapt`` and ``grpo`` is a field of
 :class:`trainers.config.SFTConfig` / :class:`~trainers.config.RFTConfig` /
@@ -76,6 +76,22 @@ def register(sub: Any) -> None:
     add_config_args(grpo, GRPOConfig, skip=("output_dir",))
     grpo.set_defaults(func=run_grpo)
 
+    goals = tsub.add_parser(
+        "goals",
+        help="a goals-first model: an adapter that names a task's goals, searched trees for them",
+        description="Builds a goals-first model directory from a suite's task specs alone: a "
+        "LoRA adapter trained on template prompts (never a hand-written test prompt) to answer "
+        "a task's goal string, and goals.json, the simulator-guided search's best tree per goal "
+        "string on training seeds. At run time the model writes the goal string under a grammar "
+        "of the library's goal strings, and the library's tree is the answer. Resumable.",
+    )
+    goals.add_argument("-o", "--output-dir", dest="output_dir", required=True, metavar="DIR")
+    goals.add_argument(
+        "--resume", action="store_true", help="keep a written adapter and replay the search's cache"
+    )
+    _goal_args(goals)
+    goals.set_defaults(func=run_goals)
+
     export = tsub.add_parser(
         "export",
         help="export a trained model (LoRA GGUF, merged GGUF, merged transformers dir)",
@@ -150,6 +166,70 @@ def run_loop(cls: Any, args: argparse.Namespace) -> int:
 
     cfg = config_from_args(cls, args, output_dir=args.output_dir, k=args.k)
     print(json.dumps(loop(cfg, resume=args.resume), indent=2))
+    return 0
+
+
+def _goal_args(parser: argparse.ArgumentParser) -> None:
+    from dataclasses import fields
+
+    from trainers.goals import GoalsConfig
+
+    helps = {
+        "env": "the environment",
+        "suite": "the suite whose specs the model is built for",
+        "model": "the base model",
+        "specs": "all: train tasks and test specs (as adapt is given them); train: train only",
+        "per_style": "template prompts per spec and prompt style",
+        "search_seeds": "seeds the search simulates candidates on (comma separated)",
+        "epochs": "epochs over the goal rows",
+        "lr": "learning rate",
+        "batch": "rows per step",
+        "lora_r": "LoRA rank (alpha is twice it)",
+        "seed": "seed of the rows and the training",
+        "initial": "search: sampled trees to start from",
+        "generations": "search: generations of mutants",
+        "children": "search: mutants per spec and generation",
+    }
+    for f in fields(GoalsConfig):
+        flag = "--" + f.name.replace("_", "-")
+        kind = type(f.default)
+        if f.name == "search_seeds":
+            parser.add_argument(flag, default=None, help=helps[f.name] + " (default: 0,1,2,3)")
+            continue
+        if f.name == "tasks":
+            parser.add_argument(
+                flag, default=None, metavar="T;T", help="only these test tasks (default: all)"
+            )
+            continue
+        parser.add_argument(
+            flag,
+            dest=f.name,
+            type=kind,
+            default=None,
+            help=f"{helps.get(f.name, f.name.replace('_', ' '))} (default: {f.default})",
+        )
+
+
+def run_goals(args: argparse.Namespace) -> int:
+    from dataclasses import fields
+
+    from minions.core.errors import ConfigError
+    from trainers.goals import GoalsConfig, build_goals_model
+
+    given: dict[str, Any] = {}
+    for f in fields(GoalsConfig):
+        value = getattr(args, f.name, None)
+        if value is None:
+            continue
+        if f.name == "search_seeds":
+            try:
+                value = tuple(int(v) for v in str(value).split(",") if v.strip())
+            except ValueError:
+                raise ConfigError(f"--search-seeds takes integers, got {value!r}") from None
+        if f.name == "tasks":
+            value = tuple(t.strip() for t in str(value).split(";") if t.strip())
+        given[f.name] = value
+    build_goals_model(GoalsConfig(**given), args.output_dir, resume=args.resume)
     return 0
 
 

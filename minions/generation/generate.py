@@ -8,6 +8,11 @@ a run that hits the token limit returns an incomplete, invalid :class:`Generatio
 from its text and validated afterwards (the paper's baseline). A backend that cannot enforce a
 grammar (an OpenAI-compatible server without grammar support) is retried with the validator's
 issues in the prompt, and its generations report ``constrained=False``.
+
+A goals-first model (its backend carries a :class:`~minions.generation.goals.GoalLibrary`)
+decodes the task's goal string under a grammar of the library's goal strings instead, and its
+tree is the library's searched tree for those goals (:mod:`minions.generation.goals`); the
+generation's ``extra`` says which goals were written (``goals``).
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from ..core.primitives import PrimitiveSet, load_agent, primitives_of
 from ..core.tree import Node, parse_xml, to_xml
 from ..core.validate import Issue, ValidationReport, Validator
 from .backends.base import Backend, Completion, Constraint, DecodingParams, FinishReason
+from .goals import GOAL_TOKENS, GoalLibrary, goal_messages
 from .prompts import DEFAULT_ENV, ExampleSet, PromptBuilder
 
 DEFAULT_AGENT = "sim.robot:RobotAgent"
@@ -66,8 +72,11 @@ class Generation:
         return self.tokens_generated / self.seconds if self.seconds > 0 else 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON form that ``minions generate --json`` prints."""
+        """The JSON form that ``minions generate --json`` prints (with ``goals`` where a
+        goals-first model wrote them)."""
+        goals = {"goals": self.extra["goals"]} if "goals" in self.extra else {}
         return {
+            **goals,
             "task": self.task,
             "tree": self.xml,
             "valid": self.valid,
@@ -152,6 +161,13 @@ class TreeGenerator:
             closing_leaf_tags=analysis.closing_leaf_tags(),
         )
         self.validator = Validator(self.grammar, self.primitives)
+        self.goals: GoalLibrary | None = getattr(backend, "goal_library", None)
+        """A goals-first model's library (None: the model writes the tree)."""
+        if self.goals is not None and env is not None and self.goals.env != env:
+            raise ConfigError(
+                f"this goals-first model's trees are for {self.goals.env}, not {env} "
+                f"(use --env {self.goals.env})"
+            )
 
     def set_examples(self, examples: ExampleSet | str | None) -> None:
         """Use other shot examples from now on (an :class:`ExampleSet`, a file, or None for the
@@ -196,6 +212,12 @@ class TreeGenerator:
     ) -> Generation:
         """One tree for ``task``; ``overrides`` are :class:`DecodingParams` fields."""
         p = self._params(params, overrides)
+        if self.goals is not None:
+            messages = goal_messages(task)
+            completion = self.backend.generate(
+                messages, grammar=self._goal_grammar(), params=self._goal_params(p)
+            )
+            return self._from_goals(task, completion, p, style, shots)
         prompt = self.prompt(task, style=style, shots=shots)
         grammar = self.constraint if self.constrain else None
         started = time.perf_counter()
@@ -216,6 +238,16 @@ class TreeGenerator:
     ) -> list[Generation]:
         """Trees for several tasks, batched where the backend batches (one seed per task)."""
         p = self._params(params, overrides)
+        if self.goals is not None:
+            done = self.backend.generate_batch(
+                [goal_messages(t) for t in tasks],
+                grammar=self._goal_grammar(),
+                params=self._goal_params(p),
+            )
+            return [
+                self._from_goals(task, comp, p, style, shots)
+                for task, comp in zip(tasks, done, strict=True)
+            ]
         prompts = [self.prompt(t, style=style, shots=shots) for t in tasks]
         grammar = self.constraint if self.constrain else None
         completions = self.backend.generate_batch(prompts, grammar=grammar, params=p)
@@ -227,6 +259,39 @@ class TreeGenerator:
                 gen = self._retry(task, prompt, gen, seeded, style, shots, time.perf_counter())
             out.append(gen)
         return out
+
+    # ----- goals first ----------------------------------------------------------------------
+
+    def _goal_grammar(self) -> Constraint | None:
+        assert self.goals is not None
+        return self.goals.constraint if self.constrain else None
+
+    def _goal_params(self, params: DecodingParams) -> DecodingParams:
+        """The tree's policy (temperature, seed) with a goal string's budget and no penalty."""
+        return replace(params, max_tokens=GOAL_TOKENS, repetition_penalty=1.0)
+
+    def _from_goals(
+        self,
+        task: str,
+        completion: Completion,
+        params: DecodingParams,
+        style: str | None,
+        shots: int | None,
+    ) -> Generation:
+        """The library's tree for the goals the model wrote, checked like any tree."""
+        assert self.goals is not None
+        written = completion.text.strip()
+        tree = self.goals.tree(written)
+        if tree is None:  # only where the backend could not enforce the goals' grammar
+            reason = f"the goals {written!r} are not in this model's library"
+            gen = self.finish(task, replace(completion, text=""), params, style, shots)
+            gen = replace(gen, xml="", tree=None, report=ValidationReport((Issue("xml", reason),)))
+            return replace(gen, reason=reason, extra={"goals": written})
+        # the tree's text is the library's; the counts and times are the goal string's
+        gen = self.finish(
+            task, replace(completion, text=tree, finish_reason="stop"), params, style, shots
+        )
+        return replace(gen, text=written, extra={"goals": written, "tree_from": "library"})
 
     # ----- turning text into a checked tree ------------------------------------------------
 

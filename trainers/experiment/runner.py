@@ -272,6 +272,7 @@ def _generator(backend: Any, condition: str, config: ExperimentConfig) -> TreeGe
         agent=config.agent,
         grammar=config.grammar,
         prompt_format=config.prompt_format,
+        env=config.env,  # the system prompt describes the experiment's world
         **CONDITIONS[condition],
     )
 
@@ -317,6 +318,7 @@ def _row(
         "issues": [str(i) for i in gen.report.issues][:20],
         "reason": gen.reason,
         "constrained": gen.constrained,
+        **({"goals": gen.extra["goals"]} if "goals" in gen.extra else {}),
         "decoding": {
             "temperature": p.temperature,
             "top_p": p.top_p,

@@ -79,11 +79,21 @@ def load_backend(name: str = "llama", model: str = "default", **kw: Any) -> Back
                 kw["lora_path"] = lora
         kw.setdefault("prompt_format", ref.prompt_format)
         kw.setdefault("sampling", ref.sampling)
-        return LlamaCppBackend(path, **kw)
+        llama = LlamaCppBackend(path, **kw)
+        llama.goal_library = _goal_library(ref)
+        return llama
     from .hf import TransformersBackend
 
-    hf_backend: Backend = TransformersBackend(ref, **kw)
-    return hf_backend
+    hf = TransformersBackend(ref, **kw)
+    hf.goal_library = _goal_library(ref)
+    return hf
+
+
+def _goal_library(ref: Any) -> Any:
+    """A goals-first model's library (its directory's ``goals.json``), else None."""
+    from ..goals import GoalLibrary
+
+    return GoalLibrary.of_model(ref.adapter)
 
 
 def llama_weights(ref: Any, *, merge: bool | None = None) -> tuple[str, str | None]:

@@ -28,6 +28,7 @@ from ..decoding.guidance import GuidanceCache, WrapUp
 from ..decoding.prefix import shared_prefix
 from ..decoding.prefix_store import PrefixStore, dir_identity, file_identity
 from ..decoding.sampler import SequenceDecoder
+from ..goals import GoalLibrary
 from ..models import ModelRef, cache_dir, resolve_model
 from .base import (
     DEFAULT_PARAMS,
@@ -171,6 +172,8 @@ class TransformersBackend:
 
     name = "hf"
     batched = True
+    goal_library: GoalLibrary | None = None
+    """A goals-first model's library (:mod:`minions.generation.goals`), set by ``load_backend``."""
 
     def __init__(
         self,

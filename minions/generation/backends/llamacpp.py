@@ -46,6 +46,7 @@ from .base import (
 )
 
 if TYPE_CHECKING:
+    from ..goals import GoalLibrary
     from .llamacpp_batch import BatchedLlama
 
 Engine = Literal["llguidance", "gbnf"]
@@ -66,6 +67,8 @@ class LlamaCppBackend:
 
     name = "llama"
     batched = False
+    goal_library: GoalLibrary | None = None
+    """A goals-first model's library (:mod:`minions.generation.goals`), set by ``load_backend``."""
 
     def __init__(
         self,

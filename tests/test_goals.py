@@ -1,0 +1,210 @@
+"""Goals-first models: the library file, the two-step decoding on the real model, the build.
+
+The generator tests run the embedded SmolLM2 base with the shipped Zones tree adapter's weights
+in a model directory that carries a small goal library: whatever the weights prefer, the goals
+grammar lets them write only the library's goal strings, so every tree is the library's.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from minions.core.errors import ConfigError
+from minions.core.tree import parse_xml
+from minions.generation.goals import LIBRARY_FILE, GoalLibrary
+from minions.generation.models import SHIPPED_ADAPTER
+
+ZONES = SHIPPED_ADAPTER.parent / "zones-smollm2"  # the shipped Zones tree-writing adapter
+EAST = (
+    "<BehaviorTree><Sequence><StateAction>state_seek_east_zone</StateAction></Sequence>"
+    "</BehaviorTree>"
+)
+WEST = (
+    "<BehaviorTree><Selector><Sequence><Condition>is_near_hazard</Condition>"
+    "<StateAction>state_flee_hazard</StateAction></Sequence>"
+    "<StateAction>state_seek_west_zone</StateAction></Selector></BehaviorTree>"
+)
+
+
+def _library(**trees: str) -> GoalLibrary:
+    return GoalLibrary(env="Zones-v0", trees=trees)
+
+
+def test_a_library_round_trips_and_its_grammar_admits_exactly_its_goal_strings(
+    tmp_path: Path,
+) -> None:
+    llguidance = pytest.importorskip("llguidance")
+    lib = GoalLibrary(env="Zones-v0", trees={"cover:east": EAST, "aggregate:west": WEST})
+    path = lib.save(tmp_path / LIBRARY_FILE)
+    back = GoalLibrary.load(path)
+    assert back == lib and back.tree(" cover:east ") == EAST and back.tree("cover:west") is None
+    grammar = llguidance.LLMatcher.grammar_from_lark(lib.constraint.lark)
+    assert not llguidance.LLMatcher.validate_grammar(grammar)
+    # the Lark text lists the goal strings as literals and nothing else
+    assert lib.constraint.lark == 'start: "aggregate:west" | "cover:east"\n'
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("not json", "cannot read"),
+        ("[1, 2]", "an object with 'env' and 'trees'"),
+        ('{"trees": {"cover:east": "<BehaviorTree/>"}}', "names no environment"),
+        ('{"env": "Zones-v0", "trees": {}}', "at least one goal string"),
+        ('{"env": "Zones-v0", "trees": {"cover:east": ""}}', "no tree for"),
+        ('{"env": "Zones-v0", "trees": {"cover:east\\" | /x/": "<B/>"}}', "goal strings may"),
+    ],
+)
+def test_a_broken_library_is_a_clear_error(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / LIBRARY_FILE
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        GoalLibrary.load(path)
+
+
+def _goals_model(tmp_path: Path, lib: GoalLibrary) -> Path:
+    """The shipped Zones adapter's files with a goal library beside them."""
+    if not (ZONES / "minions.json").is_file():
+        pytest.fail(f"the shipped Zones adapter is missing ({ZONES}): the product is broken")
+    model = tmp_path / "goals-model"
+    model.mkdir()
+    for name in ("minions.json", "adapter.gguf", "adapter_config.json"):
+        shutil.copyfile(ZONES / name, model / name)
+    lib.save(model / LIBRARY_FILE)
+    return model
+
+
+@pytest.fixture(scope="module")
+def goals_backend(tmp_path_factory: pytest.TempPathFactory) -> object:
+    pytest.importorskip("llama_cpp")
+    from minions.generation.backends import load_backend
+
+    model = _goals_model(
+        tmp_path_factory.mktemp("goals"), _library(**{"cover:east": EAST, "aggregate:west": WEST})
+    )
+    return load_backend("llama", str(model), n_threads=2)
+
+
+def test_a_goals_first_model_answers_with_its_library_tree(goals_backend: object) -> None:
+    from minions.generation.generate import TreeGenerator
+    from trainers.datasets.tasks import agent_of
+
+    gen = TreeGenerator(goals_backend, agent=agent_of("Zones-v0"), env="Zones-v0")  # type: ignore[arg-type]
+    assert gen.goals is not None
+    for task in ("Patrol the east zone.", "All robots to the west zone."):
+        out = gen.generate(task)
+        assert out.valid, out.reason
+        goals = out.extra["goals"]
+        assert goals in {"cover:east", "aggregate:west"}
+        assert out.tree == parse_xml(gen.goals.trees[goals])
+        assert out.to_dict()["goals"] == goals and out.constrained
+        assert 0 < out.tokens_generated <= 48
+    many = gen.generate_many(["Patrol the east zone.", "All robots to the west zone."])
+    assert [g.extra["goals"] for g in many] == [
+        gen.generate("Patrol the east zone.").extra["goals"],
+        gen.generate("All robots to the west zone.").extra["goals"],
+    ]
+
+
+def test_a_goals_first_model_for_another_world_is_refused(goals_backend: object) -> None:
+    from minions.generation.generate import TreeGenerator
+
+    with pytest.raises(ConfigError, match="for Zones-v0, not Foraging-v1"):
+        TreeGenerator(goals_backend, env="Foraging-v1")  # type: ignore[arg-type]
+
+
+def test_a_library_tree_the_robot_cannot_run_is_reported_not_run(tmp_path: Path) -> None:
+    pytest.importorskip("llama_cpp")
+    from minions.generation.backends import load_backend
+    from minions.generation.generate import TreeGenerator
+    from trainers.datasets.tasks import agent_of
+
+    foraging_tree = (
+        "<BehaviorTree><Sequence><StateAction>state_seek_source_area</StateAction></Sequence>"
+        "</BehaviorTree>"
+    )
+    backend = load_backend(
+        "llama", str(_goals_model(tmp_path, _library(**{"cover:east": foraging_tree}))), n_threads=2
+    )
+    gen = TreeGenerator(backend, agent=agent_of("Zones-v0"), env="Zones-v0")
+    out = gen.generate("Patrol the east zone.")
+    assert out.extra["goals"] == "cover:east"
+    assert not out.valid and "state_seek_source_area" in (out.reason or "")
+
+
+def test_unconstrained_goals_outside_the_library_are_an_invalid_answer(
+    goals_backend: object,
+) -> None:
+    from minions.generation.generate import TreeGenerator
+    from trainers.datasets.tasks import agent_of
+
+    gen = TreeGenerator(
+        goals_backend,  # type: ignore[arg-type]
+        agent=agent_of("Zones-v0"),
+        env="Zones-v0",
+        constrain=False,
+    )
+    out = gen.generate("Write a poem about the sea.")
+    if out.extra["goals"] in {"cover:east", "aggregate:west"}:
+        assert out.valid
+    else:
+        assert not out.valid and "not in this model's library" in (out.reason or "")
+
+
+def test_a_goals_first_model_is_not_trained_on_nor_exported(tmp_path: Path) -> None:
+    from trainers.config import SFTConfig
+    from trainers.export import export
+    from trainers.sft import trained_adapter
+
+    model = _goals_model(tmp_path, _library(**{"cover:east": EAST}))
+    with pytest.raises(ConfigError, match="goals-first model"):
+        trained_adapter(str(model), SFTConfig(model="smollm2-135m"))
+    with pytest.raises(ConfigError, match="goals-first model"):
+        export(model, tmp_path / "out.gguf", format="gguf")
+
+
+def test_goal_rows_never_hold_a_test_prompt_and_answer_compositions() -> None:
+    from trainers.datasets.leakage import is_near
+    from trainers.goals import GoalsConfig, canonical, goal_rows, suite_specs, test_prompts
+
+    cfg = GoalsConfig(per_style=2)
+    tasks = suite_specs(cfg)
+    held = test_prompts(cfg.suite)
+    rows = goal_rows(tasks, cfg, skip=held)
+    assert {a for _, a in rows} == {canonical(t.name, cfg.env) for t in tasks}
+    assert len(tasks) == 22 and len(rows) >= 22 * 2
+    for text, _ in rows:
+        assert text not in held
+        assert not any(is_near(text, h) for h in held)
+    assert len(suite_specs(GoalsConfig(specs="train"))) == 13
+
+
+def test_train_goals_builds_a_model_run_serves_and_resume_keeps_it(tmp_path: Path) -> None:
+    pytest.importorskip("peft")
+    pytest.importorskip("llama_cpp")
+    from minions.cli import main
+
+    out = tmp_path / "goals"
+    tiny = [
+        "train", "goals", "-o", str(out), "--specs", "train", "--per-style", "1",
+        "--epochs", "0.5", "--initial", "16", "--generations", "1", "--children", "2",
+        "--search-seeds", "0",
+    ]  # fmt: skip
+    assert main(tiny) == 0
+    lib = GoalLibrary.load(out / LIBRARY_FILE)
+    assert len(lib.trees) == 13 and lib.env == "Zones-v0"
+    assert (out / "adapter.gguf").is_file() and (out / "search-cache.jsonl").is_file()
+    build = json.loads((out / "goals-build.json").read_text())
+    assert build["config"]["specs"] == "train"
+    adapter_time = (out / "adapter.gguf").stat().st_mtime_ns
+    assert main(tiny) == 2  # a written directory is not overwritten without --resume
+    assert main([*tiny, "--resume"]) == 0  # the adapter kept, the search replayed from its cache
+    assert (out / "adapter.gguf").stat().st_mtime_ns == adapter_time
+    assert GoalLibrary.load(out / LIBRARY_FILE).trees == lib.trees
+    assert (
+        main(["generate", "Patrol the west zone.", "--env", "Zones-v0", "--model", str(out)]) == 0
+    )

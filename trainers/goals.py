@@ -1,0 +1,366 @@
+"""Goals-first models: the model names a task's goals, the simulator's search supplies the tree.
+
+A goals-first model directory is a trained adapter directory (``minions.json``, ``adapter.gguf``,
+peft files) with a *goal library* beside it (``goals.json``, :data:`minions.generation.goals.
+LIBRARY_FILE`): for each task spec the model was built for, the best tree the simulator-guided
+search (:class:`trainers.datasets.search.Search`, ``specs=True``) found on training seeds. Asked
+for a tree, the model writes a goal string under a grammar that admits the library's goal
+strings only; the tree is the library's tree for it (:class:`minions.generation.goals.
+GoalsFirst`). So every answer is a valid tree that the simulator found for the goals named.
+
+It is built from task specs alone, as ``minions train adapt`` is: template prompts for each
+spec (``trainers.datasets.templates``, never a suite's hand-written test prompt nor a near-copy
+of one) teach the adapter the goal strings, and the search, on seeds 0-3 and its own final
+seeds (never an evaluation seed), finds the trees. :func:`build_goals_model` is ``minions train
+goals``; every stage resumes (the search from its cache, the adapter when it is written).
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from collections.abc import Callable, Sequence, Set
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import minions
+from minions.core.errors import ConfigError
+from minions.generation.backends.lora import GGUF_ARCHS, GGUF_FILE, AdapterInfo, export_peft_dir
+from minions.generation.goals import LIBRARY_FILE, GoalLibrary, goal_messages
+
+LORA_TARGETS = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
+
+
+@dataclass(frozen=True)
+class GoalsConfig:
+    """How a goals-first model is built (``minions train goals``)."""
+
+    env: str = "Zones-v0"
+    suite: str = ""
+    """the benchmark suite whose specs the model is built for (empty: the environment's first)"""
+    model: str = "smollm2-135m"
+    specs: str = "all"
+    """``all``: the suite's train tasks and its test specs (as ``adapt`` is given them);
+    ``train``: the train tasks only (every test goal string is then new to the model)"""
+    per_style: int = 8
+    """template prompts per spec and prompt style"""
+    epochs: float = 3.0
+    lr: float = 1e-3
+    batch: int = 8
+    lora_r: int = 16
+    seed: int = 0
+    initial: int = 800
+    generations: int = 80
+    children: int = 32
+    search_seeds: tuple[int, ...] = (0, 1, 2, 3)
+    tasks: tuple[str, ...] = ()
+    """with ``all``: only these of the suite's test tasks (empty: every one)"""
+
+    def __post_init__(self) -> None:
+        from sim.env import registry
+
+        if self.env not in registry:
+            raise ConfigError(f"unknown environment {self.env!r}; see `minions env list`")
+        if not self.suite:
+            from sim.suites import suites_of
+
+            suites = suites_of(self.env)
+            if not suites:
+                raise ConfigError(f"{self.env} has no benchmark suite; name one with --suite")
+            object.__setattr__(self, "suite", suites[0].name)
+        if self.specs not in ("all", "train"):
+            raise ConfigError(f"specs must be 'all' or 'train', got {self.specs!r}")
+        for name in ("per_style", "batch", "lora_r", "initial", "generations", "children"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.epochs <= 0 or self.lr <= 0:
+            raise ConfigError("epochs and lr must be > 0")
+        if not self.search_seeds:
+            raise ConfigError("search_seeds must name at least one seed")
+
+
+def canonical(text: str, env: str) -> str | None:
+    """The composition a goal string names, or None when it does not parse."""
+    from sim.tasks import get_task
+
+    try:
+        return str(get_task(text.strip(), env=env).composition)
+    except (ConfigError, ValueError, KeyError):
+        return None
+
+
+def suite_specs(cfg: GoalsConfig) -> list[Any]:
+    """The suite tasks the model is built for (train tasks, and the test specs with ``all``)."""
+    from sim.suites import get_suite
+
+    suite = get_suite(cfg.suite)
+    if suite.env != cfg.env:
+        raise ConfigError(f"suite {cfg.suite!r} is for {suite.env}, not {cfg.env}")
+    test = list(suite.split("test")) if cfg.specs == "all" else []
+    if cfg.tasks:
+        unknown = sorted(set(cfg.tasks) - {t.name for t in test})
+        if unknown:
+            raise ConfigError(f"not test tasks of {cfg.suite} here: {', '.join(unknown)}")
+        test = [t for t in test if t.name in cfg.tasks]
+    return [*suite.split("train"), *test]
+
+
+def goal_rows(
+    tasks: Sequence[Any], cfg: GoalsConfig, *, seed: int | None = None, skip: Set[str] = frozenset()
+) -> list[tuple[str, str]]:
+    """(template prompt, goal string) rows: ``per_style`` prompts per task and style, none in
+    ``skip`` nor a near-copy of one (the dataset templates' leakage rule)."""
+    from trainers.datasets.recipe import task_seed
+    from trainers.datasets.templates import STYLES, prompts_for
+
+    rows = []
+    avoid = tuple(skip)
+    base = cfg.seed if seed is None else seed
+    for task in tasks:
+        answer = canonical(task.name, cfg.env)
+        if answer is None:
+            raise ConfigError(f"task {task.name!r} has no goal string in {cfg.env}")
+        for style in STYLES:
+            s = task_seed(base, f"spec/{task.name}/{style}")
+            for text in prompts_for(
+                task.task, style, cfg.per_style, env=cfg.env, seed=s, avoid=avoid
+            ):
+                if text not in skip:
+                    rows.append((text, answer))
+    return rows
+
+
+def test_prompts(suite: str) -> set[str]:
+    from sim.suites import get_suite
+
+    return {p.text for _, p in get_suite(suite).test_prompts()}
+
+
+# ----- the library: one searched tree per goal string ------------------------------------------
+
+
+def search_library(
+    specs: Sequence[str], cfg: GoalsConfig, *, cache: Path | None = None, progress: bool = True
+) -> GoalLibrary:
+    """The best tree the search finds for each spec, on training seeds only."""
+    from sim.suites import get_suite
+    from trainers.datasets.search import Search, SearchConfig
+
+    suite = get_suite(cfg.suite)
+    config = SearchConfig(
+        steps=suite.steps,
+        seeds=tuple(cfg.search_seeds),
+        initial=cfg.initial,
+        generations=cfg.generations,
+        children=cfg.children,
+        keep=1,
+    )
+    started = time.perf_counter()
+    result = Search(
+        list(specs), env=cfg.env, config=config, specs=True, cache=cache, progress=progress
+    ).run()
+    trees: dict[str, dict[str, Any]] = {}
+    by_goals: dict[str | None, list[Any]] = {}  # the search names a registered task by its name
+    for name, items in result.found.items():
+        by_goals.setdefault(canonical(name, cfg.env), []).extend(items)
+    for spec in specs:
+        found = by_goals.get(spec) or []
+        if not found:
+            continue
+        best = max(found, key=lambda f: (f.success_rate, f.score))
+        trees[spec] = {
+            "tree": best.xml,
+            "success": best.success_rate,
+            "score": best.score,
+            "seeds": list(best.seeds),
+        }
+    missing = sorted(set(specs) - set(trees))
+    if not trees:
+        raise ConfigError(f"the search found no tree for any of {missing}")
+    return GoalLibrary(
+        env=cfg.env,
+        trees={k: v["tree"] for k, v in trees.items()},
+        info={
+            "suite": cfg.suite,
+            "steps": suite.steps,
+            "search": {
+                "seeds": list(config.seeds),
+                "final_seeds": list(config.final_seeds),
+                "initial": config.initial,
+                "generations": config.generations,
+                "children": config.children,
+                "seconds": round(time.perf_counter() - started, 1),
+            },
+            "found": {
+                k: {kk: vv for kk, vv in v.items() if kk != "tree"} for k, v in trees.items()
+            },
+            "unsolved": missing,
+        },
+    )
+
+
+# ----- the adapter: task wording -> goal string -----------------------------------------------
+
+
+def _encode(tok: Any, text: str, answer: str) -> tuple[list[int], list[int]]:
+    """Token ids of the chat prompt and answer, and labels (-100 on the prompt)."""
+    prompt = tok.apply_chat_template(
+        goal_messages(text), tokenize=False, add_generation_prompt=True
+    )
+    p_ids = tok(prompt, add_special_tokens=False)["input_ids"]
+    a_ids = tok(answer + tok.eos_token, add_special_tokens=False)["input_ids"]
+    return p_ids + a_ids, [-100] * len(p_ids) + a_ids
+
+
+def train_goal_adapter(
+    lm: Any,
+    tok: Any,
+    rows: Sequence[tuple[str, str]],
+    cfg: GoalsConfig,
+    *,
+    progress: bool = True,
+) -> list[float]:
+    """LoRA on ``rows`` (answers only in the loss), a linear decay; the loss of every step."""
+    import torch
+    from tqdm import tqdm
+
+    data = [_encode(tok, text, answer) for text, answer in rows]
+    if not data:
+        raise ConfigError("no goal rows to train on")
+    opt = torch.optim.AdamW([p for p in lm.parameters() if p.requires_grad], lr=cfg.lr)
+    steps = max(1, int(cfg.epochs * len(data) / cfg.batch))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: max(0.0, 1 - i / steps))
+    rng = random.Random(cfg.seed)
+    order: list[int] = []
+    losses: list[float] = []
+    lm.train()
+    pad = tok.pad_token_id if tok.pad_token_id is not None else tok.eos_token_id
+    for _ in tqdm(range(steps), desc="goals adapter", unit="step", disable=not progress):
+        if len(order) < cfg.batch:
+            more = list(range(len(data)))
+            rng.shuffle(more)
+            order += more
+        pick, order = order[: cfg.batch], order[cfg.batch :]
+        width = max(len(data[i][0]) for i in pick)
+        ids = torch.full((len(pick), width), pad)
+        labels = torch.full((len(pick), width), -100)
+        mask = torch.zeros((len(pick), width), dtype=torch.long)
+        for row, i in enumerate(pick):
+            x, y = data[i]
+            ids[row, : len(x)] = torch.tensor(x)
+            labels[row, : len(y)] = torch.tensor(y)
+            mask[row, : len(x)] = 1
+        loss = lm(input_ids=ids, attention_mask=mask, labels=labels).loss
+        loss.backward()
+        opt.step()
+        sched.step()
+        opt.zero_grad()
+        losses.append(float(loss.detach()))
+    lm.eval()
+    return losses
+
+
+def peft_model(lm: Any, cfg: GoalsConfig) -> Any:
+    from peft import LoraConfig, get_peft_model
+
+    return get_peft_model(
+        lm,
+        LoraConfig(
+            r=cfg.lora_r,
+            lora_alpha=2 * cfg.lora_r,
+            lora_dropout=0.0,
+            task_type="CAUSAL_LM",
+            target_modules=list(LORA_TARGETS),
+        ),
+    )
+
+
+def save_goals_adapter(lm: Any, out: Path, cfg: GoalsConfig, **extra: Any) -> Path:
+    """peft files, ``minions.json`` and ``adapter.gguf`` of a goals adapter into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    lm.save_pretrained(str(out))
+    base = lm.get_base_model() if hasattr(lm, "get_base_model") else lm
+    config = base.config
+    AdapterInfo(
+        base=cfg.model,
+        prompt_format="chat",
+        version=minions.__version__,
+        extra={
+            "heads": [int(config.num_attention_heads), int(config.num_key_value_heads)],
+            "arch": GGUF_ARCHS.get(str(config.model_type)),
+            "lora_r": cfg.lora_r,
+            "lora_alpha": 2 * cfg.lora_r,
+            "goals_first": True,
+            "sampling": {"repetition_penalty": 1.0},
+            **extra,
+        },
+    ).save(out)
+    export_peft_dir(out, out / GGUF_FILE)
+    return out
+
+
+# ----- the whole build ------------------------------------------------------------------------
+
+
+def build_goals_model(
+    cfg: GoalsConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> Path:
+    """Train the goals adapter and search the library into ``out`` (``minions train goals``).
+
+    Resumable: with ``resume`` a written adapter is kept, and the search replays its cache
+    (``out/search-cache.jsonl``) without simulating again."""
+    import torch
+
+    from minions.generation.backends.hf import load_pretrained
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise ConfigError(f"{out} is not empty: pass --resume to go on with it")
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = suite_specs(cfg)
+    specs = sorted({str(canonical(t.name, cfg.env)) for t in tasks})
+    started = time.perf_counter()
+    record: dict[str, Any] = {"config": _jsonable(cfg), "specs": specs}
+
+    if not (resume and (out / GGUF_FILE).is_file() and (out / "goals-train.json").is_file()):
+        torch.manual_seed(cfg.seed)
+        rows = goal_rows(tasks, cfg, skip=test_prompts(cfg.suite))
+        log(f"goals adapter: {len(rows)} template rows over {len(specs)} specs")
+        tok, lm = load_pretrained(cfg.model)
+        lm = peft_model(lm, cfg)
+        t0 = time.perf_counter()
+        losses = train_goal_adapter(lm, tok, rows, cfg, progress=progress)
+        save_goals_adapter(lm, out, cfg)
+        (out / "goals-train.json").write_text(
+            json.dumps(
+                {"rows": len(rows), "seconds": time.perf_counter() - t0, "losses": losses}, indent=1
+            )
+        )
+    else:
+        log(f"goals adapter: kept ({out / GGUF_FILE})")
+
+    log(f"library: searching {len(specs)} goal strings")
+    library = search_library(specs, cfg, cache=out / "search-cache.jsonl", progress=progress)
+    library.save(out / LIBRARY_FILE)
+    if library.info["unsolved"]:
+        log(
+            f"library: the search found no tree for {', '.join(library.info['unsolved'])}; "
+            "the model cannot name those goals (search longer: --generations, --initial)"
+        )
+    record["seconds"] = round(time.perf_counter() - started, 1)
+    (out / "goals-build.json").write_text(json.dumps(record, indent=1))
+    log(f"wrote {out} ({len(library.trees)} goal strings) in {record['seconds']:.0f} s")
+    return out
+
+
+def _jsonable(cfg: GoalsConfig) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()}
