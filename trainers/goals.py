@@ -55,6 +55,9 @@ class GoalsConfig:
     generations: int = 80
     children: int = 32
     search_seeds: tuple[int, ...] = (0, 1, 2, 3)
+    rounds: int = 2
+    """search rounds: each after the first searches again, from the trees found, for the specs
+    whose tree fails on one of the search's final seeds"""
     tasks: tuple[str, ...] = ()
     """with ``all``: only these of the suite's test tasks (empty: every one)"""
 
@@ -72,7 +75,15 @@ class GoalsConfig:
             object.__setattr__(self, "suite", suites[0].name)
         if self.specs not in ("all", "train"):
             raise ConfigError(f"specs must be 'all' or 'train', got {self.specs!r}")
-        for name in ("per_style", "batch", "lora_r", "initial", "generations", "children"):
+        for name in (
+            "per_style",
+            "batch",
+            "lora_r",
+            "initial",
+            "generations",
+            "children",
+            "rounds",
+        ):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.epochs <= 0 or self.lr <= 0:
@@ -144,7 +155,12 @@ def test_prompts(suite: str) -> set[str]:
 def search_library(
     specs: Sequence[str], cfg: GoalsConfig, *, cache: Path | None = None, progress: bool = True
 ) -> GoalLibrary:
-    """The best tree the search finds for each spec, on training seeds only."""
+    """The best tree the search finds for each spec, on training seeds only.
+
+    Round 1 searches every spec at once; each later round (``cfg.rounds``) searches again, with
+    the next search seed and starting from the trees found, the specs whose best tree fails on
+    one of the final seeds; a spec's tree is replaced only when the new one does better on
+    :data:`JUDGE_SEEDS` (training seeds as well)."""
     from sim.suites import get_suite
     from trainers.datasets.search import Search, SearchConfig
 
@@ -158,47 +174,117 @@ def search_library(
         keep=1,
     )
     started = time.perf_counter()
-    result = Search(
-        list(specs), env=cfg.env, config=config, specs=True, cache=cache, progress=progress
-    ).run()
-    trees: dict[str, dict[str, Any]] = {}
-    by_goals: dict[str | None, list[Any]] = {}  # the search names a registered task by its name
-    for name, items in result.found.items():
-        by_goals.setdefault(canonical(name, cfg.env), []).extend(items)
-    for spec in specs:
-        found = by_goals.get(spec) or []
-        if not found:
-            continue
-        best = max(found, key=lambda f: (f.success_rate, f.score))
-        trees[spec] = {
-            "tree": best.xml,
-            "success": best.success_rate,
-            "score": best.score,
-            "seeds": list(best.seeds),
-        }
-    missing = sorted(set(specs) - set(trees))
-    if not trees:
+    best: dict[str, Any] = {}
+    rounds: list[dict[str, Any]] = []
+    for r in range(1, cfg.rounds + 1):
+        todo = list(specs) if r == 1 else [s for s in specs if _weak(best.get(s))]
+        if not todo:
+            break
+        t0 = time.perf_counter()
+        result = Search(
+            todo,
+            env=cfg.env,
+            config=config,
+            seed=r - 1,
+            specs=True,
+            cache=None if cache is None else cache.with_name(_round_name(cache.name, r)),
+            progress=progress,
+            initial_trees=[best[s].xml for s in todo if s in best],
+        ).run()
+        found = _best_found(result, todo, cfg.env)
+        replaced = _keep_better(best, found, cfg, suite.steps) if r > 1 else []
+        if r == 1:
+            best.update(found)
+        rounds.append(
+            {
+                "round": r,
+                "specs": todo,
+                "replaced": replaced,
+                "seconds": round(time.perf_counter() - t0, 1),
+            }
+        )
+    missing = sorted(set(specs) - set(best))
+    if not best:
         raise ConfigError(f"the search found no tree for any of {missing}")
     return GoalLibrary(
         env=cfg.env,
-        trees={k: v["tree"] for k, v in trees.items()},
+        trees={k: v.xml for k, v in best.items()},
         info={
             "suite": cfg.suite,
             "steps": suite.steps,
             "search": {
                 "seeds": list(config.seeds),
                 "final_seeds": list(config.final_seeds),
+                "judge_seeds": list(JUDGE_SEEDS),
                 "initial": config.initial,
                 "generations": config.generations,
                 "children": config.children,
+                "rounds": rounds,
                 "seconds": round(time.perf_counter() - started, 1),
             },
             "found": {
-                k: {kk: vv for kk, vv in v.items() if kk != "tree"} for k, v in trees.items()
+                k: {"success": v.success_rate, "score": v.score, "seeds": list(v.seeds)}
+                for k, v in best.items()
             },
             "unsolved": missing,
         },
     )
+
+
+JUDGE_SEEDS = tuple(range(200, 212))
+"""Training seeds on which a later round's tree must beat the earlier one to replace it."""
+
+
+def _round_name(name: str, r: int) -> str:
+    if r == 1:
+        return name
+    stem, dot, ext = name.partition(".")
+    return f"{stem}-round{r}{dot}{ext}"
+
+
+def _weak(found: Any) -> bool:
+    return found is None or found.success_rate < 1.0
+
+
+def _best_found(result: Any, specs: Sequence[str], env: str) -> dict[str, Any]:
+    """The best :class:`~trainers.datasets.search.Found` per spec (the search names a
+    registered task by its name, so its keys are mapped to goal strings)."""
+    by_goals: dict[str | None, list[Any]] = {}
+    for name, items in result.found.items():
+        by_goals.setdefault(canonical(name, env), []).extend(items)
+    return {
+        spec: max(by_goals[spec], key=lambda f: (f.success_rate, f.score))
+        for spec in specs
+        if by_goals.get(spec)
+    }
+
+
+def _keep_better(
+    best: dict[str, Any], found: dict[str, Any], cfg: GoalsConfig, steps: int
+) -> list[str]:
+    """Put each newly found tree in ``best`` where it beats the old one on the judge seeds."""
+    from trainers.evaluate import simulate_all, task_scorer
+
+    scorer = task_scorer(cfg.env)
+    pairs = [(spec, tree) for spec, tree in found.items()]
+    trees = [t.xml for _, t in pairs] + [best[s].xml if s in best else None for s, _ in pairs]
+    runs = simulate_all(trees, JUDGE_SEEDS, steps, cfg.env)
+
+    def merit(spec: str, metrics: list[dict[str, Any] | None]) -> tuple[float, float]:
+        judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
+        return (
+            sum(ok for ok, _ in judged) / len(judged),
+            sum(score for _, score in judged) / len(judged),
+        )
+
+    replaced = []
+    for i, (spec, tree) in enumerate(pairs):
+        new = merit(spec, runs[i])
+        old = merit(spec, runs[len(pairs) + i]) if spec in best else (-1.0, -1.0)
+        if new > old:
+            best[spec] = tree
+            replaced.append(spec)
+    return replaced
 
 
 # ----- the adapter: task wording -> goal string -----------------------------------------------
@@ -337,7 +423,9 @@ def build_goals_model(
         lm = peft_model(lm, cfg)
         t0 = time.perf_counter()
         losses = train_goal_adapter(lm, tok, rows, cfg, progress=progress)
-        save_goals_adapter(lm, out, cfg)
+        test = {t.name for t in tasks if t.split == "test"}
+        # the test specs it was built for, as `adapt` lists them: the experiment marks them
+        save_goals_adapter(lm, out, cfg, adapted_tasks=sorted(test))
         (out / "goals-train.json").write_text(
             json.dumps(
                 {"rows": len(rows), "seconds": time.perf_counter() - t0, "losses": losses}, indent=1

@@ -110,7 +110,7 @@ class Settings:
 
 TINY_GOALS = (
     "--per-style", "1", "--epochs", "0.5", "--initial", "16", "--generations", "1",
-    "--children", "2", "--search-seeds", "0",
+    "--children", "2", "--search-seeds", "0", "--rounds", "1",
 )  # fmt: skip
 """``minions train goals`` at smoke-test size."""
 TINY = Settings(

@@ -189,6 +189,7 @@ def _goal_args(parser: argparse.ArgumentParser) -> None:
         "initial": "search: sampled trees to start from",
         "generations": "search: generations of mutants",
         "children": "search: mutants per spec and generation",
+        "rounds": "search rounds (each later one for the specs whose tree fails a final seed)",
     }
     for f in fields(GoalsConfig):
         flag = "--" + f.name.replace("_", "-")

@@ -35,8 +35,9 @@ EMBEDDED = ("default", "smollm2-135m", "gemma3-270m")
 _SMOLLM2_FILE = "SmolLM2-135M-Instruct.Q4_1.gguf"
 SHIPPED_ADAPTER = Path(__file__).resolve().parent.parent / "data" / "adapters" / "foraging-smollm2"
 """The trained adapter that ``default`` applies over SmolLM2-135M (when the package ships it)."""
-ENV_ADAPTERS = {"Zones-v0": SHIPPED_ADAPTER.parent / "zones-smollm2"}
-"""The trained adapter ``default`` means in another world (``--env``): its pipeline's model."""
+ENV_ADAPTERS = {"Zones-v0": SHIPPED_ADAPTER.parent / "zones-goals-smollm2"}
+"""The trained model ``default`` means in another world (``--env``): for Zones-v0 the goals-first
+model of ``minions pipeline --env Zones-v0 --goals-first`` (:mod:`trainers.goals`)."""
 
 
 def env_default(env: str) -> Path | None:
