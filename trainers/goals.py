@@ -5,8 +5,9 @@ peft files) with a *goal library* beside it (``goals.json``, :data:`minions.gene
 LIBRARY_FILE`): for each task spec the model was built for, the best tree the simulator-guided
 search (:class:`trainers.datasets.search.Search`, ``specs=True``) found on training seeds. Asked
 for a tree, the model writes a goal string under a grammar that admits the library's goal
-strings only; the tree is the library's tree for it (:class:`minions.generation.goals.
-GoalsFirst`). So every answer is a valid tree that the simulator found for the goals named.
+strings only; the tree is the library's tree for it (:class:`minions.generation.generate.
+TreeGenerator` does both steps). So every answer is a tree the simulator found for the goals
+named, validated like any other.
 
 It is built from task specs alone, as ``minions train adapt`` is: template prompts for each
 spec (``trainers.datasets.templates``, never a suite's hand-written test prompt nor a near-copy
