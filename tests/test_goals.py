@@ -208,3 +208,45 @@ def test_train_goals_builds_a_model_run_serves_and_resume_keeps_it(tmp_path: Pat
     assert (
         main(["generate", "Patrol the west zone.", "--env", "Zones-v0", "--model", str(out)]) == 0
     )
+
+
+def test_the_server_serves_the_zones_default_goals_first_with_two_decoders() -> None:
+    """``minions serve --env Zones-v0 --decoders 2``: the shipped goals-first model on both
+    decoders; each answer is the library's tree for the goals it names."""
+    import asyncio
+
+    httpx = pytest.importorskip("httpx")
+    pytest.importorskip("fastapi")
+    from minions.generation.models import ENV_ADAPTERS
+    from minions.server import ServerSettings, create_app
+
+    model = ENV_ADAPTERS["Zones-v0"]
+    lib = GoalLibrary.of_model(model)
+    assert lib is not None, f"the shipped Zones-v0 model has no {LIBRARY_FILE}: broken product"
+    settings = ServerSettings(
+        model=str(model), agent="sim.envs.zones.robot:ZoneRobot", env="Zones-v0", decoders=2
+    )
+    app = create_app(settings)
+    tasks = ["Patrol the east zone.", "All robots to the west zone.", "Flock, avoid the hazard."]
+
+    async def once_loaded() -> tuple[dict[str, object], list[object]]:
+        async with app.router.lifespan_context(app):
+            transport = httpx.ASGITransport(app=app)
+            async with httpx.AsyncClient(
+                transport=transport, base_url="http://t", timeout=120
+            ) as c:
+                for _ in range(600):
+                    health = (await c.get("/health")).json()
+                    if health["status"] != "loading":
+                        break
+                    await asyncio.sleep(0.1)
+                posts = (c.post("/v1/trees", json={"task": t}) for t in tasks)
+                return health, list(await asyncio.gather(*posts))
+
+    health, responses = asyncio.run(once_loaded())
+    assert health["status"] == "ok" and health["decoders"] == 2, health
+    for r in responses:
+        body = r.json()  # type: ignore[attr-defined]
+        assert r.status_code == 200 and body["valid"], body  # type: ignore[attr-defined]
+        assert parse_xml(body["tree"]) == parse_xml(lib.trees[body["goals"]])
+    assert [r.json()["goals"] for r in responses[:2]] == ["cover:east", "aggregate:west"]  # type: ignore[attr-defined]

@@ -193,6 +193,7 @@ def create_app(
             seconds=round(gen.seconds, 4),
             wall_seconds=round(time.perf_counter() - started, 4),
             model=st.model_id,
+            goals=gen.extra.get("goals"),
         )
 
     @app.post(

@@ -107,6 +107,9 @@ class TreeResponse(BaseModel):
     seconds: float = Field(description="decoding time")
     wall_seconds: float = Field(description="time in the server, queueing included")
     model: str
+    goals: str | None = Field(
+        default=None, description="the goal string a goals-first model wrote (its tree's key)"
+    )
 
 
 # ----- /v1/chat/completions (OpenAI-compatible) --------------------------------------------
