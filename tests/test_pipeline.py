@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -131,6 +132,18 @@ USER_ENV = str(Path(__file__).with_name("envs") / "quarry_env.py") + ":QuarryEnv
 """A user's environment in a file of its own (``tests/envs/quarry_env.py``): no library edit."""
 
 
+def _run_json(task: str, env: str, model: Path, cwd: Path) -> dict[str, Any]:
+    """``minions run TASK --env ENV --model MODEL --json`` in a child process: its record."""
+    ran = subprocess.run(
+        [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
+         str(model), "--no-gif", "--json"],
+        capture_output=True, text=True, timeout=300, cwd=cwd,
+    )  # fmt: skip
+    assert ran.returncode in (0, 1), ran.stderr[-2000:]
+    record: dict[str, Any] = json.loads(ran.stdout)
+    return record
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("env", "task"),
@@ -153,13 +166,7 @@ def test_the_pipeline_on_another_world(tmp_path: Path, env: str, task: str) -> N
     assert state["suite"] == suite
     assert f"--suite {suite}" in " ".join(state["stages"]["eval-sft"]["command"])
     assert "--simplify" in state["stages"]["dataset"]["command"]  # searched trees, cut down
-    ran = subprocess.run(
-        [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
-         str(out / "model"), "--no-gif", "--json"],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
-    )  # fmt: skip
-    assert ran.returncode in (0, 1), ran.stderr[-2000:]
-    record = json.loads(ran.stdout)
+    record = _run_json(task, env, out / "model", tmp_path)
     assert record["generation"]["valid"], record  # the world's grammar: its robot's tree
     metrics = record["simulation"]  # simulated in the world it was written for
     assert metrics and ("n_ore_parts" in metrics) == (env == USER_ENV)
@@ -187,13 +194,7 @@ def test_the_goals_first_pipeline(tmp_path: Path, env: str, task: str) -> None:
     assert "exact" in state["stages"]["eval-goals"]["figure"]
     library = json.loads((out / "model" / "goals.json").read_text())
     assert library["env"] == state["env"] and not (out / "model" / "search-cache.jsonl").exists()
-    ran = subprocess.run(
-        [sys.executable, "-m", "minions.cli", "run", task, "--env", env, "--model",
-         str(out / "model"), "--no-gif", "--json"],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
-    )  # fmt: skip
-    assert ran.returncode in (0, 1), ran.stderr[-2000:]
-    record = json.loads(ran.stdout)
+    record = _run_json(task, env, out / "model", tmp_path)
     assert record["generation"]["valid"], record
     assert record["generation"]["goals"] in library["trees"]
     again = subprocess.run(

@@ -368,15 +368,16 @@ def save_goals_adapter(lm: Any, out: Path, cfg: GoalsConfig, **extra: Any) -> Pa
     """peft files, ``minions.json`` and ``adapter.gguf`` of a goals adapter into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     lm.save_pretrained(str(out))
+    from .sft import _heads
+
     base = lm.get_base_model() if hasattr(lm, "get_base_model") else lm
-    config = base.config
     AdapterInfo(
         base=cfg.model,
         prompt_format="chat",
         version=minions.__version__,
         extra={
-            "heads": [int(config.num_attention_heads), int(config.num_key_value_heads)],
-            "arch": GGUF_ARCHS.get(str(config.model_type)),
+            "heads": _heads(base),
+            "arch": GGUF_ARCHS.get(str(base.config.model_type)),
             "lora_r": cfg.lora_r,
             "lora_alpha": 2 * cfg.lora_r,
             "goals_first": True,

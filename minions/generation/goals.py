@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -45,9 +46,10 @@ class GoalLibrary:
         if empty:
             raise ConfigError(f"goal library: no tree for {empty[:3]}")
 
-    @property
+    @cached_property
     def constraint(self) -> Constraint:
-        """A grammar whose sentences are exactly the library's goal strings."""
+        """A grammar whose sentences are exactly the library's goal strings (built once: every
+        generation of a goals-first model asks for it)."""
         options = " | ".join(json.dumps(goal) for goal in sorted(self.trees))
         return Constraint(lark=f"start: {options}\n")
 
