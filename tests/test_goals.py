@@ -183,6 +183,40 @@ def test_goal_rows_never_hold_a_test_prompt_and_answer_compositions() -> None:
     assert len(suite_specs(GoalsConfig(specs="train"))) == 13
 
 
+def test_foraging_train_specs_keep_their_composed_tree_and_test_specs_are_searched() -> None:
+    """Where the world composes readable trees (foraging), a train spec's tree is the composed
+    one that succeeds on every final seed and the search starts from the train tasks' composed
+    trees; a test spec is never composed for: its tree is the search's."""
+    from dataclasses import replace
+
+    from trainers.goals import GoalsConfig, canonical, composed_start, search_library, suite_specs
+
+    cfg = GoalsConfig(
+        env="Foraging-v1",
+        tasks=("good:waste",),
+        initial=8,
+        generations=1,
+        children=2,
+        search_seeds=(0,),
+        rounds=1,
+    )
+    tasks = suite_specs(cfg)
+    train = {str(canonical(t.name, cfg.env)) for t in tasks if t.split == "train"}
+    start, donors = composed_start(tasks, cfg)
+    assert set(start) <= train and len(start) >= len(train) - 2
+    assert "good:waste" not in start and all(f.success_rate == 1.0 for f in start.values())
+    assert len(donors) >= len(train) and all(parse_xml(x) for x in donors)
+    specs = sorted({str(canonical(t.name, cfg.env)) for t in tasks})
+    lib = search_library(specs, cfg, progress=False, start=start, donors=donors)
+    found = lib.info["found"]
+    assert found["good:waste"]["source"] == "search"
+    assert all(found[s]["source"] == "composed" for s in start)
+    assert lib.info["donors"] == len(donors)
+    assert composed_start(tasks, replace(cfg, composed=False)) == ({}, [])
+    zones = GoalsConfig()  # no composer: everything comes from the search
+    assert composed_start(suite_specs(zones), zones) == ({}, [])
+
+
 def test_train_goals_builds_a_model_run_serves_and_resume_keeps_it(tmp_path: Path) -> None:
     pytest.importorskip("peft")
     pytest.importorskip("llama_cpp")

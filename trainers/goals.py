@@ -61,6 +61,11 @@ class GoalsConfig:
     whose tree fails on one of the search's final seeds"""
     tasks: tuple[str, ...] = ()
     """with ``all``: only these of the suite's test tasks (empty: every one)"""
+    composed: bool = True
+    """where the environment composes readable trees (:func:`trainers.datasets.compose.
+    has_composer`: foraging), a *train* spec takes its composed tree when that succeeds on every
+    final seed, and the search starts from the train tasks' composed trees; a test spec's tree
+    always comes from the search"""
 
     def __post_init__(self) -> None:
         from sim.env import registry
@@ -153,15 +158,47 @@ def test_prompts(suite: str) -> set[str]:
 # ----- the library: one searched tree per goal string ------------------------------------------
 
 
+def composed_start(tasks: Sequence[Any], cfg: GoalsConfig) -> tuple[dict[str, Any], list[str]]:
+    """The environment's composed trees for the *train* tasks among ``tasks``: per goal string,
+    the one that succeeds on every final seed (a :class:`~trainers.datasets.search.Found`), and
+    every composed variant, the search's starting trees. Nothing without a composer or with
+    ``composed`` off; a test task is never composed for."""
+    from sim.suites import get_suite
+    from trainers.datasets.compose import candidates, compose, has_composer
+    from trainers.datasets.search import SearchConfig, resolve
+
+    if not cfg.composed or not has_composer(cfg.env):
+        return {}, []
+    train = [t.task for t in tasks if t.split == "train"]
+    if not train:
+        return {}, []
+    steps = get_suite(cfg.suite).steps
+    kept = compose(
+        train, env=cfg.env, seeds=SearchConfig().final_seeds, steps=steps, min_success=1.0
+    )
+    found = {str(canonical(name, cfg.env)): items[0] for name, items in kept.items() if items}
+    _, _, prims = resolve(None, None, cfg.env)
+    donors = list(dict.fromkeys(x for t in train for x in candidates(t, prims, cfg.env)))
+    return found, donors
+
+
 def search_library(
-    specs: Sequence[str], cfg: GoalsConfig, *, cache: Path | None = None, progress: bool = True
+    specs: Sequence[str],
+    cfg: GoalsConfig,
+    *,
+    cache: Path | None = None,
+    progress: bool = True,
+    start: dict[str, Any] | None = None,
+    donors: Sequence[str] = (),
 ) -> GoalLibrary:
     """The best tree the search finds for each spec, on training seeds only.
 
-    Round 1 searches every spec at once; each later round (``cfg.rounds``) searches again, with
-    the next search seed and starting from the trees found, the specs whose best tree fails on
-    one of the final seeds; a spec's tree is replaced only when the new one does better on
-    :data:`JUDGE_SEEDS` (training seeds as well)."""
+    Round 1 searches every spec not in ``start`` (trees already found, e.g. the train specs'
+    composed trees of :func:`composed_start`) at once, from the sampled trees and ``donors``;
+    each later round (``cfg.rounds``) searches again, with the next search seed and starting
+    from the trees found, the specs whose best tree fails on one of the final seeds; a spec's
+    tree is replaced only when the new one does better on :data:`JUDGE_SEEDS` (training seeds
+    as well)."""
     from sim.suites import get_suite
     from trainers.datasets.search import Search, SearchConfig
 
@@ -175,10 +212,12 @@ def search_library(
         keep=1,
     )
     started = time.perf_counter()
-    best: dict[str, Any] = {}
+    best: dict[str, Any] = {s: f for s, f in (start or {}).items() if s in specs}
+    sources = {s: "composed" for s in best}
     rounds: list[dict[str, Any]] = []
     for r in range(1, cfg.rounds + 1):
-        todo = list(specs) if r == 1 else [s for s in specs if _weak(best.get(s))]
+        todo = [s for s in specs if s not in best] if r == 1 else []
+        todo = todo or [s for s in specs if _weak(best.get(s))]
         if not todo:
             break
         t0 = time.perf_counter()
@@ -190,12 +229,14 @@ def search_library(
             specs=True,
             cache=None if cache is None else cache.with_name(_round_name(cache.name, r)),
             progress=progress,
-            initial_trees=[best[s].xml for s in todo if s in best],
+            initial_trees=list(dict.fromkeys([*donors, *(best[s].xml for s in todo if s in best)])),
         ).run()
         found = _best_found(result, todo, cfg.env)
-        replaced = _keep_better(best, found, cfg, suite.steps) if r > 1 else []
-        if r == 1:
-            best.update(found)
+        fresh = {s: f for s, f in found.items() if s not in best}
+        again = {s: f for s, f in found.items() if s in best}
+        replaced = _keep_better(best, again, cfg, suite.steps) if again else []
+        best.update(fresh)
+        sources.update({s: "search" for s in [*fresh, *replaced]})
         rounds.append(
             {
                 "round": r,
@@ -224,9 +265,15 @@ def search_library(
                 "seconds": round(time.perf_counter() - started, 1),
             },
             "found": {
-                k: {"success": v.success_rate, "score": v.score, "seeds": list(v.seeds)}
+                k: {
+                    "success": v.success_rate,
+                    "score": v.score,
+                    "seeds": list(v.seeds),
+                    "source": sources[k],
+                }
                 for k, v in best.items()
             },
+            "donors": len(donors),
             "unsolved": missing,
         },
     )
@@ -436,8 +483,21 @@ def build_goals_model(
     else:
         log(f"goals adapter: kept ({out / GGUF_FILE})")
 
-    log(f"library: searching {len(specs)} goal strings")
-    library = search_library(specs, cfg, cache=out / "search-cache.jsonl", progress=progress)
+    start, donors = composed_start(tasks, cfg)
+    if start or donors:
+        log(
+            f"library: {len(start)} train goal strings keep their composed tree; the search "
+            f"starts from {len(donors)} composed trees of the train tasks"
+        )
+    log(f"library: searching {len(set(specs) - set(start))} goal strings")
+    library = search_library(
+        specs,
+        cfg,
+        cache=out / "search-cache.jsonl",
+        progress=progress,
+        start=start,
+        donors=donors,
+    )
     library.save(out / LIBRARY_FILE)
     if library.info["unsolved"]:
         log(

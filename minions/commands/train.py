@@ -202,6 +202,18 @@ def _goal_args(parser: argparse.ArgumentParser) -> None:
                 flag, default=None, metavar="T;T", help="only these test tasks (default: all)"
             )
             continue
+        if f.name == "composed":
+            parser.add_argument(
+                "--no-composed",
+                dest="composed",
+                action="store_const",
+                const=False,
+                default=None,
+                help="do not start from the environment's composed trees of the train tasks "
+                "(where it has a composer, as foraging does; a test spec's tree always comes "
+                "from the search)",
+            )
+            continue
         parser.add_argument(
             flag,
             dest=f.name,
