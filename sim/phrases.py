@@ -18,6 +18,11 @@ import numpy as np
 from minions.core.errors import ConfigError
 
 STYLES = ("layman", "technical", "spoonfed")
+EXTRA_STYLES = ("terse", "chatty")
+"""Registers beyond the paper's three that an environment's writer may also give (short forms;
+talk with a distractor clause and the odd typo). The goals-first rows train on them
+(:func:`sim.tasks.prompt_styles`); dataset rows and the benchmark's conditions keep to
+:data:`STYLES`."""
 
 LAYMAN_ONE = (
     "{G}.",
@@ -100,9 +105,63 @@ def frame(pick: Pick, one: Sequence[str], many: Sequence[str], clauses: list[str
     return pick(frames).format(g1=head, G1=cap(head), g2=clauses[-1])
 
 
-def check_style(style: str) -> None:
-    if style not in STYLES:
-        raise ConfigError(f"unknown prompt style {style!r}; choose one of: {', '.join(STYLES)}")
+def check_style(style: str, allowed: Sequence[str] = STYLES) -> None:
+    if style not in allowed:
+        raise ConfigError(f"unknown prompt style {style!r}; choose one of: {', '.join(allowed)}")
+
+
+TERSE_MANY = ("{g1}, {g2}.", "{g1}; {g2}.", "{G1}. {G2}.", "{G1} and {g2}.", "{G1}, then {g2}.")
+
+CHATTY_OPEN = (
+    "Hey team,",
+    "Okay swarm, here is the plan:",
+    "Morning, robots!",
+    "Quick one for today:",
+    "Right, listen up:",
+    "So, about today's shift:",
+    "Hi all,",
+)
+CHATTY_CLOSE = (
+    "Thanks!",
+    "Cheers.",
+    "No rush.",
+    "That's all for now.",
+    "Keep it tidy out there.",
+    "Ping me if anything breaks.",
+    "",
+)
+CHATTY_ASIDE = (
+    "The floor was swept yesterday.",
+    "Batteries look fine.",
+    "We have visitors later, so no collisions please.",
+    "The light is working again.",
+    "Nothing else is planned.",
+    "",
+)
+
+
+def typo(text: str, rng: np.random.Generator, rate: float = 0.3) -> str:
+    """``text`` with two adjacent letters of one longer word swapped, with probability
+    ``rate`` (people type fast)."""
+    if rng.random() >= rate:
+        return text
+    words = text.split(" ")
+    long = [i for i, w in enumerate(words) if len(w) >= 6 and w.isalpha()]
+    if not long:
+        return text
+    i = long[int(rng.integers(len(long)))]
+    w = words[i]
+    j = int(rng.integers(1, len(w) - 2))
+    words[i] = w[:j] + w[j + 1] + w[j] + w[j + 2 :]
+    return " ".join(words)
+
+
+def chatty(pick: Pick, body: str, rng: np.random.Generator) -> str:
+    """``body`` (a sentence) between an opener, maybe an aside, and a closer."""
+    parts = [pick(CHATTY_OPEN), body, pick(CHATTY_ASIDE), pick(CHATTY_CLOSE)]
+    if rng.random() < 0.5:
+        parts[1], parts[2] = parts[2], parts[1]
+    return typo(" ".join(p for p in parts if p), rng)
 
 
 def from_clauses(clauses: Sequence[str], style: str, rng: np.random.Generator) -> str:

@@ -436,6 +436,14 @@ def prompt_writer(env: str = DEFAULT_ENV) -> Callable[[Any, str, Any], str]:
     return clauses_prompt
 
 
+def prompt_styles(env: str = DEFAULT_ENV) -> tuple[str, ...]:
+    """The registers :func:`prompt_writer` writes for ``env``: the three styles, and the extra
+    registers (:data:`sim.phrases.EXTRA_STYLES`) where its tasks are (part, area) goals."""
+    from .phrases import EXTRA_STYLES, STYLES
+
+    return STYLES if _space(env) is not None else STYLES + EXTRA_STYLES
+
+
 def task_space(env: str) -> TaskSpace | None:
     """The task model of ``env`` when it has one of its own, else None ((part, area) goals)."""
     return _space(env)

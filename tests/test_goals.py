@@ -183,6 +183,38 @@ def test_goal_rows_never_hold_a_test_prompt_and_answer_compositions() -> None:
     assert len(suite_specs(GoalsConfig(specs="train"))) == 13
 
 
+def test_foraging_goal_rows_speak_the_extra_registers_and_never_leak() -> None:
+    """Foraging's writer has short forms and chatty talk beside the three styles (a typo now
+    and then); every row still names its task's goals and is no test prompt's near-copy."""
+    import numpy as np
+
+    from sim.phrases import EXTRA_STYLES, STYLES
+    from sim.tasks import prompt_styles, prompt_writer
+    from trainers.datasets.leakage import is_near, tokens
+    from trainers.goals import GoalsConfig, goal_rows, suite_specs, test_prompts
+
+    assert prompt_styles("Foraging-v1") == STYLES + EXTRA_STYLES
+    assert prompt_styles("Zones-v0") == STYLES  # its own clauses: the three styles only
+    cfg = GoalsConfig(env="Foraging-v1", per_style=2)
+    tasks = suite_specs(cfg)
+    held = test_prompts(cfg.suite)
+    rows = goal_rows(tasks, cfg, skip=held)
+    assert len(rows) >= len(tasks) * 2 * len(STYLES + EXTRA_STYLES) - 4
+    blocked = [tokens(h) for h in held]
+    for text, _ in rows:
+        assert text not in held and not any(is_near(tokens(text), b) for b in blocked)
+    write = prompt_writer("Foraging-v1")
+    rng = np.random.default_rng(0)
+    short = [write("good:waste,scrap:storage", "terse", rng) for _ in range(20)]
+    assert max(len(t.split()) for t in short) <= 14 and len(set(short)) >= 15
+    talk = [write("!good,scrap:source", "chatty", rng) for _ in range(20)]
+    assert min(len(t.split()) for t in talk) >= 8 and len(set(talk)) == 20
+    with pytest.raises(ConfigError, match="unknown prompt style"):
+        write("find", "shouting", rng)
+    with pytest.raises(ConfigError, match="unknown prompt style"):
+        prompt_writer("Zones-v0")("disperse", "terse", rng)
+
+
 def test_foraging_train_specs_keep_their_composed_tree_and_test_specs_are_searched() -> None:
     """Where the world composes readable trees (foraging), a train spec's tree is the composed
     one that succeeds on every final seed and the search starts from the train tasks' composed

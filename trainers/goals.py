@@ -127,10 +127,13 @@ def suite_specs(cfg: GoalsConfig) -> list[Any]:
 def goal_rows(
     tasks: Sequence[Any], cfg: GoalsConfig, *, seed: int | None = None, skip: Set[str] = frozenset()
 ) -> list[tuple[str, str]]:
-    """(template prompt, goal string) rows: ``per_style`` prompts per task and style, none in
-    ``skip`` nor a near-copy of one (the dataset templates' leakage rule)."""
+    """(template prompt, goal string) rows: ``per_style`` prompts per task and register (the
+    three styles, and the extra registers where the world's writer has them:
+    :func:`sim.tasks.prompt_styles`), none in ``skip`` nor a near-copy of one (the dataset
+    templates' leakage rule)."""
+    from sim.tasks import prompt_styles
     from trainers.datasets.recipe import task_seed
-    from trainers.datasets.templates import STYLES, prompts_for
+    from trainers.datasets.templates import prompts_for
 
     rows = []
     avoid = tuple(skip)
@@ -139,7 +142,7 @@ def goal_rows(
         answer = canonical(task.name, cfg.env)
         if answer is None:
             raise ConfigError(f"task {task.name!r} has no goal string in {cfg.env}")
-        for style in STYLES:
+        for style in prompt_styles(cfg.env):
             s = task_seed(base, f"spec/{task.name}/{style}")
             for text in prompts_for(
                 task.task, style, cfg.per_style, env=cfg.env, seed=s, avoid=avoid

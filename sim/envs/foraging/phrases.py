@@ -22,16 +22,21 @@ import numpy as np
 from minions.core.errors import ConfigError
 
 from ...phrases import (
+    EXTRA_STYLES,
     LAYMAN_MANY,
     LAYMAN_ONE,
     SPOON_INTRO,
     SPOON_OUTRO,
+    STYLES,
     TECH_MANY,
     TECH_ONE,
+    TERSE_MANY,
     Pick,
     cap,
+    chatty,
     check_style,
     frame,
+    typo,
 )
 
 # -- words -------------------------------------------------------------------------------------
@@ -51,6 +56,69 @@ _AREA = {
     "source": ("the source", "the source area", "the area around the light"),
     "waste": ("the waste", "the waste area", "the waste zone", "the dump"),
 }
+
+
+# more words, used by the extra registers only (the three styles' prompts stay as they were)
+_PLURAL_MORE = {
+    "good": ("usable parts", "working parts", "undamaged pieces", "the good ones", "good stuff"),
+    "scrap": ("junk", "debris", "broken bits", "the scrap", "damaged parts", "the bad ones"),
+}
+_SHORT = {
+    "good": ("good", "good parts", "good ones", "intact parts", "usable parts"),
+    "scrap": ("scrap", "scrap parts", "junk", "broken parts", "debris"),
+}
+_AREA_MORE = {
+    "base": ("home", "the start area", "the base at the bottom", "the bottom centre"),
+    "storage": ("the store", "the left half of the base", "the left part of home", "storage"),
+    "construction": (
+        "the build site",
+        "the right half of the base",
+        "the right part of home",
+        "construction",
+    ),
+    "source": ("the light", "the lit area on the left", "where the good parts appear", "source"),
+    "waste": ("the far right", "the area away from the light", "the waste heap", "waste"),
+}
+_AREA_SHORT = {
+    "base": ("base", "home", "the base"),
+    "storage": ("storage", "the store", "left of base"),
+    "construction": ("construction", "the build site", "right of base"),
+    "source": ("source", "the light", "the source"),
+    "waste": ("waste", "the dump", "the waste"),
+}
+
+_TERSE_DELIVER = (
+    "{p} to {a}",
+    "{p} -> {a}",
+    "{p}: {a}",
+    "{p} into {a}",
+    "move {p} to {a}",
+    "{a} gets the {p}",
+    "{a}: {p}",
+)
+_TERSE_PICK = ("collect {p}", "{p}: pick up and hold", "grab {p}, keep them", "hold {p}")
+_TERSE_LEAVE = ("leave {p}", "skip {p}", "no {p}", "ignore {p}", "{p}: leave", "hands off {p}")
+
+_CHATTY_DELIVER = (
+    "{pl} belong in {area}",
+    "{pl} should end up in {area}",
+    "make sure {pl} end up in {area}",
+    "{area} needs {pl}, so carry them there",
+    "the place for {pl} is {area}",
+    "could you haul {pl} over to {area}",
+    "take {pl} to {area}, one at a time",
+)
+_CHATTY_PICK = (
+    "pick up {pl} and just hold on to them",
+    "grab {pl} and keep them, no need to drop them anywhere",
+    "hang on to {pl} once you have them",
+)
+_CHATTY_LEAVE = (
+    "don't bother with {pl}",
+    "{pl} can stay where they are",
+    "no need to move {pl}",
+    "nobody touches {pl}",
+)
 
 
 def _plural(part: str) -> tuple[str, ...]:
@@ -168,19 +236,61 @@ def _words(pick: Pick, part: str, area: str | None) -> dict[str, str]:
     }
 
 
+def _extra(pick: Pick, part: str, area: str | None, short: bool) -> dict[str, str]:
+    """Words of the extra registers: the three styles' and more."""
+    plural = (_SHORT if short else _PLURAL_MORE).get(part, ()) + _plural(part)
+    p = pick(plural)
+    areas = (_AREA_SHORT if short else _AREA_MORE).get(area or "", ())
+    a = pick(areas + _area(area)) if area is not None else ""
+    return {"p": p, "pl": p, "a": a, "area": a}
+
+
+def _extra_prompt(
+    order: Sequence[tuple[str, str | None]],
+    style: str,
+    pick: Pick,
+    rng: np.random.Generator,
+    leave: Sequence[str],
+) -> str:
+    short = style == "terse"
+    deliver, pick_up, keep_off = (
+        (_TERSE_DELIVER, _TERSE_PICK, _TERSE_LEAVE)
+        if short
+        else (_CHATTY_DELIVER, _CHATTY_PICK, _CHATTY_LEAVE)
+    )
+    clauses = [
+        pick(pick_up if area is None else deliver).format(**_extra(pick, part, area, short))
+        for part, area in order
+    ]
+    clauses += [pick(keep_off).format(**_extra(pick, part, None, short)) for part in leave]
+    clauses = [clauses[i] for i in rng.permutation(len(clauses))]
+    if short:
+        text = cap(clauses[0]) + "." if len(clauses) == 1 else _terse_join(pick, clauses)
+        return typo(text if rng.random() < 0.8 else text.lower().rstrip("."), rng, 0.15)
+    return chatty(pick, frame(pick, LAYMAN_ONE, LAYMAN_MANY, clauses), rng)
+
+
+def _terse_join(pick: Pick, clauses: list[str]) -> str:
+    head = ", ".join(clauses[:-1])
+    return pick(TERSE_MANY).format(g1=head, G1=cap(head), g2=clauses[-1], G2=cap(clauses[-1]))
+
+
 def write_prompt(
     goals: Sequence[tuple[str, str | None]],
     style: str,
     rng: np.random.Generator,
     leave: Sequence[str] = (),
 ) -> str:
-    """One prompt for ``goals`` in ``style``, drawn with ``rng``; ``leave`` names part types
-    the task says to leave alone."""
-    check_style(style)
+    """One prompt for ``goals`` in ``style`` (one of the three, or an extra register of
+    :data:`sim.phrases.EXTRA_STYLES`), drawn with ``rng``; ``leave`` names part types the task
+    says to leave alone."""
+    check_style(style, STYLES + EXTRA_STYLES)
     if not goals:
         raise ConfigError("a task needs at least one goal")
     pick = Pick(rng)
     order = [goals[i] for i in rng.permutation(len(goals))]
+    if style in EXTRA_STYLES:
+        return _extra_prompt(order, style, pick, rng, leave)
     if style == "spoonfed":
         steps = [pick(SPOON_INTRO), pick(_SPOON_EXPLORE)]
         for part, area in order:
