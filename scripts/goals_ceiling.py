@@ -6,7 +6,8 @@ prints that figure per test task and overall (every test task has the same numbe
 so the mean over tasks is the mean over prompts), on the suite's evaluation seeds, judged by the
 exact rule, as ``minions experiment run`` scores the model:
 
-    python scripts/goals_ceiling.py minions/data/adapters/zones-goals-smollm2 --suite zones-v0
+    python scripts/goals_ceiling.py minions/data/adapters/zones-goals-smollm2
+    python scripts/goals_ceiling.py minions/data/adapters/foraging-goals-smollm2
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from minions.generation.goals import GoalLibrary
-from sim.suites import get_suite
+from sim.suites import get_suite, suites_of
 from trainers.evaluate import simulate_all, task_scorer
 from trainers.goals import canonical
 
@@ -24,14 +25,16 @@ from trainers.goals import canonical
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("model", type=Path, help="a goals-first model directory (goals.json)")
-    ap.add_argument("--suite", default="zones-v0")
+    ap.add_argument("--suite", default="", help="default: the library's world's first suite")
     ap.add_argument("--seeds", type=int, default=3, help="evaluation seeds per task")
     args = ap.parse_args()
 
     library = GoalLibrary.of_model(args.model)
     if library is None:
         raise SystemExit(f"{args.model} has no goals.json: not a goals-first model")
-    suite = get_suite(args.suite)
+    suite = get_suite(args.suite or suites_of(library.env)[0].name)
+    if suite.env != library.env:
+        raise SystemExit(f"suite {suite.name} is for {suite.env}; this library is {library.env}'s")
     tasks = list(suite.split("test"))
     trees = [library.tree(canonical(t.name, library.env) or "") for t in tasks]
     runs = simulate_all(trees, suite.seeds(args.seeds), suite.steps, library.env)

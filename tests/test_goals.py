@@ -316,3 +316,16 @@ def test_the_server_serves_the_zones_default_goals_first_with_two_decoders() -> 
         assert r.status_code == 200 and body["valid"], body  # type: ignore[attr-defined]
         assert parse_xml(body["tree"]) == parse_xml(lib.trees[body["goals"]])
     assert [r.json()["goals"] for r in responses[:2]] == ["cover:east", "aggregate:west"]  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    ("name", "env"), [("foraging-goals", "Foraging-v1"), ("zones-goals", "Zones-v0")]
+)
+def test_the_shipped_goals_first_models_resolve_by_name(name: str, env: str) -> None:
+    """A missing shipped model fails here (it is the product), never skips."""
+    from minions.generation.models import EMBEDDED, SHIPPED_GOALS, resolve_model
+
+    ref = resolve_model(name)
+    assert name in EMBEDDED and ref.adapter == str(SHIPPED_GOALS[name])
+    lib = GoalLibrary.of_model(ref.adapter)
+    assert lib is not None and lib.env == env and len(lib.trees) >= 20

@@ -8,6 +8,13 @@ seeded generator. Goals of a task are written in a random order; a part type the
 alone (``!scrap``) gets a clause of its own ("leave the scrap alone"). The frames do not reuse
 the paper's sentences ("Your task is to ...", "If you are holding a ... and you are in ...").
 
+Two extra registers (:data:`sim.phrases.EXTRA_STYLES`), which the goals-first rows train on
+(:func:`sim.tasks.prompt_styles`): ``terse`` (short forms: "scrap -> the dump, leave good
+parts") and ``chatty`` (talk around the clauses, an aside, the odd swapped letter), both with
+more part and area words (the areas also by where they lie: "the left half of the base").
+The three styles' prompts do not use the extra words, so the dataset recipes' rows are as they
+were.
+
 Words for parts and areas the tables do not know come from their names (``"widget"`` →
 ``"widget parts"``, ``"dock"`` → ``"the dock area"``), so any environment with (part, area)
 goals gets prompts too: it is the writer :func:`sim.tasks.prompt_writer` gives them.
