@@ -28,10 +28,17 @@ def test_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_generate_one_task(capsys: pytest.CaptureFixture[str]) -> None:
+    # default: the foraging world's goals-first model names the goals; the tree is its library's
     assert main(["generate", "Find good parts and pick them up", "--max-tokens", "160"]) == 0
     captured = capsys.readouterr()
     assert captured.out.startswith("<BehaviorTree>")
-    assert "# valid" in captured.err and "forced" in captured.err
+    assert "# valid" in captured.err and "# goals: good " in captured.err
+    # the tree-writing adapter by name: the tree decoded under the grammar, forced tokens
+    args = ["generate", "Find good parts and pick them up", "--model", "foraging-trees"]
+    assert main([*args, "--max-tokens", "160"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("<BehaviorTree>")
+    assert "# valid" in captured.err and "forced" in captured.err and "goals" not in captured.err
 
 
 def test_generate_for_another_world_uses_its_robot_and_model(
@@ -70,6 +77,8 @@ def test_generate_tasks_file_as_json(tmp_path: Path, capsys: pytest.CaptureFixtu
             "3",
             "--max-tokens",
             "160",
+            "--model",
+            "foraging-trees",
         ]
     )
     assert code == 0
@@ -162,7 +171,8 @@ def test_run_json_without_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 
 def test_run_reports_an_incomplete_tree(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["run", "Find parts", "--out", str(tmp_path), "--max-tokens", "6", "--no-gif"])
+    argv = ["run", "Find parts", "--out", str(tmp_path), "--max-tokens", "6", "--no-gif"]
+    code = main([*argv, "--model", "foraging-trees"])  # a goals-first model writes no tree
     assert code == 1
     assert "token limit (6)" in capsys.readouterr().err
     assert json.loads((tmp_path / "metrics.json").read_text())["simulation"] is None

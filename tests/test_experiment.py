@@ -127,9 +127,12 @@ def test_default_is_the_worlds_own_shipped_model() -> None:
 
     zones = ModelSpec.parse("default", ["constrained"], env="Zones-v0")
     assert zones.name == "default" and zones.model == str(ENV_ADAPTERS["Zones-v0"])
-    assert ModelSpec.parse("default", ["constrained"], env="Foraging-v1").model == "default"
-    assert ModelSpec.parse("default", ["constrained"]).model == "default"
-    assert str(SHIPPED_ADAPTER) != zones.model
+    foraging = ModelSpec.parse("default", ["constrained"], env="Foraging-v1")
+    assert foraging.name == "default" and foraging.model == str(ENV_ADAPTERS["Foraging-v1"])
+    assert ModelSpec.parse("default", ["constrained"]).model == "default"  # no world: as named
+    assert str(SHIPPED_ADAPTER) not in (zones.model, foraging.model)
+    trees = ModelSpec.parse("foraging-trees", ["constrained"], env="Foraging-v1")
+    assert trees.model == "foraging-trees"  # the tree-writing adapter, by name
 
 
 def test_trials_file_drops_a_torn_last_line(tmp_path: Path) -> None:

@@ -526,7 +526,7 @@ def test_serve_with_env_takes_the_worlds_robot_and_shipped_model() -> None:
     assert s.agent == "sim.envs.zones.robot:ZoneRobot"
     assert s.model == str(ENV_ADAPTERS["Zones-v0"])  # not the foraging adapter
     plain = settings_from_args(build_parser().parse_args(["serve"]))
-    assert plain.model == "default"  # the foraging world's shipped model
+    assert plain.model == str(ENV_ADAPTERS["Foraging-v1"])  # the foraging world's own
 
 
 def test_two_decoders_serve_concurrent_requests(

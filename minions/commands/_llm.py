@@ -116,14 +116,14 @@ def backend_from_args(args: argparse.Namespace) -> Any:
     from ..generation.backends import backend_name, load_backend
 
     env = getattr(args, "env", None) or DEFAULT_ENV
-    if args.model == "default" and env != DEFAULT_ENV:
+    if args.model == "default":
         from ..generation.models import env_default
 
-        # the shipped foraging adapter knows the foraging robot; another world has its own
+        # each world's own shipped model: its goals-first model where one ships
         own = env_default(env)
         if own is not None:
             args.model = str(own)
-        else:
+        elif env != DEFAULT_ENV:
             print(f"note: {env} has no trained model yet; using smollm2-135m", file=sys.stderr)
             args.model = "smollm2-135m"
 

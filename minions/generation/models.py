@@ -3,6 +3,8 @@
 =====================  ==============================================================
 ``default``            the shipped trained model: ``smollm2-135m`` + the foraging LoRA adapter in
                        ``minions/data/adapters/foraging-smollm2`` (compact prompts)
+``foraging-trees``     the same tree-writing adapter by name (what ``default`` is on the command
+                       line is each world's goals-first model: :data:`ENV_ADAPTERS`)
 ``foraging-goals``     the shipped goals-first foraging model (``minions train goals --env
                        Foraging-v1``: it names the task's goals; the tree is its library's),
                        ``minions/data/adapters/foraging-goals-smollm2``
@@ -33,20 +35,34 @@ from typing import Any, Literal
 from ..core.errors import ConfigError, MissingDependency
 
 ModelKind = Literal["gguf", "hf_dir", "hub"]
-EMBEDDED = ("default", "foraging-goals", "zones-goals", "smollm2-135m", "gemma3-270m")
+EMBEDDED = (
+    "default",
+    "foraging-trees",
+    "foraging-goals",
+    "zones-goals",
+    "smollm2-135m",
+    "gemma3-270m",
+)
 """Model names that resolve to files shipped in PyPI packages (no network)."""
 
 _SMOLLM2_FILE = "SmolLM2-135M-Instruct.Q4_1.gguf"
 SHIPPED_ADAPTER = Path(__file__).resolve().parent.parent / "data" / "adapters" / "foraging-smollm2"
 """The trained adapter that ``default`` applies over SmolLM2-135M (when the package ships it)."""
-ENV_ADAPTERS = {"Zones-v0": SHIPPED_ADAPTER.parent / "zones-goals-smollm2"}
-"""The trained model ``default`` means in another world (``--env``): for Zones-v0 the goals-first
-model of ``minions pipeline --env Zones-v0 --goals-first`` (:mod:`trainers.goals`)."""
 SHIPPED_GOALS = {
     "foraging-goals": SHIPPED_ADAPTER.parent / "foraging-goals-smollm2",
     "zones-goals": SHIPPED_ADAPTER.parent / "zones-goals-smollm2",
 }
 """The shipped goals-first models, by name."""
+ENV_ADAPTERS = {
+    "Foraging-v1": SHIPPED_GOALS["foraging-goals"],
+    "Zones-v0": SHIPPED_GOALS["zones-goals"],
+}
+"""The trained model ``default`` means on the command line (``run``, ``generate``, ``serve``,
+``experiment``) in each world (``--env``): the goals-first model of ``minions train goals``
+(:mod:`trainers.goals`), each world's best on its suite's test split. The Python API's and the
+trainers' ``default`` (``resolve_model("default")``, ``--init-adapter default``) is the
+tree-writing adapter :data:`SHIPPED_ADAPTER`: a goals-first model cannot be trained on nor
+exported."""
 
 
 def env_default(env: str) -> Path | None:
@@ -137,8 +153,10 @@ def gemma3_270m_path() -> Path:
 
 def resolve_model(name: str = "default") -> ModelRef:
     """Resolve a model name (see the module docstring) without loading anything."""
-    if name == "default" and (SHIPPED_ADAPTER / "minions.json").is_file():
+    if name in ("default", "foraging-trees") and (SHIPPED_ADAPTER / "minions.json").is_file():
         return _trained(name, SHIPPED_ADAPTER)
+    if name == "foraging-trees":
+        raise ConfigError(f"{name}: this install does not ship {SHIPPED_ADAPTER}")
     if name in SHIPPED_GOALS:
         if not (SHIPPED_GOALS[name] / "minions.json").is_file():
             raise ConfigError(f"{name}: this install does not ship {SHIPPED_GOALS[name]}")

@@ -148,8 +148,8 @@ def table_md(
     for model, tasks in adapted.items():
         lines += [
             "",
-            f"`{model}` was adapted (`minions train adapt`, from the task specs alone: its own "
-            f"prompts, training seeds) to {len(tasks)} of these tasks: "
+            f"`{model}` was adapted (`minions train adapt` or `train goals`, from the task specs "
+            f"alone: its own prompts, training seeds) to {len(tasks)} of these tasks: "
             + ", ".join(f"`{t}`" for t in sorted(tasks))
             + ". Its figures on them measure adaptation, not instructions never trained on.",
         ]
