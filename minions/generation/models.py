@@ -66,8 +66,8 @@ exported."""
 
 
 def env_default(env: str) -> Path | None:
-    """The shipped model directory ``default`` stands for in ``env`` (None: none ships; the
-    foraging world's is :data:`SHIPPED_ADAPTER`)."""
+    """The shipped model directory ``default`` stands for on the command line in ``env``
+    (:data:`ENV_ADAPTERS`; None: none ships)."""
     path = ENV_ADAPTERS.get(env)
     return path if path is not None and (path / "minions.json").is_file() else None
 
