@@ -520,13 +520,14 @@ def test_serve_settings_from_flags() -> None:
 def test_serve_with_env_takes_the_worlds_robot_and_shipped_model() -> None:
     from minions.cli import build_parser
     from minions.commands.serve import settings_from_args
-    from minions.generation.models import ENV_ADAPTERS
+    from minions.generation.models import ENV_ADAPTERS, SHIPPED_GOALS, env_default
 
     s = settings_from_args(build_parser().parse_args(["serve", "--env", "Zones-v0"]))
     assert s.agent == "sim.envs.zones.robot:ZoneRobot"
-    assert s.model == str(ENV_ADAPTERS["Zones-v0"])  # not the foraging adapter
+    assert s.model == "zones-goals"  # not the foraging adapter
     plain = settings_from_args(build_parser().parse_args(["serve"]))
-    assert plain.model == str(ENV_ADAPTERS["Foraging-v1"])  # the foraging world's own
+    assert plain.model == "foraging-goals"  # the foraging world's own, by its name
+    assert env_default("Foraging-v1") == ENV_ADAPTERS["Foraging-v1"] == SHIPPED_GOALS[plain.model]
 
 
 def test_two_decoders_serve_concurrent_requests(

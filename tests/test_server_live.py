@@ -95,7 +95,8 @@ def test_health_models_and_auth(live: Live) -> None:
     r = httpx.get(f"{live.url}/v1/models")
     assert r.status_code == 401 and "missing API key" in r.json()["error"]["message"]
     with live.client() as c:
-        assert c.get("/v1/models").json()["data"][0]["id"] == "default"
+        # default: the foraging world's goals-first model, served under its name
+        assert c.get("/v1/models").json()["data"][0]["id"] == "foraging-goals"
 
 
 def test_trees_over_http(live: Live, checker: Validator) -> None:

@@ -107,11 +107,12 @@ def settings_from_args(args: argparse.Namespace) -> Any:
     if args.threads is not None:
         options["n_threads"] = args.threads
     model = args.model
-    if model == "default":  # the world's own shipped model under --env (Zones-v0's adapter)
-        from ..generation.models import env_default
+    if model == "default":  # the world's own shipped model under --env, by its name
+        from ..generation.models import SHIPPED_GOALS, env_default
 
         own = env_default(args.env)
-        model = str(own) if own is not None else model
+        names = {path: name for name, path in SHIPPED_GOALS.items()}
+        model = names.get(own, str(own)) if own is not None else model
     return ServerSettings(
         model=model,
         backend=args.backend,

@@ -104,7 +104,7 @@ def test_run_with_env_uses_the_worlds_robot(
     from minions.generation.models import ENV_ADAPTERS, env_default
 
     assert env_default(ENV) == ENV_ADAPTERS[ENV], "the shipped Zones-v0 adapter is missing"
-    assert record["model"] == str(ENV_ADAPTERS[ENV]) and "no trained model" not in captured.err
+    assert record["model"] == "zones-goals" and "no trained model" not in captured.err
     assert "is_agent_holding" not in (tmp_path / "tree.xml").read_text()
 
 
