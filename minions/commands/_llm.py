@@ -117,13 +117,12 @@ def backend_from_args(args: argparse.Namespace) -> Any:
 
     env = getattr(args, "env", None) or DEFAULT_ENV
     if args.model == "default":
-        from ..generation.models import SHIPPED_GOALS, env_default
+        from ..generation.models import env_default_name
 
         # each world's own shipped model: its goals-first model where one ships, by its name
-        own = env_default(env)
+        own = env_default_name(env)
         if own is not None:
-            names = {path: name for name, path in SHIPPED_GOALS.items()}
-            args.model = names.get(own, str(own))
+            args.model = own
         elif env != DEFAULT_ENV:
             print(f"note: {env} has no trained model yet; using smollm2-135m", file=sys.stderr)
             args.model = "smollm2-135m"

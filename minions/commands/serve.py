@@ -108,11 +108,9 @@ def settings_from_args(args: argparse.Namespace) -> Any:
         options["n_threads"] = args.threads
     model = args.model
     if model == "default":  # the world's own shipped model under --env, by its name
-        from ..generation.models import SHIPPED_GOALS, env_default
+        from ..generation.models import env_default_name
 
-        own = env_default(args.env)
-        names = {path: name for name, path in SHIPPED_GOALS.items()}
-        model = names.get(own, str(own)) if own is not None else model
+        model = env_default_name(args.env) or model
     return ServerSettings(
         model=model,
         backend=args.backend,

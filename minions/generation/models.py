@@ -72,6 +72,15 @@ def env_default(env: str) -> Path | None:
     return path if path is not None and (path / "minions.json").is_file() else None
 
 
+def env_default_name(env: str) -> str | None:
+    """:func:`env_default` as the name ``resolve_model`` knows it by (``foraging-goals``), or
+    its path where it has no name; None where none ships."""
+    own = env_default(env)
+    if own is None:
+        return None
+    return next((name for name, path in SHIPPED_GOALS.items() if path == own), str(own))
+
+
 @dataclass(frozen=True)
 class ModelRef:
     """A resolved model: where it is and how to load it."""

@@ -95,16 +95,23 @@ _AREA_SHORT = {
 }
 
 _TERSE_DELIVER = (
-    "{p} to {a}",
-    "{p} -> {a}",
-    "{p}: {a}",
-    "{p} into {a}",
-    "move {p} to {a}",
-    "{a} gets the {p}",
-    "{a}: {p}",
+    "{pl} to {area}",
+    "{pl} -> {area}",
+    "{pl}: {area}",
+    "{pl} into {area}",
+    "move {pl} to {area}",
+    "{area} gets the {pl}",
+    "{area}: {pl}",
 )
-_TERSE_PICK = ("collect {p}", "{p}: pick up and hold", "grab {p}, keep them", "hold {p}")
-_TERSE_LEAVE = ("leave {p}", "skip {p}", "no {p}", "ignore {p}", "{p}: leave", "hands off {p}")
+_TERSE_PICK = ("collect {pl}", "{pl}: pick up and hold", "grab {pl}, keep them", "hold {pl}")
+_TERSE_LEAVE = (
+    "leave {pl}",
+    "skip {pl}",
+    "no {pl}",
+    "ignore {pl}",
+    "{pl}: leave",
+    "hands off {pl}",
+)
 
 _CHATTY_DELIVER = (
     "{pl} belong in {area}",
@@ -246,10 +253,8 @@ def _words(pick: Pick, part: str, area: str | None) -> dict[str, str]:
 def _extra(pick: Pick, part: str, area: str | None, short: bool) -> dict[str, str]:
     """Words of the extra registers: the three styles' and more."""
     plural = (_SHORT if short else _PLURAL_MORE).get(part, ()) + _plural(part)
-    p = pick(plural)
     areas = (_AREA_SHORT if short else _AREA_MORE).get(area or "", ())
-    a = pick(areas + _area(area)) if area is not None else ""
-    return {"p": p, "pl": p, "a": a, "area": a}
+    return {"pl": pick(plural), "area": pick(areas + _area(area)) if area is not None else ""}
 
 
 def _extra_prompt(
