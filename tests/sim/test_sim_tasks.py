@@ -104,6 +104,21 @@ def test_foraging_registers_the_suite_tasks() -> None:
             assert get_task(t.name) is t and get_task(t.composition) is t
 
 
+def test_the_fresh_prompt_set_asks_the_same_test_split() -> None:
+    """``foraging-v1-fresh`` is foraging-v1 with a second hand-written prompt set: the same
+    tasks, splits, kinds, steps and evaluation seeds, other prompts, none shared."""
+    from sim.suites import get_suite
+
+    a, b = get_suite("foraging-v1"), get_suite("foraging-v1-fresh")
+    assert [(t.name, t.split, t.kind) for t in a.tasks] == [
+        (t.name, t.split, t.kind) for t in b.tasks
+    ]
+    assert (a.env, a.steps, a.seeds(3)) == (b.env, b.steps, b.seeds(3))
+    fresh = [p.text for _, p in b.test_prompts()]
+    assert len(fresh) == 3 * len(b.split("test")) and len(set(fresh)) == len(fresh)
+    assert not set(fresh) & {p.text for _, p in a.test_prompts()}
+
+
 def test_any_composition_parses_canonically() -> None:
     t = get_task("scrap:source , good:construction")
     assert t.name == "good:construction,scrap:source" == t.composition

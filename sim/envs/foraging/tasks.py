@@ -99,3 +99,4 @@ def annotate(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 register_suite("foraging-v1", Path(__file__).parent / "suites" / "foraging-v1.json")
+register_suite("foraging-v1-fresh", Path(__file__).parent / "suites" / "foraging-v1-fresh.json")
