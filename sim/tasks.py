@@ -402,12 +402,14 @@ def write_goals_prompt(
     style: str,
     rng: Any,
     leave: Sequence[str] = (),
+    others: Sequence[str] = (),
 ) -> str:
     """One prompt for (part, area) goals (:func:`sim.envs.foraging.phrases.write_prompt`: the
-    foraging words, and words made from the names of parts and areas it does not know)."""
+    foraging words, and words made from the names of parts and areas it does not know);
+    ``others``: the world's part types the task does not name."""
     from .envs.foraging.phrases import write_prompt
 
-    return write_prompt(goals, style, rng, leave)
+    return write_prompt(goals, style, rng, leave, others)
 
 
 def prompt_writer(env: str = DEFAULT_ENV) -> Callable[[Any, str, Any], str]:
@@ -418,12 +420,16 @@ def prompt_writer(env: str = DEFAULT_ENV) -> Callable[[Any, str, Any], str]:
 
     space = _space(env)
     if space is None:
+        parts: list[str] = []  # the world's part types, read on first use
 
         def goals_prompt(task: Any, style: str, rng: Any) -> str:
             t = get_task(task, env=env)
             goals = [(g.part, g.area) for g in t.positive]
             leave = [g.part for g in t.goals if g.never]
-            return write_goals_prompt(goals, style, rng, leave)
+            if not parts:
+                parts.extend(dict.fromkeys(g.part for x in list_tasks(env) for g in x.goals))
+            others = [p for p in parts if p not in {g.part for g in t.goals}]
+            return write_goals_prompt(goals, style, rng, leave, others)
 
         return goals_prompt
     clauses = space.clauses

@@ -258,14 +258,17 @@ def test_train_goals_builds_a_model_run_serves_and_resume_keeps_it(tmp_path: Pat
     tiny = [
         "train", "goals", "-o", str(out), "--specs", "train", "--per-style", "1",
         "--epochs", "0.5", "--initial", "16", "--generations", "1", "--children", "2",
-        "--search-seeds", "0",
+        "--search-seeds", "0", "--retry-seeds", "1", "--retry-keep", "2",
     ]  # fmt: skip
     assert main(tiny) == 0
     lib = GoalLibrary.load(out / LIBRARY_FILE)
     assert len(lib.trees) == 13 and lib.env == "Zones-v0"
     assert (out / "adapter.gguf").is_file() and (out / "search-cache.jsonl").is_file()
     build = json.loads((out / "goals-build.json").read_text())
-    assert build["config"]["specs"] == "train"
+    assert build["config"]["specs"] == "train" and build["config"]["retry_seeds"] == [1]
+    assert all(0 <= f["judge_success"] <= 1 for f in lib.info["found"].values())
+    rounds = lib.info["search"]["rounds"]
+    assert all(r["seeds"] == ([0] if r["round"] == 1 else [1]) for r in rounds)
     adapter_time = (out / "adapter.gguf").stat().st_mtime_ns
     assert main(tiny) == 2  # a written directory is not overwritten without --resume
     assert main([*tiny, "--resume"]) == 0  # the adapter kept, the search replayed from its cache
@@ -329,3 +332,25 @@ def test_the_shipped_goals_first_models_resolve_by_name(name: str, env: str) -> 
     assert name in EMBEDDED and ref.adapter == str(SHIPPED_GOALS[name])
     lib = GoalLibrary.of_model(ref.adapter)
     assert lib is not None and lib.env == env and len(lib.trees) >= 20
+
+
+def test_a_later_round_keeps_the_candidate_best_on_the_judge_seeds() -> None:
+    """A later round judges each candidate, and the tree it would replace, on training seeds
+    200-211: the best candidate replaces the old tree only when it does better there, and a
+    tree is weak when it fails a final seed or a judge seed."""
+    from trainers.datasets.search import Found
+    from trainers.goals import JUDGE_SEEDS, GoalsConfig, _judge, _keep_better, _weak
+
+    def found(xml: str) -> Found:
+        return Found("cover:east", xml, 1.0, 1.0, (100,), (), 3)
+
+    cfg, steps, spec = GoalsConfig(), 200, "aggregate:east"
+    best = {spec: found(WEST)}
+    assert _keep_better(best, {spec: [found(WEST)]}, cfg, steps) == []  # no better: kept
+    assert _keep_better(best, {spec: [found(WEST), found(EAST)]}, cfg, steps) == [spec]
+    assert best[spec].xml == EAST
+    judged = _judge(best, cfg, steps)
+    assert judged[spec][0] == 1.0 and not _weak(best[spec], judged[spec])
+    assert _weak(best[spec], (1 - 1 / len(JUDGE_SEEDS), 0.9)) and _weak(None, None)
+    with pytest.raises(ConfigError, match="evaluation seeds"):
+        GoalsConfig(retry_seeds=(0, 1_000_000))

@@ -22,7 +22,7 @@ import json
 import random
 import time
 from collections.abc import Callable, Sequence, Set
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +58,13 @@ class GoalsConfig:
     search_seeds: tuple[int, ...] = (0, 1, 2, 3)
     rounds: int = 2
     """search rounds: each after the first searches again, from the trees found, for the specs
-    whose tree fails on one of the search's final seeds"""
+    whose tree fails on one of the search's final seeds or of :data:`JUDGE_SEEDS`"""
+    retry_seeds: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 6, 7)
+    """the seeds a later round's search simulates candidates on (more than round 1's: a tree
+    that passes four seeds by luck is what a later round is for)"""
+    retry_keep: int = 6
+    """a later round's candidates per spec, each judged on :data:`JUDGE_SEEDS` against the tree
+    it would replace"""
     tasks: tuple[str, ...] = ()
     """with ``all``: only these of the suite's test tasks (empty: every one)"""
     composed: bool = True
@@ -89,13 +95,17 @@ class GoalsConfig:
             "generations",
             "children",
             "rounds",
+            "retry_keep",
         ):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.epochs <= 0 or self.lr <= 0:
             raise ConfigError("epochs and lr must be > 0")
-        if not self.search_seeds:
-            raise ConfigError("search_seeds must name at least one seed")
+        if not self.search_seeds or not self.retry_seeds:
+            raise ConfigError("search_seeds and retry_seeds must name at least one seed")
+        from sim.suites import check_train_seeds
+
+        check_train_seeds([*self.search_seeds, *self.retry_seeds], what="search seeds")
 
 
 def canonical(text: str, env: str) -> str | None:
@@ -198,10 +208,11 @@ def search_library(
 
     Round 1 searches every spec not in ``start`` (trees already found, e.g. the train specs'
     composed trees of :func:`composed_start`) at once, from the sampled trees and ``donors``;
-    each later round (``cfg.rounds``) searches again, with the next search seed and starting
-    from the trees found, the specs whose best tree fails on one of the final seeds; a spec's
-    tree is replaced only when the new one does better on :data:`JUDGE_SEEDS` (training seeds
-    as well)."""
+    each later round (``cfg.rounds``) searches again the specs whose tree fails one of the final
+    seeds or of :data:`JUDGE_SEEDS` (training seeds as well), with the next search seed, on
+    ``cfg.retry_seeds`` and starting from the trees found; of its ``cfg.retry_keep`` trees per
+    spec the best on the judge seeds replaces the old tree only when it does better there.
+    ``info["found"][spec]["judge_success"]`` is each kept tree's success on the judge seeds."""
     from sim.suites import get_suite
     from trainers.datasets.search import Search, SearchConfig
 
@@ -220,23 +231,28 @@ def search_library(
     rounds: list[dict[str, Any]] = []
     for r in range(1, cfg.rounds + 1):
         todo = [s for s in specs if s not in best] if r == 1 else []
-        todo = todo or [s for s in specs if _weak(best.get(s))]
+        if not todo:
+            judged = _judge(best, cfg, suite.steps)
+            todo = [s for s in specs if _weak(best.get(s), judged.get(s))]
         if not todo:
             break
         t0 = time.perf_counter()
+        later = r > 1 or all(s in best for s in todo)
         result = Search(
             todo,
             env=cfg.env,
-            config=config,
+            config=replace(config, seeds=tuple(cfg.retry_seeds), keep=cfg.retry_keep)
+            if later
+            else config,
             seed=r - 1,
             specs=True,
             cache=None if cache is None else cache.with_name(_round_name(cache.name, r)),
             progress=progress,
             initial_trees=list(dict.fromkeys([*donors, *(best[s].xml for s in todo if s in best)])),
         ).run()
-        found = _best_found(result, todo, cfg.env)
-        fresh = {s: f for s, f in found.items() if s not in best}
-        again = {s: f for s, f in found.items() if s in best}
+        found = _all_found(result, todo, cfg.env)
+        fresh = {s: items[0] for s, items in found.items() if s not in best}
+        again = {s: items for s, items in found.items() if s in best}
         replaced = _keep_better(best, again, cfg, suite.steps) if again else []
         best.update(fresh)
         sources.update({s: "search" for s in [*fresh, *replaced]})
@@ -244,10 +260,12 @@ def search_library(
             {
                 "round": r,
                 "specs": todo,
+                "seeds": list(cfg.retry_seeds if later else config.seeds),
                 "replaced": replaced,
                 "seconds": round(time.perf_counter() - t0, 1),
             }
         )
+    judged = _judge(best, cfg, suite.steps)
     missing = sorted(set(specs) - set(best))
     if not best:
         raise ConfigError(f"the search found no tree for any of {missing}")
@@ -272,6 +290,7 @@ def search_library(
                     "success": v.success_rate,
                     "score": v.score,
                     "seeds": list(v.seeds),
+                    "judge_success": judged[k][0],
                     "source": sources[k],
                 }
                 for k, v in best.items()
@@ -293,47 +312,65 @@ def _round_name(name: str, r: int) -> str:
     return f"{stem}-round{r}{dot}{ext}"
 
 
-def _weak(found: Any) -> bool:
-    return found is None or found.success_rate < 1.0
+def _weak(found: Any, judged: tuple[float, float] | None) -> bool:
+    """A spec's tree is weak when it fails a final seed or a judge seed."""
+    return found is None or found.success_rate < 1.0 or judged is None or judged[0] < 1.0
 
 
-def _best_found(result: Any, specs: Sequence[str], env: str) -> dict[str, Any]:
-    """The best :class:`~trainers.datasets.search.Found` per spec (the search names a
-    registered task by its name, so its keys are mapped to goal strings)."""
+def _all_found(result: Any, specs: Sequence[str], env: str) -> dict[str, list[Any]]:
+    """Each spec's :class:`~trainers.datasets.search.Found` trees, best first (the search
+    names a registered task by its name, so its keys are mapped to goal strings)."""
     by_goals: dict[str | None, list[Any]] = {}
     for name, items in result.found.items():
         by_goals.setdefault(canonical(name, env), []).extend(items)
     return {
-        spec: max(by_goals[spec], key=lambda f: (f.success_rate, f.score))
+        spec: sorted(by_goals[spec], key=lambda f: (-f.success_rate, -f.score))
         for spec in specs
         if by_goals.get(spec)
     }
 
 
-def _keep_better(
-    best: dict[str, Any], found: dict[str, Any], cfg: GoalsConfig, steps: int
-) -> list[str]:
-    """Put each newly found tree in ``best`` where it beats the old one on the judge seeds."""
+def _merits(
+    pairs: Sequence[tuple[str, str]], cfg: GoalsConfig, steps: int
+) -> list[tuple[float, float]]:
+    """(exact success, mean score) of each (spec, tree) on :data:`JUDGE_SEEDS`, one batch."""
     from trainers.evaluate import simulate_all, task_scorer
 
     scorer = task_scorer(cfg.env)
-    pairs = [(spec, tree) for spec, tree in found.items()]
-    trees = [t.xml for _, t in pairs] + [best[s].xml if s in best else None for s, _ in pairs]
-    runs = simulate_all(trees, JUDGE_SEEDS, steps, cfg.env)
-
-    def merit(spec: str, metrics: list[dict[str, Any] | None]) -> tuple[float, float]:
+    runs = simulate_all([tree for _, tree in pairs], JUDGE_SEEDS, steps, cfg.env)
+    out = []
+    for (spec, _), metrics in zip(pairs, runs, strict=True):
         judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
-        return (
-            sum(ok for ok, _ in judged) / len(judged),
-            sum(score for _, score in judged) / len(judged),
+        out.append(
+            (
+                sum(ok for ok, _ in judged) / len(judged),
+                sum(score for _, score in judged) / len(judged),
+            )
         )
+    return out
 
+
+def _judge(best: dict[str, Any], cfg: GoalsConfig, steps: int) -> dict[str, tuple[float, float]]:
+    """Every spec's tree on the judge seeds."""
+    specs = sorted(best)
+    if not specs:
+        return {}
+    return dict(zip(specs, _merits([(s, best[s].xml) for s in specs], cfg, steps), strict=True))
+
+
+def _keep_better(
+    best: dict[str, Any], found: dict[str, list[Any]], cfg: GoalsConfig, steps: int
+) -> list[str]:
+    """Put a spec's best new tree in ``best`` where it beats the old one on the judge seeds."""
+    pairs = [(spec, f.xml) for spec, items in found.items() for f in items]
+    pairs += [(spec, best[spec].xml) for spec in found if spec in best]
+    merit = dict(zip(pairs, _merits(pairs, cfg, steps), strict=True))
     replaced = []
-    for i, (spec, tree) in enumerate(pairs):
-        new = merit(spec, runs[i])
-        old = merit(spec, runs[len(pairs) + i]) if spec in best else (-1.0, -1.0)
-        if new > old:
-            best[spec] = tree
+    for spec, items in found.items():
+        old = merit[(spec, best[spec].xml)] if spec in best else (-1.0, -1.0)
+        top = max(items, key=lambda f: merit[(spec, f.xml)])  # the first of equals: search order
+        if merit[(spec, top.xml)] > old:
+            best[spec] = top
             replaced.append(spec)
     return replaced
 

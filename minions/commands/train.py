@@ -189,13 +189,17 @@ def _goal_args(parser: argparse.ArgumentParser) -> None:
         "initial": "search: sampled trees to start from",
         "generations": "search: generations of mutants",
         "children": "search: mutants per spec and generation",
-        "rounds": "search rounds (each later one for the specs whose tree fails a final seed)",
+        "rounds": "search rounds (each later one for the specs whose tree fails a final or "
+        "judge seed)",
+        "retry_seeds": "seeds a later round's search simulates candidates on (comma separated)",
+        "retry_keep": "a later round's candidates per spec, judged on training seeds 200-211",
     }
     for f in fields(GoalsConfig):
         flag = "--" + f.name.replace("_", "-")
         kind = type(f.default)
-        if f.name == "search_seeds":
-            parser.add_argument(flag, default=None, help=helps[f.name] + " (default: 0,1,2,3)")
+        if f.name in ("search_seeds", "retry_seeds"):
+            default = ",".join(str(v) for v in f.default)  # type: ignore[union-attr]
+            parser.add_argument(flag, default=None, help=f"{helps[f.name]} (default: {default})")
             continue
         if f.name == "tasks":
             parser.add_argument(
@@ -234,11 +238,12 @@ def run_goals(args: argparse.Namespace) -> int:
         value = getattr(args, f.name, None)
         if value is None:
             continue
-        if f.name == "search_seeds":
+        if f.name in ("search_seeds", "retry_seeds"):
+            flag = "--" + f.name.replace("_", "-")
             try:
                 value = tuple(int(v) for v in str(value).split(",") if v.strip())
             except ValueError:
-                raise ConfigError(f"--search-seeds takes integers, got {value!r}") from None
+                raise ConfigError(f"{flag} takes integers, got {value!r}") from None
         if f.name == "tasks":
             value = tuple(t.strip() for t in str(value).split(";") if t.strip())
         given[f.name] = value

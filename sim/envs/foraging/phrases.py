@@ -5,8 +5,10 @@ there). :func:`write_prompt` assembles a prompt from word lists (part nouns, are
 clause per goal (a verb phrase in layman style, a logical clause in technical style, a few steps
 in spoon-fed style) and a frame that joins the clauses (:mod:`sim.phrases`), all drawn with a
 seeded generator. Goals of a task are written in a random order; a part type the task leaves
-alone (``!scrap``) gets a clause of its own ("leave the scrap alone"). The frames do not reuse
-the paper's sentences ("Your task is to ...", "If you are holding a ... and you are in ...").
+alone (``!scrap``) gets a clause of its own ("leave the scrap alone"); in the extra registers a
+part type the task does not name sometimes does too, since moving it is a side effect. The
+frames do not reuse the paper's sentences ("Your task is to ...", "If you are holding a ... and
+you are in ...").
 
 Two extra registers (:data:`sim.phrases.EXTRA_STYLES`), which the goals-first rows train on
 (:func:`sim.tasks.prompt_styles`): ``terse`` (short forms: "scrap -> the dump, leave good
@@ -111,6 +113,13 @@ _TERSE_LEAVE = (
     "ignore {pl}",
     "{pl}: leave",
     "hands off {pl}",
+    "{pl} stay",
+    "{pl} stay put",
+    "{pl} untouched",
+    "don't lift {pl}",
+    "{pl} off limits",
+    "keep off {pl}",
+    "{pl}: don't touch",
 )
 
 _CHATTY_DELIVER = (
@@ -132,7 +141,20 @@ _CHATTY_LEAVE = (
     "{pl} can stay where they are",
     "no need to move {pl}",
     "nobody touches {pl}",
+    "{pl} are fine where they are",
+    "leave {pl} lying around",
+    "please keep away from {pl}",
+    "{pl} should stay untouched",
+    "don't pick up any {pl}",
+    "steer clear of {pl}",
+    "hands off {pl}, please",
+    "{pl} are off limits today",
+    "{pl} should be left exactly where they are",
+    "there's no need to handle {pl}",
 )
+_SAY_OTHERS = 0.35
+"""How often an extra register says that a part type the task does not name stays where it is
+(true of every task: moving it is a side effect)."""
 
 
 def _plural(part: str) -> tuple[str, ...]:
@@ -263,6 +285,7 @@ def _extra_prompt(
     pick: Pick,
     rng: np.random.Generator,
     leave: Sequence[str],
+    others: Sequence[str] = (),
 ) -> str:
     short = style == "terse"
     deliver, pick_up, keep_off = (
@@ -274,7 +297,8 @@ def _extra_prompt(
         pick(pick_up if area is None else deliver).format(**_extra(pick, part, area, short))
         for part, area in order
     ]
-    clauses += [pick(keep_off).format(**_extra(pick, part, None, short)) for part in leave]
+    said = [*leave, *(part for part in others if rng.random() < _SAY_OTHERS)]
+    clauses += [pick(keep_off).format(**_extra(pick, part, None, short)) for part in said]
     clauses = [clauses[i] for i in rng.permutation(len(clauses))]
     if short:
         text = cap(clauses[0]) + "." if len(clauses) == 1 else _terse_join(pick, clauses)
@@ -292,17 +316,19 @@ def write_prompt(
     style: str,
     rng: np.random.Generator,
     leave: Sequence[str] = (),
+    others: Sequence[str] = (),
 ) -> str:
     """One prompt for ``goals`` in ``style`` (one of the three, or an extra register of
     :data:`sim.phrases.EXTRA_STYLES`), drawn with ``rng``; ``leave`` names part types the task
-    says to leave alone."""
+    says to leave alone, ``others`` the world's part types it does not name (which must stay
+    where they are too: the extra registers now and then say so)."""
     check_style(style, STYLES + EXTRA_STYLES)
     if not goals:
         raise ConfigError("a task needs at least one goal")
     pick = Pick(rng)
     order = [goals[i] for i in rng.permutation(len(goals))]
     if style in EXTRA_STYLES:
-        return _extra_prompt(order, style, pick, rng, leave)
+        return _extra_prompt(order, style, pick, rng, leave, others)
     if style == "spoonfed":
         steps = [pick(SPOON_INTRO), pick(_SPOON_EXPLORE)]
         for part, area in order:
