@@ -83,7 +83,29 @@ def _load_env(args: argparse.Namespace) -> None:
         args.env = load_env(env)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that its cleanup runs as for Ctrl-C: resumable
+    writers flush, and a simulation pool stops its workers instead of orphaning them."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    try:
+        return _main(argv)
+    finally:
+        if main_thread and before is not None:
+            signal.signal(signal.SIGTERM, before)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     words = list(argv) if argv is not None else sys.argv[1:]
     parser = build_parser(_command_of(words))
     args = parser.parse_args(words)
@@ -97,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MinionsError as exc:
         print(f"minions {args.command}: error: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, (ValueError, ImportError)) else 1
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

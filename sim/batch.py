@@ -221,11 +221,15 @@ def evaluate(
                     for env_id, params, jobs in chunks
                 }
                 progress_bar()
-                for future in as_completed(futures):
-                    try:
-                        collect(future.result())
-                    except Exception as exc:  # a worker died: its chunk fails, not the rest
-                        fail(futures[future], exc)
+                try:
+                    for future in as_completed(futures):
+                        try:
+                            collect(future.result())
+                        except Exception as exc:  # a worker died: its chunk fails, not the rest
+                            fail(futures[future], exc)
+                except BaseException:  # Ctrl-C or SIGTERM: no chunk starts after this one
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
         elif executor == "ray":
             progress_bar()
             _evaluate_ray(chunks, collect, fail)

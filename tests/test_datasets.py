@@ -417,6 +417,66 @@ def test_method_a_killed_by_a_signal_resumes_to_the_same_file(tmp_path: Path) ->
     assert killed.read_bytes() == whole.read_bytes()
 
 
+def _descendants(pid: int) -> set[int]:
+    """The live processes below ``pid`` (from /proc)."""
+    parents: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        try:
+            stat = (d / "stat").read_text()
+        except (OSError, ValueError):
+            continue
+        if d.name.isdigit():
+            parents[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, todo = set(), [pid]
+    while todo:
+        here = todo.pop()
+        kids = [p for p, pp in parents.items() if pp == here]
+        out.update(kids)
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigterm_stops_the_simulation_pool_and_leaves_no_worker_behind(tmp_path: Path) -> None:
+    """``kill PID`` on a run that simulates in a process pool: the command exits 143 and its
+    pool's workers go with it (none is left running, orphaned), and the rows written stay
+    readable for ``--resume``."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not Path("/proc/self/stat").exists() or (os.cpu_count() or 1) < 2:
+        pytest.skip("needs /proc and two cores (a process pool)")
+    out = tmp_path / "a.jsonl"  # 500 steps: batches large enough for the process pool
+    argv = ["-m", "minions.cli", "dataset", "a", "-n", "300", "--steps", "500", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, *argv, "-o", str(out)], env=env)
+    workers: set[int] = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers |= _descendants(proc.pid)
+        if workers and out.exists() and out.stat().st_size > 0:
+            proc.send_signal(signal.SIGTERM)
+            break
+        time.sleep(0.05)
+    assert proc.wait(timeout=60) == 143, "the run ended before SIGTERM, or did not stop on it"
+    assert workers, "no pool worker was seen"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)], "pool workers outlived the command"
+    assert 0 < len(read_rows(out)) < 900
+
+
 def test_method_a_on_an_agent_and_environment_defined_here(tmp_path: Path) -> None:
     out = tmp_path / "a.jsonl"
     _method_a(out, 2, env="Sorting-v0", agent="tests.test_datasets:SortingRobot")
