@@ -257,8 +257,10 @@ def train_tasks(env: str) -> list[Task]:
 
 
 def test_tasks(env: str) -> list[Task]:
-    """The test tasks of every suite of ``env`` (what no training data may hold, nor solve)."""
-    return [t.task for s in suites_of(env) for t in s.split("test")]
+    """The test tasks of every suite of ``env`` (what no training data may hold, nor solve),
+    each once (two suites may share a split, as ``foraging-v1-fresh`` does ``foraging-v1``'s)."""
+    tasks = {t.task.name: t.task for s in suites_of(env) for t in s.split("test")}
+    return list(tasks.values())
 
 
 def cover_tasks(env: str, *, size: int = 2) -> list[Task]:

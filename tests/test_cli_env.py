@@ -24,7 +24,7 @@ def test_env_list_json_names_each_env_with_agent_primitives_and_tasks(
     splits = {t["name"]: t["split"] for t in foraging["tasks"]}
     assert splits["find"] == "train" and splits["maintain"] == "test"
     assert sum(s == "test" for s in splits.values()) == 13
-    assert foraging["suites"] == ["foraging-v1"]
+    assert foraging["suites"] == ["foraging-v1", "foraging-v1-fresh"]
 
 
 def test_env_show_prints_primitives_tasks_and_suites(capsys: pytest.CaptureFixture[str]) -> None:
