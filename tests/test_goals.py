@@ -209,6 +209,13 @@ def test_foraging_goal_rows_speak_the_extra_registers_and_never_leak() -> None:
     assert max(len(t.split()) for t in short) <= 14 and len(set(short)) >= 15
     talk = [write("!good,scrap:source", "chatty", rng) for _ in range(20)]
     assert min(len(t.split()) for t in talk) >= 8 and len(set(talk)) == 20
+    # a part type the task does not name must stay put too (moving it is a side effect): the
+    # extra registers say so now and then, the paper styles never
+    scrap = ("scrap", "junk", "debris", "broken", "damaged", "bad ones")
+    for style, low, high in (("terse", 0.1, 0.7), ("chatty", 0.1, 0.7), ("layman", 0, 0)):
+        said = [write("good:waste", style, rng).lower() for _ in range(60)]
+        share = sum(any(w in t for w in scrap) for t in said) / len(said)
+        assert low <= share <= high, (style, share)
     with pytest.raises(ConfigError, match="unknown prompt style"):
         write("find", "shouting", rng)
     with pytest.raises(ConfigError, match="unknown prompt style"):
