@@ -229,10 +229,11 @@ def search_library(
     best: dict[str, Any] = {s: f for s, f in (start or {}).items() if s in specs}
     sources = {s: "composed" for s in best}
     rounds: list[dict[str, Any]] = []
+    judged_memo: Merits = {}  # each (spec, tree) simulated on the judge seeds once
     for r in range(1, cfg.rounds + 1):
         todo = [s for s in specs if s not in best] if r == 1 else []
         if not todo:
-            judged = _judge(best, cfg, suite.steps)
+            judged = _judge(best, cfg, suite.steps, judged_memo)
             todo = [s for s in specs if _weak(best.get(s), judged.get(s))]
         if not todo:
             break
@@ -253,7 +254,7 @@ def search_library(
         found = _all_found(result, todo, cfg.env)
         fresh = {s: items[0] for s, items in found.items() if s not in best}
         again = {s: items for s, items in found.items() if s in best}
-        replaced = _keep_better(best, again, cfg, suite.steps) if again else []
+        replaced = _keep_better(best, again, cfg, suite.steps, judged_memo) if again else []
         best.update(fresh)
         sources.update({s: "search" for s in [*fresh, *replaced]})
         rounds.append(
@@ -265,7 +266,7 @@ def search_library(
                 "seconds": round(time.perf_counter() - t0, 1),
             }
         )
-    judged = _judge(best, cfg, suite.steps)
+    judged = _judge(best, cfg, suite.steps, judged_memo)
     missing = sorted(set(specs) - set(best))
     if not best:
         raise ConfigError(f"the search found no tree for any of {missing}")
@@ -330,41 +331,51 @@ def _all_found(result: Any, specs: Sequence[str], env: str) -> dict[str, list[An
     }
 
 
+Merits = dict[tuple[str, str], tuple[float, float]]
+"""(spec, tree) -> its (exact success, mean score) on :data:`JUDGE_SEEDS`."""
+
+
 def _merits(
-    pairs: Sequence[tuple[str, str]], cfg: GoalsConfig, steps: int
+    pairs: Sequence[tuple[str, str]], cfg: GoalsConfig, steps: int, memo: Merits | None = None
 ) -> list[tuple[float, float]]:
-    """(exact success, mean score) of each (spec, tree) on :data:`JUDGE_SEEDS`, one batch."""
+    """(exact success, mean score) of each (spec, tree) on :data:`JUDGE_SEEDS`: those not in
+    ``memo`` simulated in one batch and added to it."""
     from trainers.evaluate import simulate_all, task_scorer
 
-    scorer = task_scorer(cfg.env)
-    runs = simulate_all([tree for _, tree in pairs], JUDGE_SEEDS, steps, cfg.env)
-    out = []
-    for (spec, _), metrics in zip(pairs, runs, strict=True):
-        judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
-        out.append(
-            (
+    memo = {} if memo is None else memo
+    todo = list(dict.fromkeys(p for p in pairs if p not in memo))
+    if todo:
+        scorer = task_scorer(cfg.env)
+        runs = simulate_all([tree for _, tree in todo], JUDGE_SEEDS, steps, cfg.env)
+        for (spec, tree), metrics in zip(todo, runs, strict=True):
+            judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
+            memo[(spec, tree)] = (
                 sum(ok for ok, _ in judged) / len(judged),
                 sum(score for _, score in judged) / len(judged),
             )
-        )
-    return out
+    return [memo[p] for p in pairs]
 
 
-def _judge(best: dict[str, Any], cfg: GoalsConfig, steps: int) -> dict[str, tuple[float, float]]:
+def _judge(
+    best: dict[str, Any], cfg: GoalsConfig, steps: int, memo: Merits | None = None
+) -> dict[str, tuple[float, float]]:
     """Every spec's tree on the judge seeds."""
     specs = sorted(best)
-    if not specs:
-        return {}
-    return dict(zip(specs, _merits([(s, best[s].xml) for s in specs], cfg, steps), strict=True))
+    merits = _merits([(s, best[s].xml) for s in specs], cfg, steps, memo)
+    return dict(zip(specs, merits, strict=True))
 
 
 def _keep_better(
-    best: dict[str, Any], found: dict[str, list[Any]], cfg: GoalsConfig, steps: int
+    best: dict[str, Any],
+    found: dict[str, list[Any]],
+    cfg: GoalsConfig,
+    steps: int,
+    memo: Merits | None = None,
 ) -> list[str]:
     """Put a spec's best new tree in ``best`` where it beats the old one on the judge seeds."""
     pairs = [(spec, f.xml) for spec, items in found.items() for f in items]
     pairs += [(spec, best[spec].xml) for spec in found if spec in best]
-    merit = dict(zip(pairs, _merits(pairs, cfg, steps), strict=True))
+    merit = dict(zip(pairs, _merits(pairs, cfg, steps, memo), strict=True))
     replaced = []
     for spec, items in found.items():
         old = merit[(spec, best[spec].xml)] if spec in best else (-1.0, -1.0)
