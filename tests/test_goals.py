@@ -361,3 +361,22 @@ def test_a_later_round_keeps_the_candidate_best_on_the_judge_seeds() -> None:
     assert _weak(best[spec], (1 - 1 / len(JUDGE_SEEDS), 0.9)) and _weak(None, None)
     with pytest.raises(ConfigError, match="evaluation seeds"):
         GoalsConfig(retry_seeds=(0, 1_000_000))
+
+
+@pytest.mark.parametrize(
+    "flags, match",
+    [
+        (["--retry-seeds", "0,x"], "--retry-seeds takes integers"),
+        (["--search-seeds", "one"], "--search-seeds takes integers"),
+        (["--retry-seeds", "5,1000000"], "evaluation seeds"),
+        (["--retry-keep", "0"], "retry_keep must be >= 1"),
+    ],
+)
+def test_train_goals_refuses_bad_seeds_before_it_trains(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], match: str
+) -> None:
+    from minions.cli import main
+
+    out = tmp_path / "goals"
+    assert main(["train", "goals", "-o", str(out), *flags]) == 2
+    assert match in capsys.readouterr().err and not out.exists()
