@@ -285,6 +285,43 @@ def test_train_goals_builds_a_model_run_serves_and_resume_keeps_it(tmp_path: Pat
         main(["generate", "Patrol the west zone.", "--env", "Zones-v0", "--model", str(out)]) == 0
     )
 
+    # adapting it to a test task it has no goal string for: only that one is searched, the
+    # library keeps every tree it had, the adapter trains on (new rows beside a replay)
+    adapted = tmp_path / "adapted"
+    adapt = [
+        "train", "goals", "-o", str(adapted), "--adapt-from", str(out), "--tasks", "cover:east",
+        "--per-style", "1", "--epochs", "1", "--initial", "16", "--generations", "1",
+        "--children", "2", "--search-seeds", "0", "--retry-seeds", "1", "--retry-keep", "2",
+    ]  # fmt: skip
+    assert main(adapt) == 0
+    new = GoalLibrary.load(adapted / LIBRARY_FILE)
+    assert set(new.trees) == {*lib.trees, "cover:east"}
+    assert {g: new.trees[g] for g in lib.trees} == lib.trees
+    assert new.info["search"]["rounds"][0]["specs"] == ["cover:east"]
+    assert set(new.info["found"]) == set(new.trees)
+    rows = json.loads((adapted / "goals-train.json").read_text())
+    assert rows["new_rows"] > 0 and rows["replay_rows"] == rows["new_rows"]
+    build = json.loads((adapted / "goals-build.json").read_text())
+    assert build["adapted_from"] == {"model": str(out), "new_specs": ["cover:east"]}
+    assert (adapted / "adapter.gguf").read_bytes() != (out / "adapter.gguf").read_bytes()
+    meta = json.loads((adapted / "minions.json").read_text())
+    assert meta["goals_first"] and meta["adapted_tasks"] == ["cover:east"]
+    assert main(["generate", "Cover the east.", "--env", "Zones-v0", "--model", str(adapted)]) == 0
+    # nothing left to adapt on: a clear error, nothing written
+    again = tmp_path / "again"
+    known = [
+        "train",
+        "goals",
+        "-o",
+        str(again),
+        "--adapt-from",
+        str(adapted),
+        "--tasks",
+        "cover:east",
+    ]
+    assert main(known) == 2
+    assert not again.exists()
+
 
 def test_the_server_serves_the_zones_default_goals_first_with_two_decoders() -> None:
     """``minions serve --env Zones-v0 --decoders 2``: the shipped goals-first model on both
@@ -380,3 +417,55 @@ def test_train_goals_refuses_bad_seeds_before_it_trains(
     out = tmp_path / "goals"
     assert main(["train", "goals", "-o", str(out), *flags]) == 2
     assert match in capsys.readouterr().err and not out.exists()
+
+
+def test_adapt_from_refuses_what_is_not_a_goals_first_model_of_the_world(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from minions.cli import main
+
+    out = tmp_path / "adapted"
+    cases = [
+        (["--adapt-from", str(ZONES)], "not a goals-first model directory"),  # a tree writer
+        (["--adapt-from", str(tmp_path / "nowhere")], "not a goals-first model directory"),
+        (["--adapt-from", "foraging-goals"], "a model for Foraging-v1, not Zones-v0"),
+        (["--adapt-from", "zones-goals"], "already names every goal string"),
+        (["--adapt-from", "zones-goals", "--replay", "-1"], "replay must be >= 0"),
+    ]
+    for flags, match in cases:
+        assert main(["train", "goals", "-o", str(out), "--env", "Zones-v0", *flags]) == 2
+        assert match in capsys.readouterr().err and not out.exists()
+
+
+def test_replay_rows_are_the_models_own_goal_strings_and_never_a_test_prompt() -> None:
+    from dataclasses import replace
+
+    from trainers.goals import GoalsConfig, adapt_source, replay_rows, test_prompts
+
+    cfg = GoalsConfig(env="Zones-v0", adapt_from="zones-goals")
+    source = adapt_source(cfg)
+    assert source.lora_r == 16 and "flock,avoid:hazard" in source.adapted_tasks
+    rows = replay_rows(source, cfg, 40, skip=test_prompts(cfg.suite))
+    assert len(rows) == 40 and len(set(rows)) == 40
+    assert {goals for _, goals in rows} <= set(source.library.trees)
+    assert not {text for text, _ in rows} & test_prompts(cfg.suite)
+    assert len(replay_rows(source, replace(cfg, replay=0.5), 40)) == 20
+    assert len(replay_rows(source, replace(cfg, replay=0.0), 40)) == 0
+
+
+def test_library_from_takes_the_models_trees_simulated_on_the_final_seeds() -> None:
+    from minions.generation.models import SHIPPED_GOALS
+    from trainers.goals import GoalsConfig, library_start
+
+    lib = GoalLibrary.of_model(SHIPPED_GOALS["zones-goals"])
+    assert lib is not None
+    start = library_start(GoalsConfig(library_from="zones-goals"), ["flock", "cover:east", "x:y"])
+    assert set(start) == {"flock", "cover:east"}
+    for spec, found in start.items():
+        assert found.xml == lib.trees[spec] and found.seeds == (100, 101, 102, 103)
+        # the same tree on the same seeds: what the build that found it measured
+        assert found.success_rate == lib.info["found"][spec]["success"]
+    with pytest.raises(ConfigError, match="a library for Foraging-v1, not Zones-v0"):
+        library_start(GoalsConfig(library_from="foraging-goals"), ["flock"])
+    with pytest.raises(ConfigError, match="no goals.json there"):
+        library_start(GoalsConfig(library_from=str(ZONES)), ["flock"])

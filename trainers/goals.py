@@ -72,6 +72,18 @@ class GoalsConfig:
     has_composer`: foraging), a *train* spec takes its composed tree when that succeeds on every
     final seed, and the search starts from the train tasks' composed trees; a test spec's tree
     always comes from the search"""
+    adapt_from: str = ""
+    """a goals-first model (its directory, or a shipped one's name: ``foraging-goals``,
+    ``zones-goals``) to adapt to the goal strings it lacks: its library is kept, only the new
+    goal strings are searched (starting from its trees as well), and its adapter goes on training
+    on the new specs' template rows beside a replay of its own (``replay``)"""
+    replay: float = 1.0
+    """with ``adapt_from``: template rows of the model's own goal strings replayed, per new row,
+    so that what it knew is not forgotten"""
+    library_from: str = ""
+    """a goals-first model (directory or shipped name) whose trees the library takes for the goal
+    strings it has, instead of searching them (a later round still searches any of them that
+    fails a final or a judge seed): a new adapter over a known library"""
 
     def __post_init__(self) -> None:
         from sim.env import registry
@@ -101,6 +113,8 @@ class GoalsConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.epochs <= 0 or self.lr <= 0:
             raise ConfigError("epochs and lr must be > 0")
+        if not self.replay >= 0:
+            raise ConfigError(f"replay must be >= 0, got {self.replay}")
         if not self.search_seeds or not self.retry_seeds:
             raise ConfigError("search_seeds and retry_seeds must name at least one seed")
         from sim.suites import check_train_seeds
@@ -195,6 +209,47 @@ def composed_start(tasks: Sequence[Any], cfg: GoalsConfig) -> tuple[dict[str, An
     return found, donors
 
 
+def goals_model_dir(name: str) -> Path:
+    """A goals-first model directory: a shipped one's name (``foraging-goals``) or a path."""
+    from minions.generation.models import SHIPPED_GOALS
+
+    return SHIPPED_GOALS.get(name, Path(name))
+
+
+def library_start(cfg: GoalsConfig, specs: Sequence[str]) -> dict[str, Any]:
+    """``cfg.library_from``'s trees for those of ``specs`` it has, as the search's start (each
+    simulated on the search's final seeds here, not taken from the file)."""
+    from sim.suites import get_suite
+    from trainers.datasets.search import Found, SearchConfig
+    from trainers.evaluate import simulate_all, task_scorer
+
+    directory = goals_model_dir(cfg.library_from)
+    library = GoalLibrary.of_model(directory) if directory.is_dir() else None
+    if library is None:
+        raise ConfigError(f"--library-from {cfg.library_from}: no {LIBRARY_FILE} there")
+    if library.env != cfg.env:
+        raise ConfigError(
+            f"--library-from {cfg.library_from} is a library for {library.env}, not {cfg.env}"
+        )
+    pairs = [(s, library.trees[s]) for s in specs if s in library.trees]
+    seeds = SearchConfig().final_seeds
+    runs = simulate_all([t for _, t in pairs], seeds, get_suite(cfg.suite).steps, cfg.env)
+    scorer = task_scorer(cfg.env)
+    start = {}
+    for (spec, tree), metrics in zip(pairs, runs, strict=True):
+        judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
+        start[spec] = Found(
+            task=spec,
+            xml=tree,
+            score=sum(x for _, x in judged) / len(judged),
+            success_rate=sum(ok for ok, _ in judged) / len(judged),
+            seeds=tuple(seeds),
+            metrics=tuple(m or {} for m in metrics),
+            nodes=0,
+        )
+    return start
+
+
 def search_library(
     specs: Sequence[str],
     cfg: GoalsConfig,
@@ -203,6 +258,7 @@ def search_library(
     progress: bool = True,
     start: dict[str, Any] | None = None,
     donors: Sequence[str] = (),
+    sources: dict[str, str] | None = None,
 ) -> GoalLibrary:
     """The best tree the search finds for each spec, on training seeds only.
 
@@ -212,7 +268,9 @@ def search_library(
     seeds or of :data:`JUDGE_SEEDS` (training seeds as well), with the next search seed, on
     ``cfg.retry_seeds`` and starting from the trees found; of its ``cfg.retry_keep`` trees per
     spec the best on the judge seeds replaces the old tree only when it does better there.
-    ``info["found"][spec]["judge_success"]`` is each kept tree's success on the judge seeds."""
+    ``info["found"][spec]["judge_success"]`` is each kept tree's success on the judge seeds, and
+    ``["source"]`` where the tree came from (``sources``' label for a ``start`` tree, default
+    ``composed``; ``search``)."""
     from sim.suites import get_suite
     from trainers.datasets.search import Search, SearchConfig
 
@@ -227,7 +285,7 @@ def search_library(
     )
     started = time.perf_counter()
     best: dict[str, Any] = {s: f for s, f in (start or {}).items() if s in specs}
-    sources = {s: "composed" for s in best}
+    sources = {s: (sources or {}).get(s, "composed") for s in best}
     rounds: list[dict[str, Any]] = []
     judged_memo: Merits = {}  # each (spec, tree) simulated on the judge seeds once
     for r in range(1, cfg.rounds + 1):
@@ -487,6 +545,66 @@ def save_goals_adapter(lm: Any, out: Path, cfg: GoalsConfig, **extra: Any) -> Pa
     return out
 
 
+# ----- adapting a goals-first model to new goal strings ---------------------------------------
+
+
+@dataclass(frozen=True)
+class Source:
+    """The goals-first model ``adapt_from`` names."""
+
+    directory: Path
+    library: GoalLibrary
+    lora_r: int
+    adapted_tasks: tuple[str, ...]
+
+
+def adapt_source(cfg: GoalsConfig) -> Source:
+    """The model to adapt, checked: a goals-first model of ``cfg.env`` over ``cfg.model``."""
+    directory = goals_model_dir(cfg.adapt_from)
+    library = GoalLibrary.of_model(directory) if directory.is_dir() else None
+    if library is None or not (directory / GGUF_FILE).is_file():
+        raise ConfigError(
+            f"--adapt-from {cfg.adapt_from}: not a goals-first model directory (it needs "
+            f"{LIBRARY_FILE} and {GGUF_FILE}; `minions train goals` writes one)"
+        )
+    if library.env != cfg.env:
+        raise ConfigError(
+            f"--adapt-from {cfg.adapt_from} is a model for {library.env}, not {cfg.env}"
+        )
+    info = AdapterInfo.load(directory)
+    if info.base != cfg.model:
+        raise ConfigError(f"--adapt-from {cfg.adapt_from} is over {info.base}, not {cfg.model}")
+    try:
+        lora_r = int(json.loads((directory / "adapter_config.json").read_text())["r"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{directory}/adapter_config.json: no LoRA rank ({exc})") from None
+    extra = dict(info.extra or {})
+    return Source(directory, library, lora_r, tuple(extra.get("adapted_tasks") or ()))
+
+
+def replay_rows(
+    source: Source, cfg: GoalsConfig, new_rows: int, *, skip: Set[str] = frozenset()
+) -> list[tuple[str, str]]:
+    """``cfg.replay`` × ``new_rows`` template rows of the goal strings ``source`` already names
+    (the suite's tasks for them, with other template draws than a first build's), sampled."""
+    from sim.suites import get_suite
+
+    suite = get_suite(cfg.suite)
+    known = set(source.library.trees)
+    tasks = [t for t in suite.tasks if canonical(t.name, cfg.env) in known]
+    rows = goal_rows(tasks, cfg, seed=cfg.seed + 1, skip=skip)
+    want = min(len(rows), round(cfg.replay * new_rows))
+    return random.Random(cfg.seed).sample(rows, want)
+
+
+def _with_known(library: GoalLibrary, source: Source) -> GoalLibrary:
+    """The adapted library: ``source``'s trees, and the new goal strings' searched ones."""
+    info = dict(library.info)
+    info["found"] = {**source.library.info.get("found", {}), **info.get("found", {})}
+    info["adapted_from"] = {"model": str(source.directory), "specs": sorted(source.library.trees)}
+    return GoalLibrary(env=library.env, trees={**source.library.trees, **library.trees}, info=info)
+
+
 # ----- the whole build ------------------------------------------------------------------------
 
 
@@ -500,6 +618,11 @@ def build_goals_model(
 ) -> Path:
     """Train the goals adapter and search the library into ``out`` (``minions train goals``).
 
+    With ``cfg.adapt_from`` it adapts that model instead: the specs it has no goal string for
+    (``--tasks``) get template rows and a search (from its trees too), its adapter trains on on
+    those rows and a replay of its own specs' rows, and ``out`` holds its library with the new
+    trees (``goals-build.json``: ``adapted_from``).
+
     Resumable: with ``resume`` a written adapter is kept, and the search replays its cache
     (``out/search-cache.jsonl``) without simulating again."""
     import torch
@@ -509,46 +632,88 @@ def build_goals_model(
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not resume:
         raise ConfigError(f"{out} is not empty: pass --resume to go on with it")
-    out.mkdir(parents=True, exist_ok=True)
     tasks = suite_specs(cfg)
-    specs = sorted({str(canonical(t.name, cfg.env)) for t in tasks})
+    source = adapt_source(cfg) if cfg.adapt_from else None
+    known: dict[str, str] = {} if source is None else dict(source.library.trees)
+    if source is not None:
+        cfg = replace(cfg, lora_r=source.lora_r)  # the adapter goes on training at its rank
+        tasks = [t for t in tasks if canonical(t.name, cfg.env) not in known]
+        if not tasks:
+            raise ConfigError(
+                f"{source.directory} already names every goal string asked for: name the test "
+                "tasks to adapt it to with --tasks"
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    new_specs = sorted({str(canonical(t.name, cfg.env)) for t in tasks})
+    specs = sorted({*known, *new_specs})
     started = time.perf_counter()
     record: dict[str, Any] = {"config": _jsonable(cfg), "specs": specs}
+    if source is not None:
+        record["adapted_from"] = {"model": str(source.directory), "new_specs": new_specs}
 
     if not (resume and (out / GGUF_FILE).is_file() and (out / "goals-train.json").is_file()):
         torch.manual_seed(cfg.seed)
-        rows = goal_rows(tasks, cfg, skip=test_prompts(cfg.suite))
-        log(f"goals adapter: {len(rows)} template rows over {len(specs)} specs")
+        skip = test_prompts(cfg.suite)
+        rows = goal_rows(tasks, cfg, skip=skip)
+        replayed = [] if source is None else replay_rows(source, cfg, len(rows), skip=skip)
+        log(
+            f"goals adapter: {len(rows)} template rows over {len(new_specs)} specs"
+            + (f", {len(replayed)} replayed of {source.directory}'s" if source else "")
+        )
         tok, lm = load_pretrained(cfg.model)
-        lm = peft_model(lm, cfg)
+        if source is None:
+            lm = peft_model(lm, cfg)
+        else:
+            from minions.generation.backends.hf import lora_model
+
+            lm = lora_model(lm, source.directory, trainable=True)
         t0 = time.perf_counter()
-        losses = train_goal_adapter(lm, tok, rows, cfg, progress=progress)
+        losses = train_goal_adapter(lm, tok, [*rows, *replayed], cfg, progress=progress)
         test = {t.name for t in tasks if t.split == "test"}
+        if source is not None:
+            test |= set(source.adapted_tasks)
         # the test specs it was built for, as `adapt` lists them: the experiment marks them
         save_goals_adapter(lm, out, cfg, adapted_tasks=sorted(test))
         (out / "goals-train.json").write_text(
             json.dumps(
-                {"rows": len(rows), "seconds": time.perf_counter() - t0, "losses": losses}, indent=1
+                {
+                    "rows": len(rows) + len(replayed),
+                    "new_rows": len(rows),
+                    "replay_rows": len(replayed),
+                    "seconds": time.perf_counter() - t0,
+                    "losses": losses,
+                },
+                indent=1,
             )
         )
     else:
         log(f"goals adapter: kept ({out / GGUF_FILE})")
 
     start, donors = composed_start(tasks, cfg)
+    donors = list(dict.fromkeys([*donors, *known.values()]))
+    labels: dict[str, str] = {}
+    if cfg.library_from:
+        reused = library_start(cfg, new_specs)
+        log(f"library: {len(reused)} goal strings take {cfg.library_from}'s tree")
+        start = {**start, **reused}
+        labels = {s: f"library:{cfg.library_from}" for s in reused}
     if start or donors:
         log(
             f"library: {len(start)} train goal strings keep their composed tree; the search "
             f"starts from {len(donors)} composed trees of the train tasks"
         )
-    log(f"library: searching {len(set(specs) - set(start))} goal strings")
+    log(f"library: searching {len(set(new_specs) - set(start))} goal strings")
     library = search_library(
-        specs,
+        new_specs,
         cfg,
         cache=out / "search-cache.jsonl",
         progress=progress,
         start=start,
         donors=donors,
+        sources=labels,
     )
+    if source is not None:
+        library = _with_known(library, source)
     library.save(out / LIBRARY_FILE)
     if library.info["unsolved"]:
         log(

@@ -193,6 +193,12 @@ def _goal_args(parser: argparse.ArgumentParser) -> None:
         "judge seed)",
         "retry_seeds": "seeds a later round's search simulates candidates on (comma separated)",
         "retry_keep": "a later round's candidates per spec, judged on training seeds 200-211",
+        "adapt_from": "a goals-first model (a directory, foraging-goals, zones-goals) to adapt "
+        "to the goal strings of --tasks it lacks: its library kept, only those searched, its "
+        "adapter trained on",
+        "replay": "with --adapt-from: rows of the model's own goal strings replayed per new row",
+        "library_from": "a goals-first model whose trees the library takes for the goal strings "
+        "it has instead of searching them (a new adapter over a known library)",
     }
     for f in fields(GoalsConfig):
         flag = "--" + f.name.replace("_", "-")
@@ -216,6 +222,11 @@ def _goal_args(parser: argparse.ArgumentParser) -> None:
                 help="do not start from the environment's composed trees of the train tasks "
                 "(where it has a composer, as foraging does; a test spec's tree always comes "
                 "from the search)",
+            )
+            continue
+        if f.name in ("adapt_from", "library_from"):
+            parser.add_argument(
+                flag, dest=f.name, default=None, metavar="MODEL", help=helps[f.name]
             )
             continue
         parser.add_argument(
