@@ -699,8 +699,8 @@ def build_goals_model(
         labels = {s: f"library:{cfg.library_from}" for s in reused}
     if start or donors:
         log(
-            f"library: {len(start)} train goal strings keep their composed tree; the search "
-            f"starts from {len(donors)} composed trees of the train tasks"
+            f"library: {len(start) - len(labels)} train goal strings keep their composed tree; "
+            f"the search starts from {len(donors)} trees (composed ones, the adapted model's)"
         )
     log(f"library: searching {len(set(new_specs) - set(start))} goal strings")
     library = search_library(
