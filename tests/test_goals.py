@@ -467,5 +467,5 @@ def test_library_from_takes_the_models_trees_simulated_on_the_final_seeds() -> N
         assert found.success_rate == lib.info["found"][spec]["success"]
     with pytest.raises(ConfigError, match="a library for Foraging-v1, not Zones-v0"):
         library_start(GoalsConfig(library_from="foraging-goals"), ["flock"])
-    with pytest.raises(ConfigError, match="no goals.json there"):
+    with pytest.raises(ConfigError, match=r"no goals\.json there"):
         library_start(GoalsConfig(library_from=str(ZONES)), ["flock"])
