@@ -237,12 +237,12 @@ def library_start(cfg: GoalsConfig, specs: Sequence[str]) -> dict[str, Any]:
     scorer = task_scorer(cfg.env)
     start = {}
     for (spec, tree), metrics in zip(pairs, runs, strict=True):
-        judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
+        success, score = _success_and_score(spec, metrics, scorer)
         start[spec] = Found(
             task=spec,
             xml=tree,
-            score=sum(x for _, x in judged) / len(judged),
-            success_rate=sum(ok for ok, _ in judged) / len(judged),
+            score=score,
+            success_rate=success,
             seeds=tuple(seeds),
             metrics=tuple(m or {} for m in metrics),
             nodes=0,
@@ -393,6 +393,17 @@ Merits = dict[tuple[str, str], tuple[float, float]]
 """(spec, tree) -> its (exact success, mean score) on :data:`JUDGE_SEEDS`."""
 
 
+def _success_and_score(
+    spec: str, metrics: Sequence[Any], scorer: Callable[[str, Any], tuple[bool, float]]
+) -> tuple[float, float]:
+    """(exact success, mean score) of one tree's runs on several seeds (a crashed run: neither)."""
+    judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
+    return (
+        sum(ok for ok, _ in judged) / len(judged),
+        sum(score for _, score in judged) / len(judged),
+    )
+
+
 def _merits(
     pairs: Sequence[tuple[str, str]], cfg: GoalsConfig, steps: int, memo: Merits | None = None
 ) -> list[tuple[float, float]]:
@@ -406,11 +417,7 @@ def _merits(
         scorer = task_scorer(cfg.env)
         runs = simulate_all([tree for _, tree in todo], JUDGE_SEEDS, steps, cfg.env)
         for (spec, tree), metrics in zip(todo, runs, strict=True):
-            judged = [scorer(spec, m) if m is not None else (False, 0.0) for m in metrics]
-            memo[(spec, tree)] = (
-                sum(ok for ok, _ in judged) / len(judged),
-                sum(score for _, score in judged) / len(judged),
-            )
+            memo[(spec, tree)] = _success_and_score(spec, metrics, scorer)
     return [memo[p] for p in pairs]
 
 
